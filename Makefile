@@ -1,0 +1,30 @@
+# Two entry points for a fresh machine with Python 3.11:
+#   make demo   - set up .venv and run the closed-loop demo and the MR-versus-passive report
+#   make test   - set up .venv and run the whole test suite (vcan tests inside a vcan-capable kernel)
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test test-fast bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[sim,dev]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/mr-sim report --out report
+
+test: $(STAMP)
+	scripts/with-vcan $(BIN)/python -m pytest -q
+
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not vcan"
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/run_all.py
+
+clean:
+	rm -rf $(VENV) report build *.egg-info

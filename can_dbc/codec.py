@@ -1,0 +1,307 @@
+"""The one codec of the bus: frames to typed values with SI fields, and back.
+
+Every frame layout comes from the DBC through ``cantools``; this module only names the fields.
+``encode`` fills in the E2E alive counter and CRC; ``decode`` checks length, CRC and signal
+ranges and never raises: a bad frame comes back with a :class:`FrameStatus` saying why.
+Counter continuity is the receiver's state: see :class:`can_dbc.e2e.CounterTracker`.
+
+    >>> m = Matrix()
+    >>> frame_id, data = m.encode(CornerVelocity(0, 0.12, -0.30), counter=3)
+    >>> m.decode(frame_id, data).value
+    CornerVelocity(corner=0, body_velocity_mps=0.12, wheel_velocity_mps=-0.3, sensor_status=0)
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, NamedTuple
+
+from . import e2e, load_database
+
+CORNERS = ("FL", "FR", "RL", "RR")  # corner index 0..3 = paper's corners 1..4
+
+
+class FrameStatus(enum.IntEnum):
+    OK = 0
+    UNKNOWN_ID = 1  # not a frame of this matrix (also extended IDs)
+    NOT_DATA = 2  # remote, error or CAN FD frame
+    BAD_LENGTH = 3
+    BAD_CRC = 4
+    BAD_COUNTER = 5  # counter value 15
+    OUT_OF_RANGE = 6  # a signal outside its DBC [min, max]
+
+
+Quad = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class CornerVelocity:
+    corner: int
+    body_velocity_mps: float
+    wheel_velocity_mps: float
+    sensor_status: int = 0
+
+
+@dataclass(frozen=True)
+class CornerAccel:
+    corner: int
+    body_accel_mps2: float
+    wheel_accel_mps2: float
+    sensor_status: int = 0
+
+
+@dataclass(frozen=True)
+class DamperCommand:
+    currents_a: Quad
+    mode: int
+
+
+@dataclass(frozen=True)
+class DriverStatus:
+    coil_currents_a: Quad
+    supply_voltage_v: float
+    state: int
+
+
+@dataclass(frozen=True)
+class DriverFaults:
+    open_load: tuple[bool, bool, bool, bool]
+    short: tuple[bool, bool, bool, bool]
+    over_temp: tuple[bool, bool, bool, bool]
+    command_timeout: bool
+
+
+@dataclass(frozen=True)
+class EcuStatus:
+    state: int
+    corner_stale: tuple[bool, bool, bool, bool]
+    corner_invalid: tuple[bool, bool, bool, bool]
+    control_law: int
+    internal_fault: bool
+    tester_failsafe: bool
+    rejected_frames: int
+    cycle_overruns: int
+
+
+@dataclass(frozen=True)
+class TesterRequest:
+    command: int
+
+
+class Decoded(NamedTuple):
+    status: FrameStatus
+    value: Any  # one of the dataclasses above, or None when status is not OK
+    counter: int  # alive counter of the frame (-1 when it could not be read)
+    name: str  # message name, "" for an unknown ID
+
+
+# --- field mapping: dataclass <-> signal dict (names only; layout is in the DBC) -------------
+
+def _corner_of(name: str) -> int:
+    return CORNERS.index(name.split("_")[1])
+
+
+def _vel_from(name, s):
+    return CornerVelocity(_corner_of(name), s["BodyVelocity_mps"], s["WheelVelocity_mps"], s["SensorStatus"])
+
+
+def _vel_to(v: CornerVelocity):
+    return f"SNS_{CORNERS[v.corner]}_Velocity", {
+        "SensorStatus": v.sensor_status, "BodyVelocity_mps": v.body_velocity_mps,
+        "WheelVelocity_mps": v.wheel_velocity_mps}
+
+
+def _acc_from(name, s):
+    return CornerAccel(_corner_of(name), s["BodyAccel_mps2"], s["WheelAccel_mps2"], s["SensorStatus"])
+
+
+def _acc_to(v: CornerAccel):
+    return f"SNS_{CORNERS[v.corner]}_Accel", {
+        "SensorStatus": v.sensor_status, "BodyAccel_mps2": v.body_accel_mps2,
+        "WheelAccel_mps2": v.wheel_accel_mps2}
+
+
+def _cmd_from(name, s):
+    return DamperCommand(tuple(s[f"CurrentSetpoint{c}_A"] for c in CORNERS), s["EcuMode"])
+
+
+def _cmd_to(v: DamperCommand):
+    d = {f"CurrentSetpoint{c}_A": v.currents_a[k] for k, c in enumerate(CORNERS)}
+    d["EcuMode"] = v.mode
+    return "DMP_Command", d
+
+
+def _drv_from(name, s):
+    return DriverStatus(tuple(s[f"CoilCurrent{c}_A"] for c in CORNERS), s["SupplyVoltage_V"], s["DriverState"])
+
+
+def _drv_to(v: DriverStatus):
+    d = {f"CoilCurrent{c}_A": v.coil_currents_a[k] for k, c in enumerate(CORNERS)}
+    d.update(SupplyVoltage_V=v.supply_voltage_v, DriverState=v.state)
+    return "DRV_Status", d
+
+
+_FAULTS = (("open_load", "OpenLoad"), ("short", "Short"), ("over_temp", "OverTemp"))
+
+
+def _flt_from(name, s):
+    kw = {f: tuple(bool(s[f"{p}{c}"]) for c in CORNERS) for f, p in _FAULTS}
+    return DriverFaults(command_timeout=bool(s["CommandTimeout"]), **kw)
+
+
+def _flt_to(v: DriverFaults):
+    d = {f"{p}{c}": int(getattr(v, f)[k]) for f, p in _FAULTS for k, c in enumerate(CORNERS)}
+    d["CommandTimeout"] = int(v.command_timeout)
+    return "DRV_Faults", d
+
+
+def _ecu_from(name, s):
+    return EcuStatus(
+        s["EcuState"], tuple(bool(s[f"CornerStale{c}"]) for c in CORNERS),
+        tuple(bool(s[f"CornerInvalid{c}"]) for c in CORNERS), s["ControlLaw"],
+        bool(s["InternalFault"]), bool(s["TesterFailSafe"]), s["RejectedFrames"], s["CycleOverruns"])
+
+
+def _ecu_to(v: EcuStatus):
+    d = {f"CornerStale{c}": int(v.corner_stale[k]) for k, c in enumerate(CORNERS)}
+    d.update({f"CornerInvalid{c}": int(v.corner_invalid[k]) for k, c in enumerate(CORNERS)})
+    d.update(EcuState=v.state, ControlLaw=v.control_law, InternalFault=int(v.internal_fault),
+             TesterFailSafe=int(v.tester_failsafe), RejectedFrames=v.rejected_frames % 65536,
+             CycleOverruns=v.cycle_overruns % 65536)
+    return "ECU_Status", d
+
+
+def _tst_from(name, s):
+    return TesterRequest(s["TesterCommand"])
+
+
+def _tst_to(v: TesterRequest):
+    return "TST_Command", {"TesterCommand": v.command}
+
+
+_FROM: dict[str, Callable] = {"DMP_Command": _cmd_from, "DRV_Status": _drv_from, "DRV_Faults": _flt_from,
+                              "ECU_Status": _ecu_from, "TST_Command": _tst_from}
+for _c in CORNERS:
+    _FROM[f"SNS_{_c}_Velocity"] = _vel_from
+    _FROM[f"SNS_{_c}_Accel"] = _acc_from
+_TO: dict[type, Callable] = {CornerVelocity: _vel_to, CornerAccel: _acc_to, DamperCommand: _cmd_to,
+                             DriverStatus: _drv_to, DriverFaults: _flt_to, EcuStatus: _ecu_to,
+                             TesterRequest: _tst_to}
+
+
+class _Entry(NamedTuple):
+    message: Any  # cantools Message
+    data_id: int
+    limits: tuple[tuple[str, float, float], ...]  # (signal, min, max) checked on decode
+    from_signals: Callable
+
+
+class Matrix:
+    """The DBC loaded once, with per-frame E2E data IDs and range limits."""
+
+    def __init__(self, path: str | Path | None = None) -> None:
+        self.db = load_database(path)
+        self._by_id: dict[int, _Entry] = {}
+        self._by_name: dict[str, _Entry] = {}
+        for msg in self.db.messages:
+            attrs = msg.dbc.attributes if msg.dbc else {}
+            if "E2EDataId" not in attrs or msg.name not in _FROM:
+                raise ValueError(f"DBC message {msg.name} has no E2EDataId or no typed value in the codec")
+            limits = tuple((s.name, s.minimum, s.maximum) for s in msg.signals
+                           if s.minimum is not None and s.maximum is not None)
+            entry = _Entry(msg, int(attrs["E2EDataId"].value), limits, _FROM[msg.name])
+            self._by_id[msg.frame_id] = entry
+            self._by_name[msg.name] = entry
+
+    # -- queries ---------------------------------------------------------------------------
+    def message(self, name: str):
+        return self._by_name[name].message
+
+    def data_id(self, name: str) -> int:
+        return self._by_name[name].data_id
+
+    def frame_id(self, name: str) -> int:
+        return self._by_name[name].message.frame_id
+
+    def signal(self, message_name: str, signal_name: str):
+        return self._by_name[message_name].message.get_signal_by_name(signal_name)
+
+    def cycle_time_s(self, name: str) -> float | None:
+        ms = self._by_name[name].message.cycle_time
+        return ms / 1000.0 if ms else None
+
+    # -- encode ----------------------------------------------------------------------------
+    def encode(self, value: Any, counter: int) -> tuple[int, bytes]:
+        """(frame ID, payload) of a typed value, with alive counter and CRC filled in.
+
+        Raises ``ValueError`` for a value outside the DBC range of its signal: the sender
+        must limit its outputs before encoding (a wrapped raw value would be worse)."""
+        name, signals = _TO[type(value)](value)
+        entry = self._by_name[name]
+        signals["Crc"] = 0
+        signals["AliveCounter"] = counter % e2e.COUNTER_MODULO
+        for sig, lo, hi in entry.limits:
+            x = signals[sig]
+            if not lo <= x <= hi:  # also rejects NaN
+                raise ValueError(f"{name}.{sig} = {x!r} is outside [{lo}, {hi}]")
+        payload = bytearray(entry.message.encode(signals, scaling=True, strict=False))
+        e2e.protect(payload, entry.data_id, counter)
+        return entry.message.frame_id, bytes(payload)
+
+    def message_for(self, value: Any, counter: int, timestamp: float = 0.0):
+        """A ``can.Message`` carrying ``value``."""
+        import can
+
+        frame_id, data = self.encode(value, counter)
+        return can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp)
+
+    # -- decode ----------------------------------------------------------------------------
+    def decode(self, frame_id: int, data, *, is_extended_id: bool = False, is_remote_frame: bool = False,
+               is_error_frame: bool = False, is_fd: bool = False) -> Decoded:
+        """Check and decode one frame. Never raises."""
+        if is_error_frame or is_remote_frame or is_fd:
+            return Decoded(FrameStatus.NOT_DATA, None, -1, "")
+        entry = None if is_extended_id else self._by_id.get(frame_id)
+        if entry is None:
+            return Decoded(FrameStatus.UNKNOWN_ID, None, -1, "")
+        msg = entry.message
+        try:
+            payload = bytes(data)
+        except (TypeError, ValueError):
+            return Decoded(FrameStatus.BAD_LENGTH, None, -1, msg.name)
+        if len(payload) != msg.length:
+            return Decoded(FrameStatus.BAD_LENGTH, None, -1, msg.name)
+        counter = payload[1] & 0x0F
+        if payload[0] != e2e.frame_crc(entry.data_id, payload):
+            return Decoded(FrameStatus.BAD_CRC, None, counter, msg.name)
+        if counter == e2e.COUNTER_INVALID:
+            return Decoded(FrameStatus.BAD_COUNTER, None, counter, msg.name)
+        signals = msg.decode(payload, decode_choices=False, scaling=True)
+        for sig, lo, hi in entry.limits:
+            x = signals[sig]
+            if not lo - 1e-9 <= x <= hi + 1e-9 or (isinstance(x, float) and not math.isfinite(x)):
+                return Decoded(FrameStatus.OUT_OF_RANGE, None, counter, msg.name)
+        return Decoded(FrameStatus.OK, entry.from_signals(msg.name, signals), counter, msg.name)
+
+    def decode_message(self, msg) -> Decoded:
+        """Check and decode a ``can.Message`` (or anything with its attributes). Never raises."""
+        try:
+            return self.decode(msg.arbitration_id, msg.data, is_extended_id=msg.is_extended_id,
+                               is_remote_frame=msg.is_remote_frame, is_error_frame=msg.is_error_frame,
+                               is_fd=getattr(msg, "is_fd", False))
+        except Exception:  # a foreign object with odd attributes: still a dropped frame, not a crash
+            return Decoded(FrameStatus.NOT_DATA, None, -1, "")
+
+
+_DEFAULT: Matrix | None = None
+
+
+def default_matrix() -> Matrix:
+    """The project's matrix, loaded once per process."""
+    global _DEFAULT
+    if _DEFAULT is None:
+        _DEFAULT = Matrix()
+    return _DEFAULT

@@ -1,0 +1,99 @@
+"""End-to-end protection of a CAN frame: a CRC8 and a 4-bit alive counter.
+
+Layout as AUTOSAR E2E Profile 1 puts it on CAN: the CRC in byte 0, the alive counter (0..14,
+15 is invalid) in the low nibble of byte 1, and a 16-bit data ID per message folded into the
+CRC but not sent. The CRC is SAE J1850 (polynomial 0x1D, init 0xFF, final XOR 0xFF; check
+value 0x4B over ASCII "123456789"), computed over the data ID low byte, high byte, then
+bytes 1..n-1 of the payload. (A stock Profile 1 library runs the same polynomial with an
+effective start value 0x00 and no final XOR; see docs/can-matrix.md.)
+
+The CRC itself comes from the C implementation in the ``autosar-e2e`` package.
+"""
+
+from __future__ import annotations
+
+import enum
+
+from e2e.crc import calculate_crc8
+
+COUNTER_MODULO = 15  # counter values 0..14
+COUNTER_INVALID = 15
+
+
+def crc8_j1850(data: bytes) -> int:
+    """CRC8 SAE J1850 (0x1D, init 0xFF, xorout 0xFF)."""
+    return calculate_crc8(data)
+
+
+def frame_crc(data_id: int, payload) -> int:
+    """CRC of a frame: over the data ID (low byte, high byte) and payload bytes 1..n-1."""
+    return calculate_crc8(bytes((data_id & 0xFF, (data_id >> 8) & 0xFF)) + bytes(payload[1:]))
+
+
+def protect(payload: bytearray, data_id: int, counter: int) -> None:
+    """Write ``counter`` into the low nibble of byte 1 and the CRC into byte 0, in place."""
+    payload[1] = (payload[1] & 0xF0) | (counter % COUNTER_MODULO)
+    payload[0] = frame_crc(data_id, payload)
+
+
+def crc_ok(payload, data_id: int) -> bool:
+    return len(payload) >= 2 and payload[0] == frame_crc(data_id, payload)
+
+
+def counter_of(payload) -> int:
+    return payload[1] & 0x0F
+
+
+def next_counter(counter: int) -> int:
+    return (counter + 1) % COUNTER_MODULO
+
+
+class CounterStatus(enum.IntEnum):
+    OK = 0  # exactly one step on from the last accepted frame
+    INITIAL = 1  # first frame seen: accepted, synchronises the receiver
+    REPEATED = 2  # same counter again: a stale or replayed frame
+    SKIPPED = 3  # a jump of more than max_delta: frames were lost
+    INVALID = 4  # counter value 15
+
+
+def check_counter(last: int | None, new: int, max_delta: int = 1) -> CounterStatus:
+    """Continuity of the alive counter against the last accepted value (pure)."""
+    if new >= COUNTER_MODULO:
+        return CounterStatus.INVALID
+    if last is None:
+        return CounterStatus.INITIAL
+    delta = (new - last) % COUNTER_MODULO
+    if delta == 0:
+        return CounterStatus.REPEATED
+    if delta > max_delta:
+        return CounterStatus.SKIPPED
+    return CounterStatus.OK
+
+
+class CounterTracker:
+    """Last alive counter seen per frame ID, for a receiver.
+
+    A repeated counter is rejected and leaves the tracker as it was; a skipped counter is
+    rejected but re-synchronises, so that the next consecutive frame is accepted again.
+    """
+
+    __slots__ = ("max_delta", "_last")
+
+    def __init__(self, max_delta: int = 1) -> None:
+        if not 1 <= max_delta < COUNTER_MODULO:
+            raise ValueError(f"max_delta must be in 1..{COUNTER_MODULO - 1}, got {max_delta}")
+        self.max_delta = max_delta
+        self._last: dict[int, int] = {}
+
+    def update(self, frame_id: int, counter: int) -> CounterStatus:
+        status = check_counter(self._last.get(frame_id), counter, self.max_delta)
+        if status in (CounterStatus.OK, CounterStatus.INITIAL, CounterStatus.SKIPPED):
+            self._last[frame_id] = counter
+        return status
+
+    def forget(self, frame_id: int | None = None) -> None:
+        """Drop the history (of one frame ID, or all): the next frame counts as INITIAL."""
+        if frame_id is None:
+            self._last.clear()
+        else:
+            self._last.pop(frame_id, None)

@@ -1,0 +1,140 @@
+"""Semi-active control laws: per corner, body and wheel absolute velocity in, coil current out.
+
+Each law is one pure function ``law(v_body_mps, v_wheel_mps, gains) -> current_a``. The
+functions use arithmetic and comparisons only, so the very same code runs on Python floats
+(the ECU, four corners per cycle, no numpy on the gateway) and on numpy arrays (the simulator,
+a batch of vehicles per step). ``v_body_mps`` is the absolute vertical velocity of the body *at
+the corner*, ``v_wheel_mps`` that of the wheel; positive up.
+
+The laws return the raw demand; :func:`limit_current` applies the actuator range
+[0, I_MAX_A]. The ECU adds its own output stage on top (NaN guard, quantisation, slew limit).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any, Callable
+
+#: Largest coil current the CARRERA damper driver accepts (12 V supply).
+I_MAX_A = 0.5
+
+#: Names accepted by :func:`make_law` (and by the ECU config and ``--control``).
+LAW_NAMES = ("skyhook", "onoff", "karnopp", "groundhook", "hybrid", "constant")
+
+
+@dataclass(frozen=True)
+class LawGains:
+    """Gains of every law; each law reads only its own fields.
+
+    ``kd`` and ``m`` are the paper's modified skyhook (Eq. 5): i = kd*|v_s|^m, kd in A/(m/s)^m.
+    """
+
+    kd: float = 3.0
+    m: float = 2.0
+    # on-off skyhook
+    i_on_a: float = I_MAX_A
+    i_off_a: float = 0.0
+    # continuous (Karnopp) skyhook: sky-hook damping mapped onto a linear damper model
+    # c(i) = c_min + (c_max - c_min) * i / I_MAX_A of the MR damper
+    c_sky_nspm: float = 2500.0
+    c_min_nspm: float = 1000.0
+    c_max_nspm: float = 4600.0
+    # groundhook: i = kd_ground*|v_u|^m when the damper force can pull the wheel towards rest
+    kd_ground: float = 3.0
+    # hybrid: alpha * skyhook + (1 - alpha) * groundhook
+    alpha: float = 0.7
+    # constant current
+    constant_a: float = 0.0
+
+    def replace(self, **changes: Any) -> "LawGains":
+        known = {f.name for f in fields(self)}
+        unknown = set(changes) - known
+        if unknown:
+            raise ValueError(f"unknown gain(s): {', '.join(sorted(unknown))}")
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values.update(changes)
+        return LawGains(**values)
+
+
+_EPS_MPS = 1e-3  # regularises v_s/v_rel in the Karnopp law near v_rel = 0
+
+
+def modified_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
+    """Eq. 5 of the paper: i = kd*|v_s|^m when v_s*(v_s - v_u) > 0, else 0."""
+    on = v_body_mps * (v_body_mps - v_wheel_mps) > 0
+    return g.kd * abs(v_body_mps) ** g.m * on
+
+
+def onoff_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
+    """Two-state skyhook: i_on when v_s*(v_s - v_u) > 0, else i_off."""
+    on = v_body_mps * (v_body_mps - v_wheel_mps) > 0
+    return g.i_off_a + (g.i_on_a - g.i_off_a) * on
+
+
+def karnopp_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
+    """Continuous skyhook: the damping c = c_sky*v_s/v_rel that emulates a sky-hook damper,
+    mapped to current through the linear model c(i); 0 when the damper cannot help."""
+    v_rel = v_body_mps - v_wheel_mps
+    on = v_body_mps * v_rel > 0
+    c_wanted = g.c_sky_nspm * v_body_mps * v_rel / (v_rel * v_rel + _EPS_MPS * _EPS_MPS)
+    i = I_MAX_A * (c_wanted - g.c_min_nspm) / (g.c_max_nspm - g.c_min_nspm)
+    return i * on
+
+
+def groundhook(v_body_mps, v_wheel_mps, g: LawGains):
+    """Groundhook: i = kd_ground*|v_u|^m when -v_u*(v_s - v_u) > 0 (damper force opposes v_u)."""
+    on = -v_wheel_mps * (v_body_mps - v_wheel_mps) > 0
+    return g.kd_ground * abs(v_wheel_mps) ** g.m * on
+
+
+def hybrid(v_body_mps, v_wheel_mps, g: LawGains):
+    """Hybrid skyhook-groundhook: alpha*skyhook + (1 - alpha)*groundhook."""
+    return g.alpha * modified_skyhook(v_body_mps, v_wheel_mps, g) + (1.0 - g.alpha) * groundhook(
+        v_body_mps, v_wheel_mps, g
+    )
+
+
+def constant(v_body_mps, v_wheel_mps, g: LawGains):
+    """Constant current, whatever the motion (the passive-like reference of an MR car)."""
+    return g.constant_a + 0.0 * v_body_mps
+
+
+_LAWS: dict[str, Callable] = {
+    "skyhook": modified_skyhook,
+    "onoff": onoff_skyhook,
+    "karnopp": karnopp_skyhook,
+    "groundhook": groundhook,
+    "hybrid": hybrid,
+    "constant": constant,
+}
+
+
+def limit_current(current_a, i_max_a: float = I_MAX_A):
+    """Clamp to [0, i_max_a] with arithmetic only (floats and arrays alike). NaN stays NaN:
+    the ECU's output stage replaces it; the laws never make one from finite input."""
+    current_a = current_a * (current_a > 0)
+    return current_a - (current_a - i_max_a) * (current_a > i_max_a)
+
+
+def make_law(name: str, gains: LawGains | None = None) -> Callable:
+    """A controller ``f(v_body_mps, v_wheel_mps) -> current_a`` clamped to [0, I_MAX_A]."""
+    try:
+        law = _LAWS[name]
+    except KeyError:
+        raise ValueError(f"unknown control law {name!r}; choose one of {', '.join(LAW_NAMES)}") from None
+    g = gains if gains is not None else LawGains()
+
+    def controller(v_body_mps, v_wheel_mps):
+        return limit_current(law(v_body_mps, v_wheel_mps, g))
+
+    controller.law_name = name  # type: ignore[attr-defined]
+    controller.gains = g  # type: ignore[attr-defined]
+    return controller
+
+
+def law_function(name: str) -> Callable:
+    """The raw law function of that name (unclamped), e.g. for compiling into a kernel."""
+    try:
+        return _LAWS[name]
+    except KeyError:
+        raise ValueError(f"unknown control law {name!r}; choose one of {', '.join(LAW_NAMES)}") from None
