@@ -87,7 +87,7 @@ class EcuStatus:
 
 
 @dataclass(frozen=True)
-class TesterRequest:
+class DiagnosticRequest:
     command: int
 
 
@@ -175,10 +175,10 @@ def _ecu_to(v: EcuStatus):
 
 
 def _tst_from(name, s):
-    return TesterRequest(s["TesterCommand"])
+    return DiagnosticRequest(s["TesterCommand"])
 
 
-def _tst_to(v: TesterRequest):
+def _tst_to(v: DiagnosticRequest):
     return "TST_Command", {"TesterCommand": v.command}
 
 
@@ -189,7 +189,7 @@ for _c in CORNERS:
     _FROM[f"SNS_{_c}_Accel"] = _acc_from
 _TO: dict[type, Callable] = {CornerVelocity: _vel_to, CornerAccel: _acc_to, DamperCommand: _cmd_to,
                              DriverStatus: _drv_to, DriverFaults: _flt_to, EcuStatus: _ecu_to,
-                             TesterRequest: _tst_to}
+                             DiagnosticRequest: _tst_to}
 
 
 class _Entry(NamedTuple):

@@ -1,0 +1,179 @@
+"""The shared codec: round trips at the limits, CRC check values, E2E rejections."""
+
+import math
+
+import can
+import pytest
+from crccheck.crc import Crc8SaeJ1850
+from hypothesis import given, settings, strategies as st
+
+from can_dbc import e2e
+from can_dbc.codec import (CornerAccel, CornerVelocity, DamperCommand, DriverFaults, DriverStatus,
+                           EcuStatus, FrameStatus, Matrix, DiagnosticRequest)
+from can_dbc.e2e import CounterStatus, CounterTracker, check_counter
+
+
+@pytest.fixture(scope="module")
+def m():
+    return Matrix()
+
+
+# --- CRC ----------------------------------------------------------------------------------
+
+def test_crc8_j1850_published_check_value():
+    assert e2e.crc8_j1850(b"123456789") == 0x4B
+    assert Crc8SaeJ1850.calc(b"123456789") == 0x4B  # the independent reference agrees
+
+
+@pytest.mark.parametrize("payload", [bytes(8), bytes(range(1, 9)), b"\xff" * 6, b"\x00\x05\xaa\x55"])
+def test_frame_crc_matches_independent_crc_over_data_id_and_payload(payload):
+    data_id = 0x1234
+    expect = Crc8SaeJ1850.calc(bytes([0x34, 0x12]) + payload[1:])
+    assert e2e.frame_crc(data_id, payload) == expect
+
+
+# --- round trips at the limits ---------------------------------------------------------------
+
+LIMIT_VALUES = [
+    CornerVelocity(0, 3.2767, -6.5536), CornerVelocity(3, -3.2768, 6.5534), CornerVelocity(1, 0.0, 0.0, 3),
+    CornerAccel(2, 52.4287, -1048.576), CornerAccel(1, -52.4288, 1048.574, 2),
+    DamperCommand((0.0, 0.5, 0.000125, 0.499875), 3), DamperCommand((0.5, 0.5, 0.5, 0.5), 0),
+    DriverStatus((0.0, 1.023, 0.5, 0.001), 25.5, 3), DriverStatus((0.0,) * 4, 0.0, 0),
+    DriverFaults((True, False, True, False), (False, True, False, True), (True, True, True, True), True),
+    DriverFaults((False,) * 4, (False,) * 4, (False,) * 4, False),
+    EcuStatus(3, (True, False, True, False), (False, True, False, True), 5, True, True, 65535, 65535),
+    EcuStatus(0, (False,) * 4, (False,) * 4, 0, False, False, 0, 0),
+    DiagnosticRequest(3), DiagnosticRequest(0),
+]
+
+
+def _approx_equal(a, b):
+    if isinstance(a, tuple):
+        return all(_approx_equal(x, y) for x, y in zip(a, b))
+    if isinstance(a, float):
+        return math.isclose(a, b, abs_tol=1e-9)
+    return a == b
+
+
+@pytest.mark.parametrize("value", LIMIT_VALUES, ids=lambda v: type(v).__name__)
+@pytest.mark.parametrize("counter", [0, 7, 14])
+def test_round_trip_at_limits(m, value, counter):
+    frame_id, data = m.encode(value, counter)
+    d = m.decode(frame_id, data)
+    assert d.status is FrameStatus.OK and d.counter == counter
+    assert type(d.value) is type(value)
+    for f in value.__dataclass_fields__:
+        assert _approx_equal(getattr(d.value, f), getattr(value, f)), f
+
+
+def test_every_message_has_a_round_trip_case(m):
+    names = {m.decode(*m.encode(v, 0)).name for v in LIMIT_VALUES}
+    assert {n for n in names if not n.startswith("SNS_")} == {"DMP_Command", "DRV_Status", "DRV_Faults",
+                                                              "ECU_Status", "TST_Command"}
+    for c in range(4):  # each corner's two frames
+        assert m.decode(*m.encode(CornerVelocity(c, 0.1, 0.1), 0)).status is FrameStatus.OK
+        assert m.decode(*m.encode(CornerAccel(c, 0.1, 0.1), 0)).status is FrameStatus.OK
+
+
+@pytest.mark.parametrize("value", [CornerVelocity(0, 3.28, 0.0), DamperCommand((0.51, 0, 0, 0), 1),
+                                   DamperCommand((-0.001, 0, 0, 0), 1), DamperCommand((math.nan, 0, 0, 0), 1),
+                                   CornerAccel(0, 0.0, 2000.0)])
+def test_encode_refuses_out_of_range(m, value):
+    with pytest.raises(ValueError, match="outside"):
+        m.encode(value, 0)
+
+
+def test_encoded_frame_decodes_in_plain_cantools(m):
+    """What we send is what a log reader sees with the DBC alone."""
+    frame_id, data = m.encode(DamperCommand((0.1, 0.2, 0.3, 0.4), 1), 5)
+    sig = m.db.decode_message(frame_id, data)
+    assert sig["CurrentSetpointRR_A"] == pytest.approx(0.4) and sig["EcuMode"] == "Running"
+    assert sig["AliveCounter"] == 5
+
+
+# --- E2E rejections ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("bit", range(64))
+def test_any_flipped_bit_is_rejected(m, bit):
+    frame_id, data = m.encode(DamperCommand((0.1, 0.2, 0.3, 0.4), 1), 5)
+    bad = bytearray(data)
+    bad[bit // 8] ^= 1 << (bit % 8)
+    assert m.decode(frame_id, bytes(bad)).status in (FrameStatus.BAD_CRC, FrameStatus.BAD_COUNTER)
+
+
+def test_wrong_data_id_is_rejected(m):
+    """A frame protected with another message's data ID (masquerade) fails the CRC."""
+    frame_id, data = m.encode(CornerVelocity(0, 0.1, 0.2), 3)
+    forged = bytearray(data)
+    e2e.protect(forged, m.data_id("SNS_FR_Velocity"), 3)
+    assert m.decode(frame_id, bytes(forged)).status is FrameStatus.BAD_CRC
+    e2e.protect(forged, m.data_id("SNS_FL_Velocity"), 3)
+    assert m.decode(frame_id, bytes(forged)).status is FrameStatus.OK
+
+
+def test_counter_15_is_rejected_even_with_good_crc(m):
+    frame_id, data = m.encode(DiagnosticRequest(1), 0)
+    bad = bytearray(data)
+    bad[1] |= 0x0F
+    bad[0] = e2e.frame_crc(m.data_id("TST_Command"), bad)
+    assert m.decode(frame_id, bytes(bad)).status is FrameStatus.BAD_COUNTER
+
+
+def test_counter_continuity_repeated_and_skipped():
+    assert check_counter(None, 4) is CounterStatus.INITIAL
+    assert check_counter(4, 5) is CounterStatus.OK
+    assert check_counter(14, 0) is CounterStatus.OK  # wraps 14 -> 0
+    assert check_counter(4, 4) is CounterStatus.REPEATED
+    assert check_counter(4, 6) is CounterStatus.SKIPPED
+    assert check_counter(14, 1) is CounterStatus.SKIPPED
+    assert check_counter(4, 6, max_delta=2) is CounterStatus.OK
+    assert check_counter(4, 15) is CounterStatus.INVALID
+
+
+def test_counter_tracker_resynchronises_after_a_skip_not_after_a_repeat():
+    t = CounterTracker()
+    seq = [(0, CounterStatus.INITIAL), (1, CounterStatus.OK), (1, CounterStatus.REPEATED),
+           (2, CounterStatus.OK), (5, CounterStatus.SKIPPED), (6, CounterStatus.OK)]
+    for counter, expect in seq:
+        assert t.update(0x110, counter) is expect
+    assert t.update(0x111, 9) is CounterStatus.INITIAL  # per frame ID
+    with pytest.raises(ValueError):
+        CounterTracker(max_delta=0)
+
+
+def test_decode_reports_length_id_and_kind(m):
+    frame_id, data = m.encode(CornerVelocity(0, 0.1, 0.2), 3)
+    assert m.decode(frame_id, data[:-1]).status is FrameStatus.BAD_LENGTH
+    assert m.decode(frame_id, data + b"\x00").status is FrameStatus.BAD_LENGTH
+    assert m.decode(0x7FF, data).status is FrameStatus.UNKNOWN_ID
+    assert m.decode(frame_id, data, is_extended_id=True).status is FrameStatus.UNKNOWN_ID
+    assert m.decode(frame_id, data, is_remote_frame=True).status is FrameStatus.NOT_DATA
+    assert m.decode(frame_id, data, is_error_frame=True).status is FrameStatus.NOT_DATA
+
+
+def test_out_of_range_raw_value_with_good_crc_is_rejected(m):
+    """A current raw value above 0.5 A (4001..4095) is a well-formed frame but out of range."""
+    frame_id, data = m.encode(DamperCommand((0.5, 0, 0, 0), 1), 2)
+    bad = bytearray(data)
+    bad[2] = 0xFF
+    bad[3] |= 0x0F  # FL raw = 0xFFF
+    e2e.protect(bad, m.data_id("DMP_Command"), 2)
+    assert m.decode(frame_id, bytes(bad)).status is FrameStatus.OUT_OF_RANGE
+
+
+@settings(max_examples=2000, derandomize=True, deadline=None)
+@given(frame_id=st.integers(0, 0x7FF), data=st.binary(min_size=0, max_size=8),
+       ext=st.booleans(), remote=st.booleans(), err=st.booleans())
+def test_decode_never_raises(m, frame_id, data, ext, remote, err):
+    d = m.decode_message(can.Message(arbitration_id=frame_id, data=data, is_extended_id=ext,
+                                     is_remote_frame=remote, is_error_frame=err, check=False))
+    assert isinstance(d.status, FrameStatus)
+    assert (d.value is None) == (d.status is not FrameStatus.OK)
+
+
+def test_decode_message_tolerates_a_foreign_object(m):
+    class Odd:
+        arbitration_id = "x"
+        data = None
+
+    assert m.decode_message(Odd()).status is FrameStatus.NOT_DATA
