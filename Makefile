@@ -17,8 +17,10 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/mr-sim report --out report
 
+# Host first (all but the SocketCAN tests), then the vcan-marked tests on a real vcan0.
 test: $(STAMP)
-	scripts/with-vcan $(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -m "not vcan"
+	scripts/with-vcan $(BIN)/python -m pytest -q -m vcan
 
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not vcan"
