@@ -1,0 +1,138 @@
+"""The stepping plant: hold four coil-current commands, integrate, read corner sensors.
+
+    plant = Plant(road, suspension="mr", dt_s=2.5e-4)
+    s = plant.sensors()                 # at plant.t_s
+    plant.advance(current_cmd_a, 1e-3)  # zero-order hold of the 4 commands for 1 ms
+    plant.trace()                       # samples recorded so far (every record_dt_s)
+
+Time is kept as an integer count of steps (t_s = steps*dt_s) so runs are reproducible to the bit.
+Outputs at a sample instant are computed with the command held over the interval ending there.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .integrator import DEFAULT_DT_S, integrate_hold
+from .model import N_OUT, OUTPUT_COLUMNS, outputs, pack_params, static_state
+from .params import DamperParams, DriverParams, VehicleParams
+from .trace import Trace
+
+ALL_COLS = np.arange(N_OUT, dtype=np.int64)
+_I = {name: k for k, name in enumerate(OUTPUT_COLUMNS)}
+_VS, _VU, _AS, _AU = _I["v_s1"], _I["v_u1"], _I["a_s1"], _I["a_u1"]
+
+
+class Sensors(NamedTuple):
+    """What corner sensors measure, per corner FL, FR, RL, RR (absolute, positive up)."""
+
+    v_body_mps: np.ndarray
+    v_wheel_mps: np.ndarray
+    a_body_mps2: np.ndarray
+    a_wheel_mps2: np.ndarray
+
+
+def steps_in(duration_s: float, dt_s: float, what: str = "duration") -> int:
+    """Whole number of steps dt_s in duration_s, or ValueError."""
+    n = int(round(duration_s / dt_s))
+    if n < 0 or abs(n * dt_s - duration_s) > 1e-6 * dt_s:
+        raise ValueError(f"{what} {duration_s!r} s is not a whole number of integration steps of {dt_s!r} s")
+    return n
+
+
+def road_columns(road, t: np.ndarray) -> dict[str, np.ndarray]:
+    """v_r1..4 and a_r1..4 at times t."""
+    cols = {}
+    v, a = road.velocity(t), road.acceleration(t)
+    for k in range(4):
+        cols[f"v_r{k + 1}"] = v[:, k]
+    for k in range(4):
+        cols[f"a_r{k + 1}"] = a[:, k]
+    return cols
+
+
+class Plant:
+    """One simulated car advanced in fixed RK4 steps of ``dt_s`` under held commands."""
+
+    def __init__(self, road, suspension: str = "mr", vehicle: VehicleParams | None = None,
+                 damper: DamperParams | None = None, driver: DriverParams | None = None,
+                 dt_s: float = DEFAULT_DT_S, record_dt_s: float | None = 1e-3):
+        self.road = road
+        self.suspension = suspension
+        self.vehicle = vehicle or VehicleParams()
+        self.damper = damper or DamperParams()
+        self.driver = driver or DriverParams()
+        if not dt_s > 0:
+            raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
+        self.dt_s = float(dt_s)
+        self._p = pack_params(self.vehicle, self.damper, self.driver, suspension)
+        self._x = static_state(self.vehicle, self.damper, suspension)
+        self._cmd = np.zeros(4)
+        self._step = 0
+        self._rec_every = 0 if record_dt_s is None else max(1, steps_in(record_dt_s, self.dt_s, "record_dt_s"))
+        self._rec_t: list[np.ndarray] = []
+        self._rec: list[np.ndarray] = []
+        if self._rec_every:
+            self._record_now()
+
+    @property
+    def t_s(self) -> float:
+        return self._step * self.dt_s
+
+    @property
+    def state(self) -> np.ndarray:
+        """A copy of the state vector (layout in sim_plant.model)."""
+        return self._x.copy()
+
+    def _outputs_now(self) -> np.ndarray:
+        out = np.empty(N_OUT)
+        xr = np.asarray(self.road.displacement(np.array([self.t_s])), dtype=float)[0]
+        outputs(self._x, self._cmd, xr, self._p, out)
+        return out
+
+    def _record_now(self) -> None:
+        self._rec_t.append(np.array([self.t_s]))
+        self._rec.append(self._outputs_now()[None, :])
+
+    def sensors(self) -> Sensors:
+        """Corner sensor values at t_s (accelerations with the last command held)."""
+        out = self._outputs_now()
+        return Sensors(out[_VS:_VS + 4].copy(), out[_VU:_VU + 4].copy(),
+                       out[_AS:_AS + 4].copy(), out[_AU:_AU + 4].copy())
+
+    def advance(self, current_cmd_a, duration_s: float) -> None:
+        """Hold the four commanded currents for duration_s (a whole number of steps)."""
+        cmd = np.asarray(current_cmd_a, dtype=float).reshape(-1)
+        if cmd.shape != (4,):
+            raise ValueError(f"current command must have 4 values (FL, FR, RL, RR), got {cmd.size}")
+        if not np.all(np.isfinite(cmd)):
+            raise ValueError(f"current command must be finite, got {cmd.tolist()}")
+        n = steps_in(duration_s, self.dt_s)
+        if n == 0:
+            return
+        self._cmd = cmd.copy()
+        times = (2 * self._step + np.arange(2 * n + 1)) * (self.dt_s / 2)
+        xr = np.ascontiguousarray(self.road.displacement(times), dtype=float)
+        every = self._rec_every or (n + self._step + 1)  # no records when disabled
+        phase = self._step % every
+        n_rec = (phase + n) // every
+        buf = np.empty((n_rec, N_OUT))
+        got = integrate_hold(self._x, self._cmd, xr, self._p, self.dt_s, n, every, phase, ALL_COLS, buf, 0)
+        if got < 0:
+            raise FloatingPointError(f"integration diverged near t = {self.t_s:.4f} s; reduce dt_s")
+        if n_rec:
+            first = self._step + every - phase
+            self._rec_t.append((first + every * np.arange(n_rec)) * self.dt_s)
+            self._rec.append(buf)
+        self._step += n
+
+    def trace(self) -> Trace:
+        """The samples recorded so far: t, the model outputs, and road v_r/a_r columns."""
+        t = np.concatenate(self._rec_t) if self._rec_t else np.zeros(0)
+        data = np.concatenate(self._rec) if self._rec else np.zeros((0, N_OUT))
+        cols = {"t": t}
+        cols.update({name: data[:, k] for k, name in enumerate(OUTPUT_COLUMNS)})
+        cols.update(road_columns(self.road, t))
+        return Trace(cols, {"suspension": self.suspension, "dt_s": repr(self.dt_s)})
