@@ -1,0 +1,444 @@
+"""The ECU core: CAN frames in, damper current setpoints out. No I/O, no clock of its own.
+
+    ecu = Ecu(EcuConfig())
+    ecu.handle(msg, now)        # any frame, any time value: never raises
+    if ecu.cycle_due(now):      # the shell's trigger rule (sensor frames in, or the back-up timer)
+        frames = ecu.tick(now)  # one control cycle: DMP_Command, plus ECU_Status when due
+
+One :meth:`Ecu.tick` is one control cycle: staleness is counted in ticks, the command frame goes
+out on every tick, the status frame at its DBC cycle time (in ``now``). State machine:
+
+- Startup: fail-safe current on every corner until every corner is healthy (a run of
+  ``recovery_frames`` good frames), or ``startup_timeout_s`` has passed since the first tick;
+- Running: every corner healthy, the law on each corner;
+- Degraded: some corners healthy (law), the others at the fail-safe current;
+- FailSafe: no corner healthy, or an internal fault (a non-finite or failing law output), or
+  forced by the tester; every corner at the fail-safe current. An internal fault clears after
+  ``recovery_frames`` fault-free cycles, a tester-forced one only on ReleaseFailSafe.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Callable, Mapping
+
+from can_dbc import e2e
+from can_dbc.codec import CORNERS, CornerAccel, CornerVelocity, DamperCommand, EcuStatus, FrameStatus, \
+    Matrix, default_matrix
+
+from . import validity as V
+from .config import EcuConfig
+from .laws import LAW_NAMES, law_function
+from .output import OutputLimits, setpoint_raw
+
+
+class EcuState(enum.IntEnum):
+    """EcuMode / EcuState values of the DBC."""
+
+    STARTUP = 0
+    RUNNING = 1
+    DEGRADED = 2
+    FAILSAFE = 3
+
+
+class TesterCommand(enum.IntEnum):
+    NONE = 0
+    RESET_COUNTERS = 1
+    FORCE_FAILSAFE = 2
+    RELEASE_FAILSAFE = 3
+
+
+#: ControlLaw value of the DBC for each law name (same order as laws.LAW_NAMES).
+LAW_CODES = {name: code for code, name in enumerate(LAW_NAMES)}
+#: Sensor status values accepted: Ok, Saturated (the value is at its limit but has the right sign).
+SENSOR_STATUS_USABLE = frozenset((0, 2))
+
+
+@dataclass(frozen=True)
+class EcuCounters:
+    cycles: int
+    rejected_total: int
+    rejected: Mapping[str, int]  # by reason (see firmware_py.validity)
+    ignored: Mapping[str, int]
+    cycle_overruns: int
+    internal_faults: int  # cycles with a non-finite or failing law output
+    handler_errors: int  # unexpected exceptions caught in handle/tick (should stay 0)
+    tester_requests: int
+    saturated_frames: int
+    last_cycle_time_s: float | None
+    max_cycle_time_s: float
+
+
+def _bind(raw_law, gains):
+    """The raw (unclamped) law with its gains: the output stage clamps, exactly, in LSBs."""
+
+    def law(v_body_mps: float, v_wheel_mps: float) -> float:
+        return raw_law(v_body_mps, v_wheel_mps, gains)
+
+    return law
+
+
+class _Corner:
+    __slots__ = ("index", "input_kind", "order", "sources", "active", "rejected", "invalid_since_status",
+                 "ignored")
+
+    def __init__(self, index: int, input_kind: str, prefer: str, cfg: EcuConfig) -> None:
+        self.index = index
+        self.input_kind = input_kind
+        if input_kind == "auto":
+            self.order = (prefer, "accel" if prefer == "velocity" else "velocity")
+        else:
+            self.order = (input_kind,)
+        est = (cfg.accel_highpass_hz, cfg.period_s)
+        self.sources = {k: V.Source(k, cfg.stale_cycles, est if k == "accel" else None) for k in self.order}
+        self.active: V.Source | None = None
+        self.rejected: dict[str, int] = {}
+        self.invalid_since_status = False
+        self.ignored = 0
+
+
+class Ecu:
+    """The suspension ECU. ``law`` overrides the configured one (a raw ``f(v_body, v_wheel)``)."""
+
+    def __init__(self, config: EcuConfig | None = None, *, matrix: Matrix | None = None,
+                 law: Callable[[float, float], float] | None = None) -> None:
+        self.config = cfg = config if config is not None else EcuConfig()
+        self.matrix = m = matrix if matrix is not None else default_matrix()
+        self._law = law if law is not None else _bind(law_function(cfg.law), cfg.gains)
+        self.limits = OutputLimits.from_signal(m.signal("DMP_Command", "CurrentSetpointFL_A"),
+                                               cfg.slew_rate_a_per_s, cfg.control_rate_hz)
+        self._fs_raw = self.limits.raw_of(cfg.failsafe_current_a)
+        self._status_period_s = m.cycle_time_s("ECU_Status") or 0.1
+        self._own_ids = {m.frame_id("DMP_Command"), m.frame_id("ECU_Status")}
+        self._tst_id = m.frame_id("TST_Command")
+        self._corners = tuple(_Corner(i, k, cfg.auto_prefer, cfg) for i, k in enumerate(cfg.input_kinds))
+        self._source_of_id: dict[int, tuple[_Corner, str]] = {}
+        for c in self._corners:
+            for kind, suffix in (("velocity", "Velocity"), ("accel", "Accel")):
+                self._source_of_id[m.frame_id(f"SNS_{CORNERS[c.index]}_{suffix}")] = (c, kind)
+        self._tracker = e2e.CounterTracker()
+        self._state = EcuState.STARTUP
+        self._left_startup = False
+        self._t_start: float | None = None
+        self._last_cycle_s: float | None = None
+        self._next_status_s: float | None = None
+        self._raw = [self._fs_raw] * 4
+        self._cmd_counter = 0
+        self._status_counter = 0
+        self._forced = False
+        self._fault_active = False
+        self._fault_latched = False
+        self._fault_free_run = 0
+        self._reset_counts()
+        self._cycles = 0
+        self._tester_requests = 0
+
+    # --- counters -----------------------------------------------------------------------------
+    def _reset_counts(self) -> None:
+        self._rejected: dict[str, int] = {}
+        self._rejected_total = 0
+        self._ignored: dict[str, int] = {}
+        self._overruns = 0
+        self._internal_faults = 0
+        self._handler_errors = 0
+        self._saturated = 0
+        self._last_cycle_time_s: float | None = None
+        self._max_cycle_time_s = 0.0
+        for c in getattr(self, "_corners", ()):
+            c.rejected.clear()
+            c.ignored = 0
+
+    def _reject(self, reason: str, corner: _Corner | None, source: V.Source | None = None) -> None:
+        self._rejected[reason] = self._rejected.get(reason, 0) + 1
+        self._rejected_total += 1
+        if corner is not None:
+            corner.rejected[reason] = corner.rejected.get(reason, 0) + 1
+            corner.invalid_since_status = True
+        if source is not None:
+            source.good_run = 0
+
+    def _ignore(self, reason: str) -> None:
+        self._ignored[reason] = self._ignored.get(reason, 0) + 1
+
+    # --- input --------------------------------------------------------------------------------
+    def handle(self, msg, now: float) -> None:
+        """Check one received frame and take it in (or count why not). Never raises."""
+        try:
+            self._handle(msg, now)
+        except Exception:  # a defect, not an input: count it and fall back to fail-safe
+            self._handler_errors += 1
+            self._fault_active = self._fault_latched = True
+            self._fault_free_run = 0
+
+    def _handle(self, msg, now: float) -> None:
+        dec = self.matrix.decode_message(msg)
+        status = dec.status
+        if status is not FrameStatus.OK:
+            hit = self._source_of_id.get(getattr(msg, "arbitration_id", None)) \
+                if status not in (FrameStatus.UNKNOWN_ID, FrameStatus.NOT_DATA) else None
+            if hit is None:
+                self._reject(V.REASON_OF_STATUS[status], None)
+            else:
+                corner, kind = hit
+                self._reject(V.REASON_OF_STATUS[status], corner, corner.sources.get(kind))
+            return
+        value = dec.value
+        frame_id = msg.arbitration_id
+        hit = self._source_of_id.get(frame_id)
+        if hit is not None:
+            corner, kind = hit
+            src = corner.sources.get(kind)
+            if src is None:
+                corner.ignored += 1
+                self._ignore(V.IGNORED_OTHER_KIND)
+                return
+            if not self._counter_ok(frame_id, dec.counter, corner, src):
+                return
+            if value.sensor_status not in SENSOR_STATUS_USABLE:
+                self._reject(V.SENSOR_NOT_OK, corner, src)
+                return
+            if value.sensor_status == 2:
+                self._saturated += 1
+            self._accept(corner, src, value, now)
+        elif frame_id == self._tst_id:
+            if self._counter_ok(frame_id, dec.counter, None, None, allow_skip=True):
+                self._tester(value)
+        elif frame_id in self._own_ids:
+            self._ignore(V.IGNORED_OWN_ID)
+        else:
+            self._ignore(V.IGNORED_NOT_INPUT)
+
+    def _counter_ok(self, frame_id: int, counter: int, corner, src, allow_skip: bool = False) -> bool:
+        st = self._tracker.update(frame_id, counter)
+        if st is e2e.CounterStatus.REPEATED:
+            self._reject(V.REPEATED_COUNTER, corner, src)
+            return False
+        if st is e2e.CounterStatus.SKIPPED and not allow_skip:
+            self._reject(V.SKIPPED_COUNTER, corner, src)
+            return False
+        if st is e2e.CounterStatus.INVALID:  # the codec already drops 15; kept for completeness
+            self._reject(V.BAD_COUNTER, corner, src)
+            return False
+        return True
+
+    def _accept(self, corner: _Corner, src: V.Source, value, now: float) -> None:
+        if type(value) is CornerVelocity:
+            src.body_mps = value.body_velocity_mps
+            src.wheel_mps = value.wheel_velocity_mps
+        elif type(value) is CornerAccel:
+            eb, ew = src.est_body, src.est_wheel
+            if src.missed_cycles >= self.config.stale_cycles and src.good_run == 0:
+                # cold start of the integrator: from the last velocity frame if there is one
+                vel = corner.sources.get("velocity")
+                known = vel is not None and vel.frames > 0
+                eb.seed(vel.body_mps if known else 0.0)
+                ew.seed(vel.wheel_mps if known else 0.0)
+            src.body_mps = eb.step(value.body_accel_mps2)
+            src.wheel_mps = ew.step(value.wheel_accel_mps2)
+        src.fresh = True
+        src.good_run += 1
+        src.frames += 1
+        if now == now:  # NaN time: the frame counts, its time is not recorded
+            src.last_valid_time_s = now
+
+    def _tester(self, req) -> None:
+        self._tester_requests += 1
+        cmd = req.command
+        if cmd == TesterCommand.RESET_COUNTERS:
+            self._reset_counts()
+            self._fault_latched = self._fault_active
+        elif cmd == TesterCommand.FORCE_FAILSAFE:
+            self._forced = True
+        elif cmd == TesterCommand.RELEASE_FAILSAFE:
+            self._forced = False
+
+    # --- cycle --------------------------------------------------------------------------------
+    def cycle_due(self, now: float) -> bool:
+        """Trigger rule of the shell: every corner that is not stale has a fresh frame since the
+        last cycle, or the back-up timer (period + margin after the last cycle) has run out."""
+        last = self._last_cycle_s
+        if last is None or not now == now or now < last:
+            return True
+        if now >= last + self.config.period_s + self.config.backup_margin_s:
+            return True
+        stale_cycles = self.config.stale_cycles
+        waiting = False
+        for c in self._corners:
+            live = [s for s in c.sources.values() if s.missed_cycles < stale_cycles or s.fresh]
+            if live:
+                if not any(s.fresh for s in live):
+                    return False
+                waiting = True
+        return waiting
+
+    def next_deadline_s(self) -> float | None:
+        """Time the back-up timer runs out (None before the first cycle: due at once)."""
+        if self._last_cycle_s is None:
+            return None
+        return self._last_cycle_s + self.config.period_s + self.config.backup_margin_s
+
+    def record_cycle_time(self, duration_s: float) -> None:
+        """The shell's measured compute time of a cycle; over one period counts as an overrun."""
+        if duration_s == duration_s:
+            self._last_cycle_time_s = duration_s
+            if duration_s > self._max_cycle_time_s:
+                self._max_cycle_time_s = duration_s
+            if duration_s > self.config.period_s:
+                self._overruns += 1
+
+    def tick(self, now: float) -> list:
+        """One control cycle at time ``now``: [DMP_Command] or [DMP_Command, ECU_Status]."""
+        try:
+            return self._tick(now)
+        except Exception:
+            self._handler_errors += 1
+            self._fault_active = self._fault_latched = True
+            self._fault_free_run = 0
+            self._state = EcuState.FAILSAFE
+            self._raw = [self._fs_raw] * 4
+            return [self._command_message(now)]
+
+    def _tick(self, now: float) -> list:
+        cfg = self.config
+        finite_now = now == now and now not in (math.inf, -math.inf)
+        self._cycles += 1
+        if finite_now:
+            if self._t_start is None or now < self._t_start:
+                self._t_start = now
+            self._last_cycle_s = now
+        healthy = 0
+        for c in self._corners:
+            c.active = None
+            for kind in c.order:
+                s = c.sources[kind]
+                s.end_cycle(cfg.stale_cycles, cfg.recovery_frames)
+                if c.active is None and s.usable:
+                    c.active = s
+            healthy += c.active is not None
+        # state without the internal fault
+        if self._forced:
+            base = EcuState.FAILSAFE
+        elif not self._left_startup and healthy < 4 and not (
+                finite_now and self._t_start is not None and now - self._t_start >= cfg.startup_timeout_s):
+            base = EcuState.STARTUP
+        else:
+            self._left_startup = True
+            base = EcuState.RUNNING if healthy == 4 else EcuState.FAILSAFE if healthy == 0 else EcuState.DEGRADED
+        raw = [self._fs_raw] * 4
+        if base is EcuState.RUNNING or base is EcuState.DEGRADED:
+            fault = False
+            law, lim, prev = self._law, self.limits, self._raw
+            for c in self._corners:
+                s = c.active
+                if s is None:
+                    continue
+                try:
+                    r = setpoint_raw(law(s.body_mps, s.wheel_mps), prev[c.index], lim)
+                except Exception:  # e.g. OverflowError from a power: an internal fault
+                    r = None
+                if r is None:
+                    fault = True
+                else:
+                    raw[c.index] = r
+            if fault:
+                self._internal_faults += 1
+                self._fault_active = self._fault_latched = True
+                self._fault_free_run = 0
+            elif self._fault_active:
+                self._fault_free_run += 1
+                if self._fault_free_run >= cfg.recovery_frames:
+                    self._fault_active = False
+        if self._fault_active:
+            base = EcuState.FAILSAFE
+            raw = [self._fs_raw] * 4
+        self._state = base
+        self._raw = raw
+        out = [self._command_message(now)]
+        if finite_now and self._status_due(now):
+            out.append(self._status_message(now))
+        return out
+
+    def _status_due(self, now: float) -> bool:
+        nxt, period = self._next_status_s, self._status_period_s
+        if nxt is None or now < nxt - period:  # first status, or time went backwards
+            self._next_status_s = now + period
+            return True
+        if now >= nxt:
+            self._next_status_s = nxt + period if now - nxt < period else now + period
+            return True
+        return False
+
+    # --- output -------------------------------------------------------------------------------
+    def _command_message(self, now: float):
+        lsb = self.limits.lsb_a
+        cmd = DamperCommand(tuple(r * lsb for r in self._raw), int(self._state))
+        msg = self.matrix.message_for(cmd, self._cmd_counter, now if now == now else 0.0)
+        self._cmd_counter = e2e.next_counter(self._cmd_counter)
+        return msg
+
+    def _status_message(self, now: float):
+        st = EcuStatus(int(self._state), tuple(self._stale(c) for c in self._corners),
+                       tuple(c.invalid_since_status for c in self._corners), LAW_CODES.get(self.config.law, 0),
+                       self._fault_active or self._fault_latched, self._forced, self._rejected_total,
+                       self._overruns)
+        for c in self._corners:
+            c.invalid_since_status = False
+        msg = self.matrix.message_for(st, self._status_counter, now)
+        self._status_counter = e2e.next_counter(self._status_counter)
+        return msg
+
+    def shutdown(self, now: float) -> list:
+        """The last frame before stopping: DMP_Command at the fail-safe current, FailSafe mode."""
+        self._state = EcuState.FAILSAFE
+        self._raw = [self._fs_raw] * 4
+        return [self._command_message(now)]
+
+    # --- read-only state ----------------------------------------------------------------------
+    def _stale(self, c: _Corner) -> bool:
+        n = self.config.stale_cycles
+        return all(s.missed_cycles >= n for s in c.sources.values())
+
+    @property
+    def state(self) -> EcuState:
+        return self._state
+
+    @property
+    def setpoints_a(self) -> tuple[float, float, float, float]:
+        lsb = self.limits.lsb_a
+        return tuple(r * lsb for r in self._raw)  # type: ignore[return-value]
+
+    @property
+    def setpoints_raw(self) -> tuple[int, int, int, int]:
+        return tuple(self._raw)  # type: ignore[return-value]
+
+    @property
+    def internal_fault(self) -> bool:
+        return self._fault_active
+
+    @property
+    def tester_failsafe(self) -> bool:
+        return self._forced
+
+    @property
+    def corners(self) -> tuple[V.CornerStatus, ...]:
+        n = self.config.stale_cycles
+        out = []
+        for c in self._corners:
+            times = [s.last_valid_time_s for s in c.sources.values() if s.last_valid_time_s is not None]
+            a = c.active
+            out.append(V.CornerStatus(
+                c.index, c.input_kind, a.kind if a else None, a is not None, self._stale(c),
+                max(times) if times else None, V.frozen_counts(c.rejected), c.ignored,
+                tuple(V.source_status(s, n) for s in c.sources.values()),
+                a.body_mps if a else 0.0, a.wheel_mps if a else 0.0))
+        return tuple(out)
+
+    @property
+    def counters(self) -> EcuCounters:
+        return EcuCounters(self._cycles, self._rejected_total, V.frozen_counts(self._rejected),
+                           MappingProxyType(dict(self._ignored)), self._overruns, self._internal_faults,
+                           self._handler_errors, self._tester_requests, self._saturated,
+                           self._last_cycle_time_s, self._max_cycle_time_s)

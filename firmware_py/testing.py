@@ -1,0 +1,60 @@
+"""Helpers to feed an ECU with well-formed frames (tests, benchmarks, tools). No numpy.
+
+    feed = SensorFeed()
+    for msg in feed.velocity_frames(body_mps=(0.1,) * 4, wheel_mps=(0.0,) * 4, t=0.0): ecu.handle(msg, 0.0)
+    feed.drive(ecu, cycles=20)   # steady frames on every corner, one tick per cycle
+"""
+
+from __future__ import annotations
+
+from can_dbc import e2e
+from can_dbc.codec import CornerAccel, CornerVelocity, DamperCommand, Matrix, default_matrix
+
+
+class SensorFeed:
+    """Per-frame-ID alive counters, so that consecutive frames pass the receiver's checks."""
+
+    def __init__(self, matrix: Matrix | None = None) -> None:
+        self.matrix = matrix if matrix is not None else default_matrix()
+        self._counters: dict[str, int] = {}
+
+    def message(self, value, t: float = 0.0):
+        key = type(value).__name__ + str(getattr(value, "corner", ""))
+        k = self._counters.get(key, 0)
+        self._counters[key] = e2e.next_counter(k)
+        return self.matrix.message_for(value, k, t)
+
+    def velocity(self, corner: int, body_mps: float, wheel_mps: float, t: float = 0.0, status: int = 0):
+        return self.message(CornerVelocity(corner, body_mps, wheel_mps, status), t)
+
+    def accel(self, corner: int, body_mps2: float, wheel_mps2: float, t: float = 0.0, status: int = 0):
+        return self.message(CornerAccel(corner, body_mps2, wheel_mps2, status), t)
+
+    def velocity_frames(self, body_mps=(0.0,) * 4, wheel_mps=(0.0,) * 4, t: float = 0.0, corners=range(4)):
+        return [self.velocity(c, body_mps[c], wheel_mps[c], t) for c in corners]
+
+    def drive(self, ecu, cycles: int, t0: float = 0.0, body_mps=(0.0,) * 4, wheel_mps=(0.0,) * 4,
+              corners=range(4)) -> tuple[float, list]:
+        """``cycles`` control cycles with velocity frames on ``corners``; returns (next t, frames)."""
+        out = []
+        t = t0
+        dt = ecu.config.period_s
+        for _ in range(cycles):
+            for msg in self.velocity_frames(body_mps, wheel_mps, t, corners):
+                ecu.handle(msg, t)
+            out.extend(ecu.tick(t))
+            t += dt
+        return t, out
+
+
+def commands(matrix: Matrix, frames) -> list[DamperCommand]:
+    """The decoded DMP_Command values among ``frames`` (raises on a frame that does not decode)."""
+    fid = matrix.frame_id("DMP_Command")
+    out = []
+    for f in frames:
+        if f.arbitration_id == fid:
+            d = matrix.decode_message(f)
+            if d.value is None:
+                raise ValueError(f"DMP_Command does not decode: {d.status.name}")
+            out.append(d.value)
+    return out

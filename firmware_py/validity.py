@@ -1,0 +1,122 @@
+"""Validity of the inputs as data: per corner and per sensor kind, opendbc style.
+
+A *source* is one sensor frame of one corner (SNS_xx_Velocity or SNS_xx_Accel). It is
+
+- *fresh* when a valid frame arrived since the last control cycle;
+- *stale* after ``stale_cycles`` control cycles in a row without a valid frame;
+- *usable* with hysteresis: it stops being usable when it goes stale, and becomes usable
+  again only after ``recovery_frames`` consecutive good frames (any dropped frame restarts
+  the run). Every source starts stale and unusable: leaving Startup takes the same run.
+
+A corner is *healthy* when one of its allowed sources is usable; the one it uses (the
+*active* source) is the first usable one in its order of preference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Mapping
+
+from can_dbc.codec import FrameStatus
+
+from .estimator import VelocityEstimator
+
+# Reasons a frame is dropped (keys of the rejected-frame counters).
+UNKNOWN_ID = "unknown_id"  # not a frame of the matrix, or an extended ID
+NOT_DATA = "not_data"  # remote, error or CAN FD frame
+BAD_LENGTH = "bad_length"
+BAD_CRC = "bad_crc"
+BAD_COUNTER = "bad_counter"  # alive counter value 15
+REPEATED_COUNTER = "repeated_counter"
+SKIPPED_COUNTER = "skipped_counter"
+OUT_OF_RANGE = "out_of_range"
+SENSOR_NOT_OK = "sensor_not_ok"  # SensorStatus Initialising or Fault
+REJECT_REASONS = (UNKNOWN_ID, NOT_DATA, BAD_LENGTH, BAD_CRC, BAD_COUNTER, REPEATED_COUNTER,
+                  SKIPPED_COUNTER, OUT_OF_RANGE, SENSOR_NOT_OK)
+
+REASON_OF_STATUS = {
+    FrameStatus.UNKNOWN_ID: UNKNOWN_ID, FrameStatus.NOT_DATA: NOT_DATA, FrameStatus.BAD_LENGTH: BAD_LENGTH,
+    FrameStatus.BAD_CRC: BAD_CRC, FrameStatus.BAD_COUNTER: BAD_COUNTER, FrameStatus.OUT_OF_RANGE: OUT_OF_RANGE,
+}
+
+# Valid frames that the ECU does not use (counted, not rejected).
+IGNORED_OTHER_KIND = "other_kind"  # a corner configured for the other sensor kind
+IGNORED_NOT_INPUT = "not_input"  # a matrix frame that is not an ECU input (DRV_*)
+IGNORED_OWN_ID = "own_id"  # DMP_Command / ECU_Status seen on the bus (another sender)
+
+#: Cap on the missed-cycle count (keeps the integer small on a long outage).
+MISSED_CAP = 1 << 30
+
+
+class Source:
+    """Mutable validity state of one sensor frame of one corner (internal to the ECU)."""
+
+    __slots__ = ("kind", "fresh", "missed_cycles", "good_run", "usable", "last_valid_time_s",
+                 "body_mps", "wheel_mps", "est_body", "est_wheel", "frames")
+
+    def __init__(self, kind: str, stale_cycles: int, estimator_args: tuple[float, float] | None) -> None:
+        self.kind = kind
+        self.fresh = False
+        self.missed_cycles = stale_cycles  # starts stale
+        self.good_run = 0
+        self.usable = False
+        self.last_valid_time_s: float | None = None
+        self.body_mps = 0.0
+        self.wheel_mps = 0.0
+        self.frames = 0  # valid frames accepted
+        if estimator_args is not None:
+            self.est_body: VelocityEstimator | None = VelocityEstimator(*estimator_args)
+            self.est_wheel: VelocityEstimator | None = VelocityEstimator(*estimator_args)
+        else:
+            self.est_body = self.est_wheel = None
+
+    def end_cycle(self, stale_cycles: int, recovery_frames: int) -> None:
+        """Control-cycle bookkeeping: freshness, staleness, usability hysteresis."""
+        if self.fresh:
+            self.fresh = False
+            self.missed_cycles = 0
+        elif self.missed_cycles < MISSED_CAP:
+            self.missed_cycles += 1
+        if self.missed_cycles >= stale_cycles:
+            self.usable = False
+            self.good_run = 0
+        elif not self.usable and self.good_run >= recovery_frames:
+            self.usable = True
+
+
+@dataclass(frozen=True)
+class SourceStatus:
+    kind: str
+    stale: bool
+    usable: bool
+    missed_cycles: int
+    good_run: int
+    last_valid_time_s: float | None
+    frames: int
+
+
+@dataclass(frozen=True)
+class CornerStatus:
+    """Read-only view of one corner's validity."""
+
+    corner: int
+    input_kind: str  # configured: velocity, accel or auto
+    active_kind: str | None  # the source in use; None when the corner is not healthy
+    healthy: bool
+    stale: bool  # no allowed source has had a valid frame within stale_cycles
+    last_valid_time_s: float | None
+    rejected: Mapping[str, int]  # dropped frames of this corner by reason
+    ignored: int  # valid frames of a kind this corner is not configured for
+    sources: tuple[SourceStatus, ...]
+    body_velocity_mps: float  # the values the law sees (estimates for the accel kind)
+    wheel_velocity_mps: float
+
+
+def source_status(s: Source, stale_cycles: int) -> SourceStatus:
+    return SourceStatus(s.kind, s.missed_cycles >= stale_cycles, s.usable, s.missed_cycles, s.good_run,
+                        s.last_valid_time_s, s.frames)
+
+
+def frozen_counts(counts: dict[str, int]) -> Mapping[str, int]:
+    return MappingProxyType({k: v for k, v in counts.items() if v})
