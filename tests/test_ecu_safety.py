@@ -1,0 +1,199 @@
+"""Boundary sweeps of every limit and timeout (opendbc safety-test style), and the state machine."""
+
+from __future__ import annotations
+
+import pytest
+
+from can_dbc.codec import DiagnosticRequest, default_matrix
+from firmware_py import Ecu, EcuConfig, EcuState
+from firmware_py import TesterCommand as Cmd
+from firmware_py.testing import SensorFeed, commands
+
+M = default_matrix()
+LSB = M.signal("DMP_Command", "CurrentSetpointFL_A").scale
+N_STALE = 10
+N_RECOVER = 10
+S, R, D, F = EcuState.STARTUP, EcuState.RUNNING, EcuState.DEGRADED, EcuState.FAILSAFE
+
+
+def make(law=None, **cfg) -> tuple[Ecu, SensorFeed, float]:
+    cfg.setdefault("stale_cycles", N_STALE)
+    cfg.setdefault("recovery_frames", N_RECOVER)
+    ecu = Ecu(EcuConfig(**cfg), law=law)
+    feed = SensorFeed()
+    t, _ = feed.drive(ecu, ecu.config.recovery_frames, body_mps=(0.2,) * 4)
+    assert ecu.state is R
+    return ecu, feed, t
+
+
+def sent(ecu: Ecu, frames) -> tuple[float, ...]:
+    return commands(M, frames)[-1].currents_a
+
+
+# --- staleness: n-1, n, n+1 cycles without a valid frame ------------------------------------
+
+@pytest.mark.parametrize("silent,stale", [(N_STALE - 1, False), (N_STALE, True), (N_STALE + 1, True)])
+def test_one_corner_stale_timeout(silent, stale):
+    ecu, feed, t = make()
+    t, frames = feed.drive(ecu, silent, t, body_mps=(0.2,) * 4, corners=(1, 2, 3))
+    assert ecu.corners[0].stale is stale
+    assert ecu.state is (D if stale else R)
+    assert sent(ecu, frames) == pytest.approx(((0.25,) if stale else (0.12,)) + (0.12,) * 3, abs=LSB / 2)
+
+
+@pytest.mark.parametrize("silent,state", [(N_STALE - 1, R), (N_STALE, F), (N_STALE + 1, F)])
+def test_all_corners_stale_is_failsafe(silent, state):
+    ecu, feed, t = make()
+    t, frames = feed.drive(ecu, silent, t, corners=())
+    assert ecu.state is state
+    assert commands(M, frames)[-1].mode == state
+
+
+@pytest.mark.parametrize("stale_cycles", [1, 3, 25])
+def test_stale_cycles_is_configurable(stale_cycles):
+    ecu, feed, t = make(stale_cycles=stale_cycles)
+    t, _ = feed.drive(ecu, stale_cycles - 1, t, corners=(1, 2, 3))
+    assert ecu.state is R
+    feed.drive(ecu, 1, t, corners=(1, 2, 3))
+    assert ecu.state is D
+
+
+# --- recovery: a run of recovery_frames consecutive good frames ------------------------------
+
+def stale_corner0(**cfg):
+    ecu, feed, t = make(**cfg)
+    t, _ = feed.drive(ecu, ecu.config.stale_cycles, t, body_mps=(0.2,) * 4, corners=(1, 2, 3))
+    assert ecu.state is D
+    return ecu, feed, t
+
+
+@pytest.mark.parametrize("good,state", [(N_RECOVER - 1, D), (N_RECOVER, R), (N_RECOVER + 1, R)])
+def test_recovery_frames(good, state):
+    ecu, feed, t = stale_corner0()
+    t, frames = feed.drive(ecu, good, t, body_mps=(0.2,) * 4)
+    assert ecu.state is state
+    assert sent(ecu, frames)[0] == pytest.approx(0.12 if state is R else 0.25, abs=LSB / 2)
+
+
+def test_a_dropped_frame_restarts_the_recovery_run():
+    ecu, feed, t = stale_corner0()
+    t, _ = feed.drive(ecu, N_RECOVER - 1, t, body_mps=(0.2,) * 4)
+    bad = feed.velocity(0, 0.2, 0.0, t)
+    bad.data[3] ^= 0x40
+    ecu.handle(bad, t)
+    assert ecu.corners[0].sources[0].good_run == 0
+    # the next frame is dropped too, as a counter skip (the bad frame took a counter value)
+    t, _ = feed.drive(ecu, N_RECOVER, t, body_mps=(0.2,) * 4)
+    assert ecu.state is D and ecu.corners[0].rejected == {"bad_crc": 1, "skipped_counter": 1}
+    t, _ = feed.drive(ecu, 1, t, body_mps=(0.2,) * 4)
+    assert ecu.state is R
+
+
+@pytest.mark.parametrize("good,state", [(N_RECOVER - 1, S), (N_RECOVER, R)])
+def test_startup_needs_the_same_run(good, state):
+    ecu = Ecu(EcuConfig())
+    SensorFeed().drive(ecu, good)
+    assert ecu.state is state
+
+
+@pytest.mark.parametrize("elapsed_cycles,state", [(999, S), (1000, D), (1001, D)])
+def test_startup_timeout_with_a_missing_corner(elapsed_cycles, state):
+    ecu = Ecu(EcuConfig(startup_timeout_s=2.0))  # 1000 cycles of 2 ms; first tick at t = 0
+    SensorFeed().drive(ecu, elapsed_cycles + 1, corners=(0, 1, 2))
+    assert ecu.state is state
+
+
+def test_startup_timeout_without_any_corner_is_failsafe():
+    ecu = Ecu(EcuConfig(startup_timeout_s=0.1))
+    SensorFeed().drive(ecu, 51, corners=())
+    assert ecu.state is F
+
+
+# --- the output stage: clamp, quantisation, slew, fail-safe current ---------------------------
+
+@pytest.mark.parametrize("demand,expected", [
+    (0.5 - LSB, 0.5 - LSB), (0.5, 0.5), (0.5 + LSB, 0.5), (0.5 + LSB / 2, 0.5), (1e300, 0.5),
+    (0.0, 0.0), (-LSB, 0.0), (-1e300, 0.0), (0.49 * LSB, 0.0), (0.51 * LSB, LSB), (0.123456, 0.123500),
+    (1.4999 * LSB, LSB), (1.5001 * LSB, 2 * LSB),
+])
+def test_clamp_and_quantisation(demand, expected):
+    ecu, feed, t = make(law=lambda vb, vw: demand)
+    _, frames = feed.drive(ecu, 1, t)
+    assert ecu.setpoints_a == pytest.approx((expected,) * 4, abs=1e-12)
+    assert sent(ecu, frames) == pytest.approx((expected,) * 4, abs=1e-12)
+    assert all(0.0 <= x <= 0.5 for x in sent(ecu, frames))
+
+
+def test_quantisation_step_comes_from_the_dbc():
+    assert Ecu().limits.lsb_a == LSB == 0.000125 and Ecu().limits.raw_max == 4000
+
+
+SLEW = 10.0  # A/s: 0.02 A per 2 ms cycle = 160 LSB
+STEP = 0.02
+
+
+@pytest.mark.parametrize("delta,expected", [(STEP - LSB, STEP - LSB), (STEP, STEP), (STEP + LSB, STEP),
+                                            (-STEP - LSB, -STEP), (-STEP, -STEP)])
+def test_slew_limit_per_cycle(delta, expected):
+    box = {"i": 0.25}
+    ecu, feed, t = make(law=lambda vb, vw: box["i"], slew_rate_a_per_s=SLEW)
+    t, _ = feed.drive(ecu, 1, t)
+    assert ecu.setpoints_a[0] == pytest.approx(0.25)
+    box["i"] = 0.25 + delta
+    feed.drive(ecu, 1, t)
+    assert ecu.setpoints_a[0] == pytest.approx(0.25 + expected, abs=1e-12)
+
+
+def test_slew_ramp_and_failsafe_is_immediate():
+    box = {"i": 0.5}
+    ecu, feed, t = make(law=lambda vb, vw: box["i"], slew_rate_a_per_s=SLEW, failsafe_current_a=0.0)
+    # Startup left at the fail-safe 0 A on the last set-up cycle, one step up already
+    seen = [ecu.setpoints_a[0]]
+    assert seen == [pytest.approx(STEP)]
+    for _ in range(25):
+        t, _ = feed.drive(ecu, 1, t)
+        seen.append(ecu.setpoints_a[0])
+    steps = [b - a for a, b in zip(seen, seen[1:])]
+    assert steps[:24] == pytest.approx([STEP] * 24, abs=1e-12) and seen[24] == 0.5 and steps[24] == 0.0
+    ecu.handle(M.message_for(DiagnosticRequest(int(Cmd.FORCE_FAILSAFE)), 0), t)
+    feed.drive(ecu, 1, t)
+    assert ecu.setpoints_a == (0.0,) * 4  # no ramp into the fail-safe state
+
+
+@pytest.mark.parametrize("failsafe,expected", [(0.0, 0.0), (0.1, 0.1), (0.25, 0.25), (0.5, 0.5),
+                                               (0.1000624, 0.1), (0.1000626, 0.100125)])
+def test_failsafe_current(failsafe, expected):
+    ecu = Ecu(EcuConfig(failsafe_current_a=failsafe))
+    feed = SensorFeed()
+    _, frames = feed.drive(ecu, 1)  # Startup
+    assert sent(ecu, frames) == pytest.approx((expected,) * 4, abs=1e-12)
+    t, _ = feed.drive(ecu, N_RECOVER, 0.002)
+    t, frames = feed.drive(ecu, N_STALE, t, corners=(1, 2, 3))  # corner FL stale
+    assert ecu.state is D and sent(ecu, frames)[0] == pytest.approx(expected, abs=1e-12)
+
+
+# --- state machine transitions ----------------------------------------------------------------
+
+def test_state_machine_walk():
+    ecu = Ecu(EcuConfig())
+    feed = SensorFeed()
+    path = []
+    t = 0.0
+
+    def run(n, corners=range(4)):
+        nonlocal t
+        t, _ = feed.drive(ecu, n, t, body_mps=(0.2,) * 4, corners=corners)
+        path.append(ecu.state)
+
+    run(N_RECOVER)  # Startup -> Running
+    run(N_STALE, corners=(0, 1))  # RL, RR stale -> Degraded
+    run(N_STALE, corners=())  # everything stale -> FailSafe
+    run(N_RECOVER, corners=(2,))  # RL back -> Degraded
+    run(N_RECOVER)  # all back -> Running
+    ecu.handle(M.message_for(DiagnosticRequest(int(Cmd.FORCE_FAILSAFE)), 0), t)
+    run(1)  # forced -> FailSafe
+    run(N_STALE, corners=(0,))  # still FailSafe while forced, whatever the corners do
+    ecu.handle(M.message_for(DiagnosticRequest(int(Cmd.RELEASE_FAILSAFE)), 1), t)
+    run(1, corners=(0,))  # released: three corners stale -> Degraded
+    run(N_RECOVER)
+    assert path == [R, D, F, D, R, F, F, D, R]
