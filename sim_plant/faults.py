@@ -35,8 +35,22 @@ def _check(ok: bool, what: str) -> None:
         raise ValueError(what)
 
 
-def _rate(name: str, x: float) -> None:
-    _check(isinstance(x, (int, float)) and 0.0 <= x <= 1.0, f"{name} must be in [0, 1], got {x!r}")
+def _unit(x) -> bool:
+    return 0.0 <= x <= 1.0
+
+
+#: Field name -> (test, wording): checked for every spec that has the field.
+_RULES = {
+    "corner": (lambda x: x is None or x in range(4), "0..3"),
+    "direction": (lambda x: x in DIRECTIONS, f"one of {DIRECTIONS}"),
+    "rate": (_unit, "in [0, 1]"), "probability": (_unit, "in [0, 1]"),
+    "every_s": (lambda x: x > 0, "> 0"), "length_s": (lambda x: x >= 0, ">= 0"),
+    "count": (lambda x: x >= 0 and x == int(x), "a whole number >= 0"),
+    "delay_s": (lambda x: x >= 0, ">= 0"), "rate_per_cycle": (lambda x: x >= 0, ">= 0"),
+    "byte": (lambda x: x in range(8), "0..7"), "bit": (lambda x: x is None or x in range(8), "0..7"),
+    "jump": (lambda x: x in range(1, e2e.COUNTER_MODULO - 1), f"1..{e2e.COUNTER_MODULO - 2}"),
+    "frame_id": (lambda x: x in range(0x800), "an 11-bit ID 0..0x7FF"), "dlc": (lambda x: x in range(9), "0..8"),
+}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,12 +65,20 @@ class FaultSpec:
     seed: int = 0  # mixed with the injector's seed and the fault's position
 
     def __post_init__(self) -> None:
-        if isinstance(self.frames, str):
-            object.__setattr__(self, "frames", (self.frames,))
-        object.__setattr__(self, "frames", tuple(self.frames))
+        object.__setattr__(self, "frames", (self.frames,) if isinstance(self.frames, str) else tuple(self.frames))
         _check(self.end_s > self.start_s, f"end_s ({self.end_s}) must be after start_s ({self.start_s})")
-        _check(self.direction in DIRECTIONS, f"direction must be one of {DIRECTIONS}, got {self.direction!r}")
-        _check(self.corner is None or self.corner in range(4), f"corner must be 0..3, got {self.corner!r}")
+        for f in fields(self):
+            test, wording = _RULES.get(f.name, (None, ""))
+            x = getattr(self, f.name)
+            try:
+                ok = test is None or bool(test(x))
+            except TypeError:
+                ok = False
+            _check(ok, f"{type(self).__name__}: {f.name} must be {wording}, got {x!r}")
+        self._validate()
+
+    def _validate(self) -> None:
+        """Checks across fields, per kind."""
 
     def active(self, t_s: float) -> bool:
         return self.start_s - _EPS_S <= t_s < self.end_s - _EPS_S
@@ -67,10 +89,6 @@ class DropRandom(FaultSpec):
     """Each targeted frame is lost with probability ``rate``."""
     rate: float = 0.0
 
-    def __post_init__(self):
-        super().__post_init__()
-        _rate("rate", self.rate)
-
 
 @dataclass(frozen=True)
 class DropBurst(FaultSpec):
@@ -79,12 +97,9 @@ class DropBurst(FaultSpec):
     length_s: float = 0.0
     count: int = 0
 
-    def __post_init__(self):
-        super().__post_init__()
-        _check(self.every_s > 0, f"every_s must be > 0, got {self.every_s!r}")
-        _check((self.length_s > 0) != (self.count > 0), "a burst needs exactly one of length_s > 0 or count > 0")
-        _check(0 <= self.length_s <= self.every_s, f"length_s must be in [0, every_s], got {self.length_s!r}")
-        _check(self.count >= 0 and self.count == int(self.count), f"count must be a whole number >= 0, got {self.count!r}")
+    def _validate(self):
+        _check((self.length_s > 0) != (self.count > 0), "DropBurst: give exactly one of length_s > 0 or count > 0")
+        _check(self.length_s <= self.every_s, f"DropBurst: length_s ({self.length_s}) must be <= every_s")
 
 
 @dataclass(frozen=True)
@@ -92,19 +107,11 @@ class Delay(FaultSpec):
     """Targeted frames are held back ``delay_s`` and released, unchanged and in order, on a later call."""
     delay_s: float = 0.0
 
-    def __post_init__(self):
-        super().__post_init__()
-        _check(self.delay_s >= 0, f"delay_s must be >= 0, got {self.delay_s!r}")
-
 
 @dataclass(frozen=True)
 class Reorder(FaultSpec):
     """With ``probability`` a targeted frame is held and sent after the next frame (adjacent swap)."""
     probability: float = 0.0
-
-    def __post_init__(self):
-        super().__post_init__()
-        _rate("probability", self.probability)
 
 
 @dataclass(frozen=True)
@@ -114,12 +121,6 @@ class CorruptCrc(FaultSpec):
     byte: int = 0
     bit: int | None = None
 
-    def __post_init__(self):
-        super().__post_init__()
-        _rate("rate", self.rate)
-        _check(self.byte in range(8), f"byte must be 0..7, got {self.byte!r}")
-        _check(self.bit is None or self.bit in range(8), f"bit must be 0..7, got {self.bit!r}")
-
 
 @dataclass(frozen=True)
 class FreezeCounter(FaultSpec):
@@ -128,14 +129,10 @@ class FreezeCounter(FaultSpec):
 
 @dataclass(frozen=True)
 class SkipCounter(FaultSpec):
-    """With ``rate`` the alive counter jumps ``jump`` extra steps (and stays shifted); CRC recomputed."""
+    """With ``rate`` the alive counter jumps ``jump`` extra steps (and stays shifted until the
+    window ends, then jumps back to the sender's own count); the CRC is recomputed."""
     jump: int = 1
     rate: float = 1.0
-
-    def __post_init__(self):
-        super().__post_init__()
-        _check(self.jump in range(1, e2e.COUNTER_MODULO - 1), f"jump must be 1..{e2e.COUNTER_MODULO - 2}, got {self.jump!r}")
-        _rate("rate", self.rate)
 
 
 @dataclass(frozen=True)
@@ -148,8 +145,7 @@ class StuckSensor(FaultSpec):
     body: float | None = None
     wheel: float | None = None
 
-    def __post_init__(self):
-        super().__post_init__()
+    def _validate(self):
         _check(self.corner is not None, "StuckSensor needs a corner (0..3)")
 
 
@@ -157,8 +153,7 @@ class StuckSensor(FaultSpec):
 class SensorSilent(FaultSpec):
     """The corner's sensor stops sending."""
 
-    def __post_init__(self):
-        super().__post_init__()
+    def _validate(self):
         _check(self.corner is not None, "SensorSilent needs a corner (0..3)")
 
 
@@ -167,9 +162,7 @@ class CommandLost(FaultSpec):
     """DMP_Command is lost with probability ``rate`` on its way to the damper driver (rx)."""
     rate: float = 0.0
 
-    def __post_init__(self):
-        super().__post_init__()
-        _rate("rate", self.rate)
+    def _validate(self):
         _check(self.direction != "tx", "CommandLost acts on the rx side (bus -> driver)")
         object.__setattr__(self, "direction", "rx")
 
@@ -183,11 +176,7 @@ class Babbler(FaultSpec):
     frame_id: int = 0x000
     dlc: int = 8
 
-    def __post_init__(self):
-        super().__post_init__()
-        _check(self.rate_per_cycle >= 0, f"rate_per_cycle must be >= 0, got {self.rate_per_cycle!r}")
-        _check(self.frame_id in range(0x800), f"frame_id must be an 11-bit ID 0..0x7FF, got {self.frame_id!r}")
-        _check(self.dlc in range(9), f"dlc must be 0..8, got {self.dlc!r}")
+    def _validate(self):
         _check(self.direction != "rx", "Babbler injects on the tx side only")
 
 
@@ -196,9 +185,7 @@ class ErrorFrames(FaultSpec):
     """``rate_per_cycle`` error frames per cycle, on tx (fractional rates spread evenly)."""
     rate_per_cycle: float = 1.0
 
-    def __post_init__(self):
-        super().__post_init__()
-        _check(self.rate_per_cycle >= 0, f"rate_per_cycle must be >= 0, got {self.rate_per_cycle!r}")
+    def _validate(self):
         _check(self.direction != "rx", "ErrorFrames injects on the tx side only")
 
 

@@ -306,3 +306,45 @@ def test_parser_rejects_bad_text_with_one_line(text, problem):
     with pytest.raises(ValueError, match=problem) as exc:
         parse_fault(text)
     assert "\n" not in str(exc.value) and text.split(":")[0] in str(exc.value)
+
+
+class _ConstantEcu:
+    """Stand-in for the firmware on the bus: one constant command per tick, counts what it sees."""
+
+    def __init__(self) -> None:
+        self.k = 0
+        self.seen: dict = {}
+
+    def handle(self, msg: can.Message, now_s: float) -> None:
+        key_ = "error" if msg.is_error_frame else msg.arbitration_id
+        self.seen[key_] = self.seen.get(key_, 0) + 1
+
+    def tick(self, now_s: float) -> list[can.Message]:
+        self.k += 1
+        return [M.message_for(DamperCommand((0.2,) * 4, 1), self.k - 1, timestamp=now_s)]
+
+
+def test_injector_in_the_closed_loop_hooks():
+    from sim_plant import sil
+    from sim_plant.node import PlantNode
+    from sim_plant.plant import Plant
+    from sim_plant.roads import Harmonic
+
+    inj = FaultInjector([CommandLost(rate=0.2), SensorSilent(corner=1, start_s=0.2),
+                         Babbler(rate_per_cycle=2, frame_id=0), ErrorFrames(rate_per_cycle=0.5)], seed=1)
+    node = PlantNode(Plant(Harmonic()))
+    ecu = _ConstantEcu()
+    plant_bus = can.Bus(interface="virtual", channel="faults-sil", receive_own_messages=False)
+    ecu_bus = can.Bus(interface="virtual", channel="faults-sil", receive_own_messages=False)
+    try:
+        stats = sil.run(node, plant_bus, 0.4, ecu=sil.EmbeddedEcu(ecu, ecu_bus),
+                        bus_filter=inj.filter, on_cycle=inj.on_cycle)
+    finally:
+        plant_bus.shutdown()
+        ecu_bus.shutdown()
+    n = stats.cycles
+    assert n == 200 and inj.cycle == n - 1
+    assert node.driver.counters.accepted == n - inj.counters.commands_lost == stats.commands
+    assert abs(inj.counters.commands_lost - 0.2 * n) < 3 * math.sqrt(n * 0.2 * 0.8)
+    assert ecu.seen[0] == 2 * n and ecu.seen["error"] == n // 2
+    assert ecu.seen[SNS[1]] == 100 and ecu.seen[SNS[0]] == n and inj.counters.silenced == 100
