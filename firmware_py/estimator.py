@@ -64,9 +64,14 @@ class VelocityEstimator:
         return self.x1 - self.x2
 
     def seed(self, velocity_mps: float) -> None:
-        """Start from a known velocity (bumpless switch from a velocity sensor), or 0."""
-        self.x1 = velocity_mps if math.isfinite(velocity_mps) else 0.0
-        self.x2 = 0.0
+        """Start from a known velocity (bumpless switch from a velocity sensor), or 0.
+
+        The state is chosen so that the estimate is ``velocity_mps`` with the slope of the
+        input (v' = a): x1 = -v, x2 = -2v. Left alone it then fades as v*(1 + wc*t)*exp(-wc*t)
+        (0.07 % after 60 ms at 0.1 Hz), the filter's own forgetting of a constant velocity."""
+        v = velocity_mps if math.isfinite(velocity_mps) else 0.0
+        self.x1 = -v
+        self.x2 = -2.0 * v
         self.last_accel_mps2 = None
 
 

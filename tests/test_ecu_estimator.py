@@ -1,0 +1,162 @@
+"""Accelerometer path: velocity estimate against a known sinusoid; a bias does not wind up."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from firmware_py import Ecu, EcuConfig, EcuState
+from firmware_py.estimator import VelocityEstimator, error_vs_integrator, frequency_response
+from firmware_py.testing import SensorFeed
+
+T = 0.002
+FC = 0.1
+
+
+def fit(samples: list[float], times: list[float], f_hz: float) -> tuple[float, float]:
+    """Amplitude and phase (rad) of the f_hz component: least squares over whole periods."""
+    w = 2 * math.pi * f_hz
+    s = sum(x * math.sin(w * t) for x, t in zip(samples, times))
+    c = sum(x * math.cos(w * t) for x, t in zip(samples, times))
+    n = len(samples)
+    return 2 * math.hypot(s, c) / n, math.atan2(c, s)
+
+
+def run_sine(f_hz: float, fc: float = FC, bias: float = 0.0, seconds: float = 30.0, v_amp: float = 0.1):
+    """Estimate of v = v_amp*sin(w t) from a = v_amp*w*cos(w t) + bias; last 10 whole periods."""
+    est = VelocityEstimator(fc, T)
+    w = 2 * math.pi * f_hz
+    n = round(seconds / T)
+    out, times = [], []
+    for k in range(n):
+        t = k * T
+        out.append(est.step(v_amp * w * math.cos(w * t) + bias))
+        times.append(t)
+    keep = round(10 / f_hz / T)
+    return out[-keep:], times[-keep:]
+
+
+@pytest.mark.parametrize("f_hz", [1.0, 1.5, 2.0, 11.0])
+def test_discrete_response_matches_the_continuous_design(f_hz):
+    gain, lead_deg = error_vs_integrator(f_hz, FC, T)
+    assert gain == pytest.approx(1 / (1 + (FC / f_hz) ** 2), rel=2e-3)
+    assert lead_deg == pytest.approx(math.degrees(2 * math.atan(FC / f_hz)), abs=0.05)
+
+
+def test_sinusoid_at_1_5_hz_amplitude_and_phase():
+    out, times = run_sine(1.5)
+    amp, phase = fit(out, times, 1.5)
+    gain, lead_deg = error_vs_integrator(1.5, FC, T)
+    # against the discrete filter's own prediction (tight) ...
+    assert amp == pytest.approx(0.1 * gain, rel=1e-3)
+    assert math.degrees(phase) == pytest.approx(lead_deg, abs=0.1)
+    # ... and against the true velocity: stated tolerances of docs/firmware.md
+    assert amp == pytest.approx(0.1, rel=0.01)  # within 1 %
+    assert 0.0 < math.degrees(phase) < 8.0  # a lead of less than 8 degrees (7.6 computed)
+    h = frequency_response(1.5, FC, T)
+    assert abs(h) == pytest.approx(gain / (2 * math.pi * 1.5), rel=1e-12)
+
+
+def test_constant_bias_does_not_wind_up():
+    bias = 0.5  # m/s^2, a large accelerometer offset
+    wc = 2 * math.pi * FC
+    est = VelocityEstimator(FC, T)
+    vals = [est.step(bias) for _ in range(round(60 / T))]
+    peak = max(vals)
+    assert peak == pytest.approx(bias / (math.e * wc), rel=0.01)  # b*t*exp(-wc t) at t = 1/wc
+    assert abs(vals[-1]) < 1e-4 * bias  # gone after 60 s; a plain integrator would be at 30 m/s
+    out, times = run_sine(1.5, bias=bias, seconds=60.0)
+    assert abs(sum(out) / len(out)) < 1e-4
+
+
+def test_slow_drift_gives_a_bounded_offset():
+    rate = 0.01  # m/s^2 per second
+    wc = 2 * math.pi * FC
+    est = VelocityEstimator(FC, T)
+    vals = [est.step(rate * k * T) for k in range(round(120 / T))]
+    assert vals[-1] == pytest.approx(rate / wc**2, rel=0.01)  # steady offset, not growing
+    assert max(vals) <= rate / wc**2 * 1.001
+
+
+def test_seed_gives_a_bumpless_start():
+    est = VelocityEstimator(FC, T)
+    est.seed(0.3)
+    assert est.velocity_mps == 0.3
+    assert est.step(0.0) == pytest.approx(0.3, rel=1e-3)
+
+
+# --- through the ECU ------------------------------------------------------------------------
+
+def drive_accel(ecu: Ecu, feed: SensorFeed, seconds: float, f_hz: float, bias=(0.0,) * 4, t0: float = 0.0):
+    w = 2 * math.pi * f_hz
+    body_amp, wheel_amp = 0.1, 0.05  # m/s
+    est_b, est_w, times = [], [], []
+    t = t0
+    for _ in range(round(seconds / T)):
+        for c in range(4):
+            ecu.handle(feed.accel(c, body_amp * w * math.cos(w * t) + bias[c],
+                                  wheel_amp * w * math.cos(w * t + 1.0), t), t)
+        ecu.tick(t)
+        est_b.append(ecu.corners[0].body_velocity_mps)
+        est_w.append(ecu.corners[0].wheel_velocity_mps)
+        times.append(t)
+        t += T
+    return est_b, est_w, times, t
+
+
+def test_ecu_accel_corners_track_the_motion():
+    ecu = Ecu(EcuConfig(input_kinds=("accel",) * 4))
+    feed = SensorFeed()
+    est_b, est_w, times, _ = drive_accel(ecu, feed, 30.0, 1.5, bias=(0.3, 0.0, 0.0, 0.0))
+    assert ecu.state is EcuState.RUNNING and ecu.corners[0].active_kind == "accel"
+    keep = round(10 / 1.5 / T)
+    gain, lead_deg = error_vs_integrator(1.5, FC, T)
+    amp, phase = fit(est_b[-keep:], times[-keep:], 1.5)
+    assert amp == pytest.approx(0.1 * gain, rel=2e-3)  # the DBC's 0.1 mm/s^2 quantisation is small
+    assert math.degrees(phase) == pytest.approx(lead_deg, abs=0.2)
+    amp_w, phase_w = fit(est_w[-keep:], times[-keep:], 1.5)
+    assert amp_w == pytest.approx(0.05 * gain, rel=5e-3)
+    assert math.degrees(phase_w) == pytest.approx(lead_deg + math.degrees(1.0), abs=0.5)
+    assert abs(sum(est_b[-keep:]) / keep) < 2e-3  # the 0.3 m/s^2 bias of FL is gone
+
+
+def test_auto_corner_switches_from_velocity_to_accel_bumplessly():
+    ecu = Ecu(EcuConfig())  # auto, prefer velocity
+    feed = SensorFeed()
+    t, _ = feed.drive(ecu, 20, body_mps=(0.2,) * 4, wheel_mps=(0.0,) * 4)
+    assert ecu.corners[0].active_kind == "velocity"
+    states = []
+    for _ in range(30):  # velocity frames stop; accelerometer frames start: constant velocity, a = 0
+        for c in range(4):
+            ecu.handle(feed.accel(c, 0.0, 0.0, t), t)
+        ecu.tick(t)
+        states.append((ecu.state, ecu.corners[0].active_kind))
+        t += T
+    assert all(s == EcuState.RUNNING for s, _ in states)  # the corner never goes unhealthy
+    assert states[-1][1] == "accel"
+    assert ecu.corners[0].body_velocity_mps == pytest.approx(0.2, rel=1e-3)  # seeded from the last frame
+    assert ecu.setpoints_a[0] == pytest.approx(0.12, abs=0.001)
+
+
+@pytest.mark.parametrize("prefer", ["velocity", "accel"])
+def test_auto_with_both_kinds_uses_the_preferred(prefer):
+    ecu = Ecu(EcuConfig(auto_prefer=prefer))
+    feed = SensorFeed()
+    t = 0.0
+    for _ in range(20):
+        for c in range(4):
+            ecu.handle(feed.velocity(c, 0.2, 0.0, t), t)
+            ecu.handle(feed.accel(c, 0.0, 0.0, t), t)
+        ecu.tick(t)
+        t += T
+    assert [c.active_kind for c in ecu.corners] == [prefer] * 4
+    assert ecu.counters.ignored == {}
+
+
+def test_fixed_kind_ignores_the_other():
+    ecu = Ecu(EcuConfig(input_kinds=("accel", "velocity", "auto", "auto")))
+    feed = SensorFeed()
+    t, _ = feed.drive(ecu, 20, body_mps=(0.2,) * 4)  # velocity frames only
+    assert [c.healthy for c in ecu.corners] == [False, True, True, True]
+    assert ecu.state is EcuState.STARTUP and ecu.corners[0].ignored == 20
