@@ -1,0 +1,80 @@
+"""``mr-sim``: the simulated car from the command line.
+
+Each subcommand lives in a module listed in :data:`SUBCOMMAND_MODULES` that defines
+``add_parser(subparsers) -> argparse.ArgumentParser`` and ``run(args) -> int``; a listed module
+that is absent, or has no ``add_parser``, adds nothing. Errors print one line and exit non-zero.
+The shared option helpers are re-exported here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from .cli_options import add_road_and_control_args, controller_spec_from_args, params_from_args, road_from_args
+
+__all__ = ["main", "add_road_and_control_args", "road_from_args", "controller_spec_from_args", "params_from_args"]
+
+SUBCOMMAND_MODULES = (
+    "sim_plant.cli_run",
+    "sim_plant.cli_metrics",
+    "sim_plant.cli_sweep",
+    "sim_plant.sil",
+    "sim_plant.report",
+)
+
+PROG = "mr-sim"
+
+
+def _unavailable(name: str, error: Exception):
+    def run(args) -> int:
+        print(f"{PROG}: error: subcommand {name} is unavailable: {error}", file=sys.stderr)
+        return 2
+
+    return run
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=PROG, description="7-DOF car with MR dampers: simulate, measure, report.",
+                                     allow_abbrev=False)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for modname in SUBCOMMAND_MODULES:
+        try:
+            mod = importlib.import_module(modname)
+        except ModuleNotFoundError as exc:
+            if exc.name == modname:
+                continue
+            short = modname.rsplit(".", 1)[-1]
+            p = sub.add_parser(short, help=f"(unavailable: {exc})")
+            p.set_defaults(_run=_unavailable(short, exc))
+            continue
+        except Exception as exc:  # a broken module must not take the other subcommands down
+            short = modname.rsplit(".", 1)[-1]
+            p = sub.add_parser(short, help=f"(unavailable: {exc})")
+            p.set_defaults(_run=_unavailable(short, exc))
+            continue
+        if not hasattr(mod, "add_parser"):
+            continue
+        p = mod.add_parser(sub)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, OSError, KeyError, FloatingPointError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"{PROG}: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,125 @@
+"""mr-sim run / metrics / sweep: CSV output, options, and one-line errors for misuse."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sim_plant.cli import main
+from sim_plant.trace import Trace
+
+REQUIRED = (["t", "a_g", "a_theta", "a_phi"] + [f"a_u{k}" for k in range(1, 5)] + [f"F_t{k}" for k in range(1, 5)]
+            + [f"i_{k}" for k in range(1, 5)])
+
+
+def run_cli(args, capsys):
+    rc = main(args)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_run_harmonic_writes_csv(tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    rc, text, err = run_cli(["run", "--road", "harmonic", "--amp-left", "0.02", "--amp-right", "0.02", "--freq", "1.5",
+                             "--delay", "0.17", "--control", "skyhook", "--kd", "3", "--m", "2", "--rate", "1000",
+                             "--duration", "2", "--out", str(out)], capsys)
+    assert rc == 0, err
+    assert "rms a_g" in text
+    tr = Trace.from_csv(str(out))
+    for name in REQUIRED:
+        assert name in tr
+    assert len(tr) == 2001
+    np.testing.assert_allclose(np.diff(tr.t), 1e-3, atol=1e-9)
+    assert np.max(tr.i_1) > 0
+
+
+@pytest.mark.parametrize("args", [
+    ["--road", "pulse", "--amp-left", "0.02", "--amp-right", "0.01", "--delay", "0.17", "--control", "passive"],
+    ["--road", "sweep", "--f-start", "0.5", "--f-end", "5", "--control", "onoff"],
+    ["--road", "iso8608", "--class", "C", "--speed", "50", "--seed", "1", "--control", "hybrid"],
+    ["--road", "harmonic", "--control", "constant", "--current", "0.3"],
+    ["--road", "harmonic", "--control", "karnopp", "--rate", "500"],
+    ["--road", "harmonic", "--control", "groundhook"],
+])
+def test_run_roads_and_controls(args, capsys):
+    rc, text, err = run_cli(["run", "--duration", "1"] + args, capsys)
+    assert rc == 0, err
+
+
+def test_run_profile_and_metrics(tmp_path, capsys):
+    prof = tmp_path / "road.csv"
+    d = np.arange(0, 200.0, 0.05)
+    rows = ["distance_m,left_m,right_m"] + [f"{x:.3f},{0.01 * np.sin(x):.6f},{0.005 * np.sin(x):.6f}" for x in d]
+    prof.write_text("\n".join(rows) + "\n")
+    out = tmp_path / "p.csv"
+    rc, _, err = run_cli(["run", "--road", "profile", "--file", str(prof), "--speed", "50", "--duration", "3",
+                          "--out", str(out)], capsys)
+    assert rc == 0, err
+    rc, text, err = run_cli(["metrics", str(out), "--start", "1", "--end", "3"], capsys)
+    assert rc == 0, err
+    assert "T_ag" in text and "DLC_1" in text and "wk_rms_a_g" in text
+    assert "window 1.0000 .. 3.0000 s" in text
+
+
+def test_params_file(tmp_path, capsys):
+    good = tmp_path / "p.toml"
+    good.write_text("[vehicle]\nmass_body_kg = 1600\n[driver]\ntime_constant_s = 0.005\n")
+    rc, _, err = run_cli(["run", "--duration", "0.5", "--params", str(good)], capsys)
+    assert rc == 0, err
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[vehicle]\nmass_body = 1600\n")
+    rc, _, err = run_cli(["run", "--duration", "0.5", "--params", str(bad)], capsys)
+    assert rc == 2 and "mass_body" in err and "unknown field" in err
+    bad.write_text("[damper]\nc0_nspm = -1\n")
+    rc, _, err = run_cli(["run", "--params", str(bad)], capsys)
+    assert rc == 2 and "c0_nspm" in err and "> 0" in err
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["run", "--road", "profile"], "--file"),
+    (["run", "--road", "profile", "--file", "/nonexistent.csv"], "cannot read"),
+    (["run", "--control", "constant"], "--current"),
+    (["run", "--road", "iso8608", "--class", "Q"], "class"),
+    (["run", "--rate", "300", "--dt", "0.001"], "whole number"),
+    (["metrics", "/nonexistent.csv"], "cannot read"),
+])
+def test_errors_are_one_line(args, needle, capsys):
+    rc, _, err = run_cli(args, capsys)
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in err
+
+
+def test_metrics_rejects_bad_csv(tmp_path, capsys):
+    bad = tmp_path / "x.csv"
+    bad.write_text("t,a_g\n0,1\n1,abc\n")
+    rc, _, err = run_cli(["metrics", str(bad)], capsys)
+    assert rc == 2 and "non-numeric" in err
+    bad.write_text("t,b\n0,1\n1,2\n")
+    rc, _, err = run_cli(["metrics", str(bad)], capsys)
+    assert rc == 2 and "a_g" in err
+
+
+def test_argparse_misuse_exits_nonzero(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--road", "moon"])
+    assert exc.value.code != 0
+
+
+def test_sweep_subcommand(tmp_path, capsys):
+    out = tmp_path / "s.csv"
+    rc, text, err = run_cli(["sweep", "--n", "4", "--f-start", "1", "--f-end", "4", "--settle", "3",
+                             "--out", str(out)], capsys)
+    assert rc == 0, err
+    assert "T_ag peak passive" in text
+    assert len(Trace.from_csv(str(out))) == 4
+
+
+def test_entry_point_error_has_no_traceback(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "sim_plant.cli", "metrics", str(tmp_path / "none.csv")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
