@@ -20,7 +20,7 @@ SUBCOMMAND_MODULES = (
     "sim_plant.cli_run",
     "sim_plant.cli_metrics",
     "sim_plant.cli_sweep",
-    "sim_plant.sil",
+    "sim_plant.cli_sil",
     "sim_plant.report",
 )
 

@@ -1,0 +1,210 @@
+"""The simulated car as a CAN node: corner sensors out, damper commands in.
+
+Pure parts with time passed in (no bus, no clock): :class:`SensorNode` turns the plant's sensor
+values into E2E-protected frames, :class:`DamperDriver` is the four-channel driver as the bus sees
+it (holds the last valid setpoint, rejects frames failing E2E, falls to 0 A after a command
+timeout, sends its status frames). :class:`PlantNode` puts them around a
+:class:`sim_plant.Plant`. The loops that move frames over a bus are in :mod:`sim_plant.sil`.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass, field
+
+import can
+
+from can_dbc import e2e
+from can_dbc.codec import (CORNERS, CornerAccel, CornerVelocity, DamperCommand, DriverFaults, DriverStatus,
+                           FrameStatus, Matrix, default_matrix)
+
+SENSOR_OK, SENSOR_SATURATED = 0, 2
+DRIVER_OFF, DRIVER_ACTIVE, DRIVER_TIMEOUT = 0, 1, 2
+
+#: Default command timeout of the driver: 10 control cycles at 500 Hz.
+COMMAND_TIMEOUT_S = 0.020
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """What a real corner sensor adds to the true value (per kind; seeded)."""
+
+    kinds: tuple[str, str, str, str] = ("velocity",) * 4  # "velocity" or "accel" per corner
+    velocity_noise_mps: float = 0.0  # standard deviation of white noise
+    velocity_bias_mps: float = 0.0
+    accel_noise_mps2: float = 0.0
+    accel_bias_mps2: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self):
+        for k in self.kinds:
+            if k not in ("velocity", "accel"):
+                raise ValueError(f"sensor kind must be 'velocity' or 'accel', got {k!r}")
+        if len(self.kinds) != 4:
+            raise ValueError("one sensor kind per corner (4)")
+
+
+class SensorNode:
+    """The four corner sensors: values in, E2E-protected frames out (one frame per corner)."""
+
+    def __init__(self, model: SensorModel = SensorModel(), matrix: Matrix | None = None) -> None:
+        self.model = model
+        self.matrix = matrix or default_matrix()
+        self._rng = random.Random(model.seed)
+        self._counter = [0, 0, 0, 0]
+        self._limits = {}
+        for kind, msg, sigs in (("velocity", "SNS_FL_Velocity", ("BodyVelocity_mps", "WheelVelocity_mps")),
+                                ("accel", "SNS_FL_Accel", ("BodyAccel_mps2", "WheelAccel_mps2"))):
+            self._limits[kind] = tuple((self.matrix.signal(msg, s).minimum, self.matrix.signal(msg, s).maximum)
+                                       for s in sigs)
+
+    def _measure(self, kind: str, body: float, wheel: float) -> tuple[float, float, int]:
+        m = self.model
+        if kind == "velocity":
+            noise, bias = m.velocity_noise_mps, m.velocity_bias_mps
+        else:
+            noise, bias = m.accel_noise_mps2, m.accel_bias_mps2
+        out, status = [], SENSOR_OK
+        for x, (lo, hi) in zip((body, wheel), self._limits[kind]):
+            x = x + bias + (self._rng.gauss(0.0, noise) if noise > 0 else 0.0)
+            if not math.isfinite(x):
+                x, status = 0.0, 3
+            elif x < lo or x > hi:
+                x, status = min(max(x, lo), hi), SENSOR_SATURATED
+            out.append(x)
+        return out[0], out[1], status
+
+    def values(self, sensors, corner: int):
+        """The typed value corner ``corner`` sends for the plant's ``sensors``."""
+        kind = self.model.kinds[corner]
+        if kind == "velocity":
+            b, w, st = self._measure(kind, float(sensors.v_body_mps[corner]), float(sensors.v_wheel_mps[corner]))
+            return CornerVelocity(corner, b, w, st)
+        b, w, st = self._measure(kind, float(sensors.a_body_mps2[corner]), float(sensors.a_wheel_mps2[corner]))
+        return CornerAccel(corner, b, w, st)
+
+    def frames(self, sensors, now_s: float) -> list[can.Message]:
+        out = []
+        for c in range(4):
+            out.append(self.matrix.message_for(self.values(sensors, c), self._counter[c], timestamp=now_s))
+            self._counter[c] = e2e.next_counter(self._counter[c])
+        return out
+
+
+@dataclass
+class DriverCounters:
+    accepted: int = 0
+    rejected: dict = field(default_factory=dict)  # reason -> count
+    timeouts: int = 0  # transitions into command timeout
+    lost: int = 0  # counter jumps seen: commands lost on the way
+
+
+class DamperDriver:
+    """Four-channel MR damper driver as seen from the bus (time passed in)."""
+
+    def __init__(self, command_timeout_s: float = COMMAND_TIMEOUT_S, supply_voltage_v: float = 12.0,
+                 matrix: Matrix | None = None) -> None:
+        self.matrix = matrix or default_matrix()
+        self.command_timeout_s = command_timeout_s
+        self.supply_voltage_v = supply_voltage_v
+        self._cmd_id = self.matrix.frame_id("DMP_Command")
+        self._counters = e2e.CounterTracker()
+        self._setpoints = (0.0, 0.0, 0.0, 0.0)
+        self._last_valid_s: float | None = None
+        self._timed_out = True
+        self.last_mode = 0
+        self.counters = DriverCounters()
+        self._tx_counter = {"DRV_Status": 0, "DRV_Faults": 0}
+        self._next_tx = {"DRV_Status": 0.0, "DRV_Faults": 0.0}
+
+    def _reject(self, reason: str) -> None:
+        self.counters.rejected[reason] = self.counters.rejected.get(reason, 0) + 1
+
+    def handle(self, msg: can.Message, now_s: float) -> bool:
+        """Take one frame off the bus; True when it was a valid command (now applied)."""
+        if msg.arbitration_id != self._cmd_id or msg.is_extended_id:
+            return False
+        d = self.matrix.decode_message(msg)
+        if d.status is not FrameStatus.OK:
+            self._reject(d.status.name)
+            return False
+        cs = self._counters.update(self._cmd_id, d.counter)
+        if cs in (e2e.CounterStatus.REPEATED, e2e.CounterStatus.INVALID):
+            self._reject(f"COUNTER_{cs.name}")
+            return False
+        if cs is e2e.CounterStatus.SKIPPED:  # commands were lost; this one is fresh and valid
+            self.counters.lost += 1
+        cmd: DamperCommand = d.value
+        self._setpoints = tuple(min(max(i, 0.0), 0.5) for i in cmd.currents_a)
+        self.last_mode = cmd.mode
+        self._last_valid_s = now_s
+        self._timed_out = False
+        self.counters.accepted += 1
+        return True
+
+    def timed_out(self, now_s: float) -> bool:
+        if self._last_valid_s is None or now_s - self._last_valid_s > self.command_timeout_s:
+            if not self._timed_out:
+                self.counters.timeouts += 1
+            self._timed_out = True
+        return self._timed_out
+
+    def setpoints(self, now_s: float) -> tuple[float, float, float, float]:
+        """The currents the driver regulates to now: the last valid command, or 0 A after a timeout."""
+        return (0.0, 0.0, 0.0, 0.0) if self.timed_out(now_s) else self._setpoints
+
+    def status_frames(self, now_s: float, coil_currents_a=None) -> list[can.Message]:
+        """DRV_Status and DRV_Faults when due (their DBC cycle times)."""
+        out = []
+        timeout = self.timed_out(now_s)
+        for name in ("DRV_Status", "DRV_Faults"):
+            if now_s + 1e-12 < self._next_tx[name]:
+                continue
+            self._next_tx[name] = now_s + self.matrix.cycle_time_s(name)
+            if name == "DRV_Status":
+                cur = coil_currents_a if coil_currents_a is not None else self.setpoints(now_s)
+                cur = tuple(min(max(float(i), 0.0), 1.023) for i in cur)
+                state = DRIVER_TIMEOUT if timeout else DRIVER_ACTIVE
+                value = DriverStatus(cur, round(self.supply_voltage_v, 1), state)
+            else:
+                value = DriverFaults((False,) * 4, (False,) * 4, (False,) * 4, timeout)
+            out.append(self.matrix.message_for(value, self._tx_counter[name], timestamp=now_s))
+            self._tx_counter[name] = e2e.next_counter(self._tx_counter[name])
+        return out
+
+
+class PlantNode:
+    """A :class:`sim_plant.Plant` behind its sensors and its damper driver.
+
+    One control period: ``frames = node.sensor_frames()``; the bus carries them to the ECU; each
+    frame that comes back goes to ``node.handle(msg)``; then ``node.advance(period_s)`` integrates
+    with the driver's setpoints held (zero-order hold) and returns the driver's status frames.
+    """
+
+    def __init__(self, plant, sensor: SensorModel = SensorModel(), driver: DamperDriver | None = None,
+                 matrix: Matrix | None = None) -> None:
+        self.plant = plant
+        self.matrix = matrix or default_matrix()
+        self.sensors = SensorNode(sensor, self.matrix)
+        self.driver = driver or DamperDriver(matrix=self.matrix)
+
+    @property
+    def t_s(self) -> float:
+        return float(self.plant.t_s)
+
+    def sensor_frames(self) -> list[can.Message]:
+        return self.sensors.frames(self.plant.sensors(), self.t_s)
+
+    def handle(self, msg: can.Message) -> bool:
+        return self.driver.handle(msg, self.t_s)
+
+    def advance(self, period_s: float) -> list[can.Message]:
+        now = self.t_s
+        currents = self.driver.setpoints(now)
+        status = self.driver.status_frames(now)
+        self.plant.advance(currents, period_s)
+        return status
+
+
+__all__ = ["CORNERS", "COMMAND_TIMEOUT_S", "DamperDriver", "PlantNode", "SensorModel", "SensorNode"]

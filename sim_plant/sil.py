@@ -1,0 +1,161 @@
+"""The closed loop over CAN: the plant node on one side of a python-can bus, the firmware on the other.
+
+Two pacings:
+
+- ``lockstep``: after sending cycle k's sensor frames the plant waits for the ECU's command (or
+  a timeout, counted as a missed command) before it integrates one control period. The result
+  does not depend on the machine's speed. The default for tests and reports.
+- ``realtime``: cycles start on the wall clock every period; whatever command the driver holds at
+  the deadline is applied (as on a test bench). Latencies are measured here.
+
+The ECU is either in this process (``embedded``: an :class:`firmware_py.Ecu` served from its own
+bus object after each sensor burst, with the simulated time as its clock: deterministic), or
+anywhere else on the bus (``external``: ``mr-ecu run`` in its own process on SocketCAN).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import can
+
+from can_dbc.codec import default_matrix
+
+PACINGS = ("lockstep", "realtime")
+
+
+@dataclass
+class SilStats:
+    cycles: int = 0
+    commands: int = 0  # valid commands taken by the driver
+    missed_commands: int = 0  # lockstep cycles that timed out waiting for a command
+    frames_sent: int = 0
+    frames_received: int = 0
+    wall_s: float = 0.0
+    sim_s: float = 0.0
+    latencies_s: list = field(default_factory=list)  # realtime: last sensor frame sent -> command in
+
+    @property
+    def sim_per_wall(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        return self.sim_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+
+class EmbeddedEcu:
+    """The firmware core in this process, on its own bus object, with simulated time."""
+
+    def __init__(self, ecu, bus: can.BusABC) -> None:
+        self.ecu = ecu
+        self.bus = bus
+
+    def serve(self, now_s: float) -> None:
+        while True:
+            msg = self.bus.recv(0)
+            if msg is None:
+                break
+            self.ecu.handle(msg, now_s)
+        for frame in self.ecu.tick(now_s):
+            self.bus.send(frame)
+
+
+class _Recorder:
+    """Every frame the plant side sends or receives, to a python-can Logger (lossless)."""
+
+    def __init__(self, path: str | None):
+        self.logger = can.Logger(path) if path else None
+
+    def __call__(self, msg: can.Message, t_s: float, rx: bool) -> None:
+        if self.logger is not None:
+            m = can.Message(timestamp=t_s, arbitration_id=msg.arbitration_id, data=msg.data,
+                            is_extended_id=msg.is_extended_id, is_rx=rx, channel=msg.channel,
+                            is_error_frame=msg.is_error_frame, is_remote_frame=msg.is_remote_frame)
+            self.logger(m)
+
+    def close(self) -> None:
+        if self.logger is not None:
+            self.logger.stop()
+
+
+def run(node, bus: can.BusABC, duration_s: float, *, rate_hz: float = 500.0, pace: str = "lockstep",
+        ecu: EmbeddedEcu | None = None, lockstep_timeout_s: float = 0.5, log_path: str | None = None,
+        on_cycle: Callable[[int], None] | None = None, bus_filter: Callable | None = None,
+        clock: Callable[[], float] = time.perf_counter) -> SilStats:
+    """Run the closed loop for ``duration_s`` of simulated time; the plant records the trace.
+
+    ``bus_filter(msgs, t_s, rx) -> msgs`` lets a fault injector drop, delay, corrupt or add frames
+    on their way (see :mod:`sim_plant.faults`). ``on_cycle(k)`` is called at the start of each cycle.
+    """
+    if pace not in PACINGS:
+        raise ValueError(f"pace must be one of {', '.join(PACINGS)}, got {pace!r}")
+    if pace == "realtime" and ecu is not None:
+        raise ValueError("realtime pacing needs an ECU on the bus (external), not an embedded one")
+    period = 1.0 / rate_hz
+    n_cycles = int(round(duration_s * rate_hz))
+    cmd_id = default_matrix().frame_id("DMP_Command")
+    stats = SilStats()
+    rec = _Recorder(log_path)
+    keep = bus_filter or (lambda msgs, t, rx: msgs)
+    t_wall0 = clock()
+
+    def take(msg: can.Message, t_s: float) -> bool:
+        """One frame received by the plant side; True when it was a valid command."""
+        stats.frames_received += 1
+        rec(msg, t_s, True)
+        ok = False
+        for m in keep([msg], t_s, True):
+            ok = node.handle(m) or ok
+        return ok
+
+    def send(msgs, t_s: float) -> None:
+        for m in keep(msgs, t_s, False):
+            bus.send(m)
+            stats.frames_sent += 1
+            rec(m, t_s, False)
+
+    try:
+        for k in range(n_cycles):
+            if on_cycle is not None:
+                on_cycle(k)
+            t_s = node.t_s
+            # late frames of the previous cycle first (held, not lost)
+            while (msg := bus.recv(0)) is not None:
+                take(msg, t_s)
+            send(node.sensor_frames(), t_s)
+            t_sent = clock()
+            if ecu is not None:
+                ecu.serve(t_s)
+                got = False
+                while (msg := bus.recv(0)) is not None:
+                    got = take(msg, t_s) or got
+                if not got:
+                    stats.missed_commands += 1
+            elif pace == "lockstep":
+                deadline = t_sent + lockstep_timeout_s
+                got = False
+                while not got:
+                    left = deadline - clock()
+                    msg = bus.recv(max(left, 0.0)) if left > 0 else None
+                    if msg is None:
+                        stats.missed_commands += 1
+                        break
+                    got = take(msg, t_s) and msg.arbitration_id == cmd_id
+            else:  # realtime: serve the bus until this cycle's wall deadline
+                deadline = t_wall0 + (k + 1) * period
+                first = True
+                while (left := deadline - clock()) > 0:
+                    msg = bus.recv(left)
+                    if msg is None:
+                        break
+                    if take(msg, t_s) and first:
+                        stats.latencies_s.append(clock() - t_sent)
+                        first = False
+            send(node.advance(period), t_s)
+            stats.cycles += 1
+    finally:
+        rec.close()
+        stats.wall_s = clock() - t_wall0
+        stats.sim_s = stats.cycles * period
+        stats.commands = node.driver.counters.accepted
+    return stats
