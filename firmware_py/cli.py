@@ -1,0 +1,241 @@
+"""``mr-ecu``: run the ECU on a CAN bus, check a configuration, replay a log, print the bus load.
+
+    mr-ecu run [--config FILE] [--interface IF --channel CH] [--bitrate BPS] [--log FILE]
+    mr-ecu check-config FILE
+    mr-ecu replay LOG [--out OUT] [--config FILE] [--with-status]
+    mr-ecu busload [--rate HZ] [--bitrate BPS]
+
+Misuse and bad input give one line on stderr and a non-zero status (2: usage, 1: input).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from . import __version__
+from .config import ConfigError, EcuConfig
+
+PROG = "mr-ecu"
+LOG_SUFFIXES = (".log", ".asc", ".blf")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, no usage block
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+class CliError(Exception):
+    """A one-line message for stderr, exit status 1."""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description="Semi-active MR suspension ECU (modified skyhook over CAN).")
+    p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    r = sub.add_parser("run", help="run the ECU on a python-can bus until SIGTERM/SIGINT")
+    r.add_argument("--config", type=Path, help="TOML configuration (default: built-in defaults)")
+    r.add_argument("--interface", help="python-can interface (socketcan, virtual, ...); "
+                                       "default: the config's [bus], else python-can's own config")
+    r.add_argument("--channel", help="bus channel (can0, ...)")
+    r.add_argument("--bitrate", type=int, help="bit rate in bit/s (SocketCAN: set with ip link instead)")
+    r.add_argument("--log", type=Path, help="log every frame received and sent (.log, .asc, .blf)")
+    r.add_argument("--max-cycles", type=int, help=argparse.SUPPRESS)
+    c = sub.add_parser("check-config", help="validate a TOML configuration")
+    c.add_argument("file", type=Path)
+    rp = sub.add_parser("replay", help="run a recorded bus log through the ECU offline")
+    rp.add_argument("log", type=Path, help="input log (.log candump -L, .asc, .blf)")
+    rp.add_argument("--out", type=Path, help="output log (format by extension; default LOG with .ecu "
+                                             "before the extension)")
+    rp.add_argument("--config", type=Path)
+    rp.add_argument("--with-status", action="store_true", help="also write the ECU_Status frames")
+    b = sub.add_parser("busload", help="worst-case bus load of the CAN matrix")
+    b.add_argument("--rate", type=float, help="control rate in Hz (default: the DBC's)")
+    b.add_argument("--bitrate", type=int, help="bit rate in bit/s (default: the DBC's)")
+    return p
+
+
+def _config(path: Path | None) -> EcuConfig:
+    if path is None:
+        return EcuConfig()
+    try:
+        return EcuConfig.from_toml(path)
+    except ConfigError as exc:
+        raise CliError(f"{path}: {exc}") from None
+
+
+def _suffix(path: Path, what: str) -> str:
+    s = path.suffix.lower()
+    if s not in LOG_SUFFIXES:
+        raise CliError(f"{path}: unsupported {what} log format {s or '(none)'!r}; use {', '.join(LOG_SUFFIXES)}")
+    return s
+
+
+# --- commands ------------------------------------------------------------------------------------
+
+def cmd_check_config(args) -> int:
+    from can_dbc import load_database
+    from can_dbc.busload import BUSLOAD_LIMIT, compute
+
+    cfg = _config(args.file)
+    load = compute(load_database(), cfg.bus.bitrate, cfg.control_rate_hz)
+    if load.load > BUSLOAD_LIMIT:
+        raise CliError(f"{args.file}: control.rate_hz: worst-case bus load {load.load * 100:.1f} % of "
+                       f"{load.bitrate_bps / 1000:g} kbit/s at {cfg.control_rate_hz:g} Hz is over "
+                       f"{BUSLOAD_LIMIT * 100:.0f} %")
+    g = cfg.gains
+    print(f"{args.file}: ok: law {cfg.law} (kd {g.kd:g}, m {g.m:g}), {cfg.control_rate_hz:g} Hz, fail-safe "
+          f"{cfg.failsafe_current_a:g} A, stale after {cfg.stale_cycles} cycles, recovery {cfg.recovery_frames} "
+          f"frames, inputs {'/'.join(cfg.input_kinds)}, bus load {load.load * 100:.1f} %")
+    return 0
+
+
+def cmd_busload(args) -> int:
+    from can_dbc import load_database
+    from can_dbc.busload import BUSLOAD_LIMIT, compute
+
+    if args.rate is not None and not args.rate > 0:
+        raise CliError(f"--rate: must be > 0, got {args.rate:g}")
+    if args.bitrate is not None and args.bitrate <= 0:
+        raise CliError(f"--bitrate: must be > 0, got {args.bitrate}")
+    load = compute(load_database(), args.bitrate, args.rate)
+    print(load.table())
+    return 0 if load.load <= BUSLOAD_LIMIT else 1
+
+
+def cmd_replay(args) -> int:
+    import can
+
+    from .core import Ecu
+    from .runloop import replay
+
+    suffix = _suffix(args.log, "input")
+    out = args.out or args.log.with_name(f"{args.log.stem}.ecu{suffix}")
+    _suffix(out, "output")
+    if out.resolve() == args.log.resolve():
+        raise CliError(f"{out}: output would overwrite the input log")
+    cfg = _config(args.config)
+    ecu = Ecu(cfg)
+    status_id = ecu.matrix.frame_id("ECU_Status")
+    if not args.log.is_file():
+        raise CliError(f"{args.log}: no such log file")
+    n_in = n_out = 0
+    try:
+        reader = can.LogReader(str(args.log))
+        writer = can.Logger(str(out))
+    except Exception as exc:  # python-can raises OSError, ValueError, struct errors...
+        raise CliError(f"{args.log}: cannot read log: {exc}") from None
+    try:
+        def counted():
+            nonlocal n_in
+            for m in reader:
+                n_in += 1
+                yield m
+        for f in replay(ecu, counted()):
+            if args.with_status or f.arbitration_id != status_id:
+                writer.on_message_received(f)
+                n_out += 1
+    except Exception as exc:
+        raise CliError(f"{args.log}: cannot read log after {n_in} frame(s): {exc}") from None
+    finally:
+        writer.stop()
+        stop = getattr(reader, "stop", None)
+        if stop:
+            stop()
+    c = ecu.counters
+    print(f"{args.log}: {n_in} frame(s) in, {n_out} frame(s) out to {out}; {c.cycles} cycles, "
+          f"{c.rejected_total} rejected, final state {ecu.state.name}")
+    return 0
+
+
+def _open_bus(args, cfg: EcuConfig):
+    import can
+
+    if args.interface:
+        kw = {"interface": args.interface}
+        if args.channel:
+            kw["channel"] = args.channel
+    else:
+        kw = cfg.bus.kwargs()
+        kw.pop("bitrate", None)
+        if args.channel:
+            kw["channel"] = args.channel
+    bitrate = args.bitrate or cfg.bus.bitrate
+    if bitrate and kw.get("interface") not in ("socketcan", "virtual"):
+        kw["bitrate"] = bitrate
+    try:
+        return can.Bus(**kw)
+    except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
+        where = ", ".join(f"{k}={v}" for k, v in kw.items()) or "python-can's config"
+        raise CliError(f"cannot open CAN bus ({where}): {exc}") from None
+
+
+def cmd_run(args) -> int:
+    from .core import Ecu
+    from .runloop import BusErrorReporter, run_loop
+    from .sdnotify import SystemdNotifier
+
+    cfg = _config(args.config)
+    log_path = args.log
+    if log_path is not None:
+        _suffix(log_path, "output")
+    bus = _open_bus(args, cfg)
+    logger = None
+    try:
+        if log_path is not None:
+            import can
+
+            try:
+                logger = can.Logger(str(log_path))
+            except OSError as exc:
+                raise CliError(f"{log_path}: cannot write log: {exc.strerror or exc}") from None
+        stop = threading.Event()
+
+        def on_signal(signum, frame):
+            stop.set()
+
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+        notifier = SystemdNotifier()
+        ecu = Ecu(cfg)
+        notifier.ready()
+        print(f"{PROG}: running, law {cfg.law}, {cfg.control_rate_hz:g} Hz on {bus.channel_info}",
+              file=sys.stderr, flush=True)
+        try:
+            stats = run_loop(ecu, bus, stop, max_cycles=args.max_cycles, reporter=BusErrorReporter(),
+                             log=logger.on_message_received if logger else None, on_cycle=notifier.cycle)
+        finally:
+            notifier.stopping()
+            for s, h in old.items():
+                signal.signal(s, h)
+        c = ecu.counters
+        print(f"{PROG}: stopped after {stats.cycles} cycles: {stats.received} frames in, {stats.sent} out, "
+              f"{c.rejected_total} rejected, {c.cycle_overruns} overruns, {stats.bus_errors} bus errors, "
+              f"max cycle {c.max_cycle_time_s * 1e6:.0f} us; final fail-safe frame "
+              f"{'sent' if stats.final_frame_sent else 'NOT sent'}", file=sys.stderr, flush=True)
+    finally:
+        if logger is not None:
+            logger.stop()
+        bus.shutdown()
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "check-config": cmd_check_config, "replay": cmd_replay, "busload": cmd_busload}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except CliError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,141 @@
+"""The shell around the core: a python-can bus, a clock, the control-rate loop, and replay.
+
+``run_loop`` takes the bus object and the clocks as arguments, so tests drive it with a pair of
+python-can ``virtual`` buses and a fake clock. A cycle is triggered by the arrival of that
+cycle's sensor frames (``Ecu.cycle_due``: every live corner has a fresh frame), with the
+core's back-up timer (period + margin after the last cycle) bounding the receive timeout.
+The compute time of each cycle (the control step and the sends) is measured with ``perf`` and
+handed to the core, which counts overruns (over one period).
+
+Bus errors (``can.CanError``, ``OSError`` from recv or send) are reported on stderr once per
+burst, counted, and retried; the loop never stops on them. When ``stop`` is set the loop sends
+the core's fail-safe frame (a last DMP_Command in FailSafe mode) and returns.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from typing import Callable, Iterable, Iterator, TextIO
+
+import can
+
+from .core import Ecu
+
+BUS_ERRORS = (can.CanError, OSError)
+
+
+@dataclass
+class RunStats:
+    cycles: int = 0
+    received: int = 0
+    sent: int = 0
+    bus_errors: int = 0
+    final_frame_sent: bool = False
+
+
+class BusErrorReporter:
+    """One stderr line at the start of a burst of bus errors, one when the bus works again."""
+
+    def __init__(self, stream: TextIO | None = None) -> None:
+        self.stream = stream
+        self.errors = 0
+        self._burst = 0
+
+    def error(self, where: str, exc: BaseException) -> None:
+        self.errors += 1
+        self._burst += 1
+        if self._burst == 1:
+            print(f"mr-ecu: bus error on {where}: {exc or type(exc).__name__} (counting, retrying)",
+                  file=self.stream or sys.stderr, flush=True)
+
+    def ok(self) -> None:
+        if self._burst:
+            print(f"mr-ecu: bus working again after {self._burst} error(s)", file=self.stream or sys.stderr,
+                  flush=True)
+            self._burst = 0
+
+
+def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
+             clock: Callable[[], float] = time.monotonic, perf: Callable[[], float] = time.perf_counter,
+             wall: Callable[[], float] = time.time, max_cycles: int | None = None,
+             log: Callable[[can.Message], None] | None = None, reporter: BusErrorReporter | None = None,
+             on_cycle: Callable[[float], None] | None = None, error_backoff_s: float = 0.01) -> RunStats:
+    """Drive ``ecu`` on ``bus`` until ``stop`` is set (or ``max_cycles`` cycles have run)."""
+    stats = RunStats()
+    rep = reporter or BusErrorReporter()
+    cfg = ecu.config
+    max_wait = cfg.period_s + cfg.backup_margin_s
+
+    def send(msg: can.Message) -> bool:
+        try:
+            bus.send(msg)
+        except BUS_ERRORS as exc:
+            rep.error("send", exc)
+            stats.bus_errors = rep.errors
+            return False
+        rep.ok()
+        stats.sent += 1
+        if log is not None:
+            out = can.Message(timestamp=wall(), arbitration_id=msg.arbitration_id, is_extended_id=False,
+                              data=msg.data, is_rx=False, channel=msg.channel)
+            log(out)
+        return True
+
+    while not stop.is_set():
+        now = clock()
+        deadline = ecu.next_deadline_s()
+        timeout = 0.0 if deadline is None else min(max(deadline - now, 0.0), max_wait)
+        try:
+            msg = bus.recv(timeout)
+        except BUS_ERRORS as exc:
+            rep.error("receive", exc)
+            stats.bus_errors = rep.errors
+            msg = None
+            stop.wait(error_backoff_s)
+        now = clock()
+        if msg is not None:
+            stats.received += 1
+            if log is not None:
+                log(msg)
+            ecu.handle(msg, now)
+        if ecu.cycle_due(now):
+            t0 = perf()
+            frames = ecu.tick(now)
+            for f in frames:
+                send(f)
+            ecu.record_cycle_time(perf() - t0)
+            stats.cycles += 1
+            if on_cycle is not None:
+                on_cycle(now)
+            if max_cycles is not None and stats.cycles >= max_cycles:
+                break
+    for f in ecu.shutdown(clock()):
+        stats.final_frame_sent = send(f)
+    return stats
+
+
+def replay(ecu: Ecu, messages: Iterable[can.Message], *, max_timer_cycles: int = 10_000) -> Iterator[can.Message]:
+    """The frames ``ecu`` would have sent for a recorded stream, time from the log's timestamps.
+
+    Like the run loop: each frame is handled at its timestamp and a cycle runs when the core
+    says it is due; the back-up timer's cycles in a gap are emitted at their deadlines (at most
+    ``max_timer_cycles`` in a row, so an hour-long gap does not become two million cycles)."""
+    for msg in messages:
+        t = msg.timestamp
+        for _ in range(max_timer_cycles):
+            deadline = ecu.next_deadline_s()
+            if deadline is None or not deadline <= t:
+                break
+            yield from _tx(ecu.tick(deadline))
+        ecu.handle(msg, t)
+        if ecu.cycle_due(t):
+            yield from _tx(ecu.tick(t))
+
+
+def _tx(frames: list) -> list:
+    for f in frames:
+        f.is_rx = False
+    return frames
