@@ -19,11 +19,9 @@ out on every tick, the status frame at its DBC cycle time (in ``now``). State ma
 
 from __future__ import annotations
 
-import enum
 import math
-from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Callable, Mapping
+from typing import Callable
 
 from can_dbc import e2e
 from can_dbc.codec import CORNERS, CornerAccel, CornerVelocity, DamperCommand, EcuStatus, FrameStatus, \
@@ -31,45 +29,11 @@ from can_dbc.codec import CORNERS, CornerAccel, CornerVelocity, DamperCommand, E
 
 from . import validity as V
 from .config import EcuConfig
-from .laws import LAW_NAMES, law_function
+from .laws import law_function
 from .output import OutputLimits, setpoint_raw
+from .states import LAW_CODES, SENSOR_STATUS_USABLE, EcuCounters, EcuState, TesterCommand
 
-
-class EcuState(enum.IntEnum):
-    """EcuMode / EcuState values of the DBC."""
-
-    STARTUP = 0
-    RUNNING = 1
-    DEGRADED = 2
-    FAILSAFE = 3
-
-
-class TesterCommand(enum.IntEnum):
-    NONE = 0
-    RESET_COUNTERS = 1
-    FORCE_FAILSAFE = 2
-    RELEASE_FAILSAFE = 3
-
-
-#: ControlLaw value of the DBC for each law name (same order as laws.LAW_NAMES).
-LAW_CODES = {name: code for code, name in enumerate(LAW_NAMES)}
-#: Sensor status values accepted: Ok, Saturated (the value is at its limit but has the right sign).
-SENSOR_STATUS_USABLE = frozenset((0, 2))
-
-
-@dataclass(frozen=True)
-class EcuCounters:
-    cycles: int
-    rejected_total: int
-    rejected: Mapping[str, int]  # by reason (see firmware_py.validity)
-    ignored: Mapping[str, int]
-    cycle_overruns: int
-    internal_faults: int  # cycles with a non-finite or failing law output
-    handler_errors: int  # unexpected exceptions caught in handle/tick (should stay 0)
-    tester_requests: int
-    saturated_frames: int
-    last_cycle_time_s: float | None
-    max_cycle_time_s: float
+__all__ = ["Ecu", "EcuCounters", "EcuState", "LAW_CODES", "TesterCommand"]
 
 
 def _bind(raw_law, gains):

@@ -37,25 +37,30 @@ class RunStats:
 
 
 class BusErrorReporter:
-    """One stderr line at the start of a burst of bus errors, one when the bus works again."""
+    """One stderr line at the start of a burst of bus errors, one when that direction (receive
+    or send) works again; bursts are counted per direction so that a failing send next to a
+    working receive does not print a line per cycle."""
 
     def __init__(self, stream: TextIO | None = None) -> None:
         self.stream = stream
         self.errors = 0
-        self._burst = 0
+        self._burst: dict[str, int] = {}
+
+    def _print(self, text: str) -> None:
+        print(f"mr-ecu: {text}", file=self.stream or sys.stderr, flush=True)
 
     def error(self, where: str, exc: BaseException) -> None:
         self.errors += 1
-        self._burst += 1
-        if self._burst == 1:
-            print(f"mr-ecu: bus error on {where}: {exc or type(exc).__name__} (counting, retrying)",
-                  file=self.stream or sys.stderr, flush=True)
+        n = self._burst.get(where, 0) + 1
+        self._burst[where] = n
+        if n == 1:
+            self._print(f"bus error on {where}: {exc or type(exc).__name__} (counting, retrying)")
 
-    def ok(self) -> None:
-        if self._burst:
-            print(f"mr-ecu: bus working again after {self._burst} error(s)", file=self.stream or sys.stderr,
-                  flush=True)
-            self._burst = 0
+    def ok(self, where: str) -> None:
+        n = self._burst.get(where, 0)
+        if n:
+            self._print(f"bus {where} working again after {n} error(s)")
+            self._burst[where] = 0
 
 
 def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
@@ -76,7 +81,7 @@ def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
             rep.error("send", exc)
             stats.bus_errors = rep.errors
             return False
-        rep.ok()
+        rep.ok("send")
         stats.sent += 1
         if log is not None:
             out = can.Message(timestamp=wall(), arbitration_id=msg.arbitration_id, is_extended_id=False,
@@ -90,6 +95,7 @@ def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
         timeout = 0.0 if deadline is None else min(max(deadline - now, 0.0), max_wait)
         try:
             msg = bus.recv(timeout)
+            rep.ok("receive")
         except BUS_ERRORS as exc:
             rep.error("receive", exc)
             stats.bus_errors = rep.errors

@@ -1,0 +1,46 @@
+"""Enumerations and read-only records of the ECU (values as the DBC defines them)."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import Mapping
+
+from .laws import LAW_NAMES
+
+
+class EcuState(enum.IntEnum):
+    """EcuMode / EcuState values of the DBC."""
+
+    STARTUP = 0
+    RUNNING = 1
+    DEGRADED = 2
+    FAILSAFE = 3
+
+
+class TesterCommand(enum.IntEnum):
+    NONE = 0
+    RESET_COUNTERS = 1
+    FORCE_FAILSAFE = 2
+    RELEASE_FAILSAFE = 3
+
+
+#: ControlLaw value of the DBC for each law name (same order as laws.LAW_NAMES).
+LAW_CODES = {name: code for code, name in enumerate(LAW_NAMES)}
+#: Sensor status values accepted: Ok, Saturated (the value is at its limit but has the right sign).
+SENSOR_STATUS_USABLE = frozenset((0, 2))
+
+
+@dataclass(frozen=True)
+class EcuCounters:
+    cycles: int
+    rejected_total: int
+    rejected: Mapping[str, int]  # by reason (see firmware_py.validity)
+    ignored: Mapping[str, int]
+    cycle_overruns: int
+    internal_faults: int  # cycles with a non-finite or failing law output
+    handler_errors: int  # unexpected exceptions caught in handle/tick (should stay 0)
+    tester_requests: int
+    saturated_frames: int
+    last_cycle_time_s: float | None
+    max_cycle_time_s: float
