@@ -140,3 +140,43 @@ def test_replay_unsupported_and_missing(tmp_path, capsys):
     assert "unsupported input log format" in capsys.readouterr().err
     assert main(["replay", str(tmp_path / "x.log")]) == 1
     assert "no such log file" in capsys.readouterr().err
+
+
+def test_systemd_unit_is_shipped_and_sane():
+    import configparser
+
+    unit = configparser.ConfigParser(strict=False, interpolation=None)
+    unit.optionxform = str
+    unit.read(DEPLOY / "mr-ecu.service")
+    svc = unit["Service"]
+    assert svc["Restart"] == "always" and svc["Type"] == "notify" and svc["KillSignal"] == "SIGTERM"
+    assert "mr-ecu run --config /etc/mr-ecu/ecu.toml" in svc["ExecStart"]
+    assert svc["CPUSchedulingPolicy"] == "fifo" and "WatchdogSec" in svc
+    assert unit["Install"]["WantedBy"] == "multi-user.target"
+
+
+NO_NUMPY = """
+import sys
+sys.modules["numpy"] = None  # any import of numpy now fails
+from firmware_py import Ecu, EcuConfig
+from firmware_py.cli import main
+from firmware_py.testing import SensorFeed
+ecu = Ecu(EcuConfig(input_kinds=("velocity", "accel", "auto", "auto")))
+feed = SensorFeed()
+t = 0.0
+for _ in range(20):
+    for c in range(4):
+        ecu.handle(feed.velocity(c, 0.2, 0.0, t), t)
+        ecu.handle(feed.accel(c, 0.1, 0.0, t), t)
+    ecu.tick(t)
+    t += 0.002
+assert ecu.state.name == "RUNNING", ecu.state
+assert main(["busload"]) == 0
+print("ok", "numpy" in sys.modules and sys.modules["numpy"] is None)
+"""
+
+
+def test_ecu_runs_without_numpy():
+    r = subprocess.run([sys.executable, "-c", NO_NUMPY], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1] == "ok True"
