@@ -57,6 +57,7 @@ class CornerAccel:
 class DamperCommand:
     currents_a: Quad
     mode: int
+    input_counter: int = 15  # alive counter of the last sensor frame used; 15 = none
 
 
 @dataclass(frozen=True)
@@ -125,12 +126,13 @@ def _acc_to(v: CornerAccel):
 
 
 def _cmd_from(name, s):
-    return DamperCommand(tuple(s[f"CurrentSetpoint{c}_A"] for c in CORNERS), s["EcuMode"])
+    return DamperCommand(tuple(s[f"CurrentSetpoint{c}_A"] for c in CORNERS), s["EcuMode"], s["InputCounterEcho"])
 
 
 def _cmd_to(v: DamperCommand):
     d = {f"CurrentSetpoint{c}_A": v.currents_a[k] for k, c in enumerate(CORNERS)}
     d["EcuMode"] = v.mode
+    d["InputCounterEcho"] = v.input_counter
     return "DMP_Command", d
 
 

@@ -110,10 +110,11 @@ _LAWS: dict[str, Callable] = {
 
 
 def limit_current(current_a, i_max_a: float = I_MAX_A):
-    """Clamp to [0, i_max_a] with arithmetic only (floats and arrays alike). NaN stays NaN:
-    the ECU's output stage replaces it; the laws never make one from finite input."""
-    current_a = current_a * (current_a > 0)
-    return current_a - (current_a - i_max_a) * (current_a > i_max_a)
+    """Clamp to [0, i_max_a] with arithmetic only (floats and arrays alike), exact for any
+    finite demand. A non-finite demand gives NaN: the ECU's output stage treats it as a fault."""
+    over = current_a > i_max_a
+    inside = (current_a > 0) > over  # 0 < current <= i_max (bool > bool works elementwise too)
+    return current_a * inside + i_max_a * over
 
 
 def make_law(name: str, gains: LawGains | None = None) -> Callable:

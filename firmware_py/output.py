@@ -1,7 +1,7 @@
 """Output stage of the ECU: from a law's demand to a raw, sendable current setpoint.
 
 Pure integer arithmetic on the DBC's raw units (the CurrentSetpoint signal's scale, one LSB =
-0.125 mA in the matrix), so that the clamp, the quantisation and the slew limit are exact and
+0.25 mA in the matrix), so that the clamp, the quantisation and the slew limit are exact and
 the value sent is the value checked. Order: non-finite -> fault; clamp to [0, I_MAX]; round to
 the nearest LSB; limit the step from the previous setpoint to ``max_step_raw`` LSBs.
 """

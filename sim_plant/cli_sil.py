@@ -99,7 +99,7 @@ def run_sil(road, spec, duration_s: float, rate_hz: float = 500.0, *, params=Non
             log_path: str | None = None, ecu_config=None, sensor: SensorModel = SensorModel(),
             command_timeout_s: float = COMMAND_TIMEOUT_S, dt_s: float | None = None,
             record_rate_hz: float | None = 1000.0, injector=None, lockstep_timeout_s: float = 0.5,
-            ecu_log_path: str | None = None) -> SilResult:
+            ecu_log_path: str | None = None, on_cycle=None) -> SilResult:
     """Closed loop of the car and the firmware over a python-can bus; see the module doc."""
     from .cli_options import params_from_args  # noqa: F401  (keeps the import graph obvious)
     from .params import DamperParams, DriverParams, ParamSet, VehicleParams
@@ -119,6 +119,9 @@ def run_sil(road, spec, duration_s: float, rate_hz: float = 500.0, *, params=Non
     hooks = {}
     if injector is not None:
         hooks = {"bus_filter": injector.filter, "on_cycle": injector.on_cycle}
+    if on_cycle is not None:
+        inner = hooks.get("on_cycle")
+        hooks["on_cycle"] = on_cycle if inner is None else (lambda k: (inner(k), on_cycle(k)))
 
     if bus == "virtual":
         from firmware_py import Ecu
@@ -132,6 +135,8 @@ def run_sil(road, spec, duration_s: float, rate_hz: float = 500.0, *, params=Non
         return SilResult(plant.trace(), stats, ecu, node)
 
     channel = channel or "vcan0"
+    if pace == "lockstep":  # the plant is the clock: the ECU's back-up timer must not race it
+        cfg = cfg.replace(backup_margin_s=cfg.period_s)  # the longest the ECU allows
     proc = None
     with can.Bus(interface="socketcan", channel=channel, receive_own_messages=False) as plant_bus:
         try:

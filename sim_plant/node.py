@@ -53,6 +53,7 @@ class SensorNode:
         self.matrix = matrix or default_matrix()
         self._rng = random.Random(model.seed)
         self._counter = [0, 0, 0, 0]
+        self.last_counter: int | None = None  # alive counter of the last frame sent
         self._limits = {}
         for kind, msg, sigs in (("velocity", "SNS_FL_Velocity", ("BodyVelocity_mps", "WheelVelocity_mps")),
                                 ("accel", "SNS_FL_Accel", ("BodyAccel_mps2", "WheelAccel_mps2"))):
@@ -88,6 +89,7 @@ class SensorNode:
         out = []
         for c in range(4):
             out.append(self.matrix.message_for(self.values(sensors, c), self._counter[c], timestamp=now_s))
+            self.last_counter = self._counter[c]
             self._counter[c] = e2e.next_counter(self._counter[c])
         return out
 
@@ -114,6 +116,7 @@ class DamperDriver:
         self._last_valid_s: float | None = None
         self._timed_out = True
         self.last_mode = 0
+        self.last_echo = 15  # InputCounterEcho of the last valid command
         self.counters = DriverCounters()
         self._tx_counter = {"DRV_Status": 0, "DRV_Faults": 0}
         self._next_tx = {"DRV_Status": 0.0, "DRV_Faults": 0.0}
@@ -138,6 +141,7 @@ class DamperDriver:
         cmd: DamperCommand = d.value
         self._setpoints = tuple(min(max(i, 0.0), 0.5) for i in cmd.currents_a)
         self.last_mode = cmd.mode
+        self.last_echo = cmd.input_counter
         self._last_valid_s = now_s
         self._timed_out = False
         self.counters.accepted += 1

@@ -140,7 +140,10 @@ def run(node, bus: can.BusABC, duration_s: float, *, rate_hz: float = 500.0, pac
                     if msg is None:
                         stats.missed_commands += 1
                         break
-                    got = take(msg, t_s) and msg.arbitration_id == cmd_id
+                    # this cycle's answer: a valid command computed from the frames just sent
+                    # (InputCounterEcho); an older one is applied too, but waited past
+                    got = (take(msg, t_s) and msg.arbitration_id == cmd_id
+                           and node.driver.last_echo in (node.sensors.last_counter, 15))
             else:  # realtime: serve the bus until this cycle's wall deadline
                 deadline = t_wall0 + (k + 1) * period
                 first = True

@@ -74,8 +74,8 @@ def test_ranges_suit_the_physics(db):
     v = db.get_message_by_name("SNS_FL_Velocity")
     body = v.get_signal_by_name("BodyVelocity_mps")
     # Eq. 5 at kd = 3, m = 2: di/dv = 6 v; one velocity LSB at 0.3 m/s moves the current by
-    # well under the 0.125 mA command LSB, so the law output is not visibly quantised.
-    assert 6 * 0.3 * body.scale < 0.000125 * 2
+    # under the 0.25 mA command LSB, so the law output is not visibly quantised.
+    assert 6 * 0.3 * body.scale < 0.00025
     assert body.maximum >= 3.0
     wheel_acc = db.get_message_by_name("SNS_FL_Accel").get_signal_by_name("WheelAccel_mps2")
     assert wheel_acc.maximum >= 100 * 9.81  # a hard pothole stays well inside the range

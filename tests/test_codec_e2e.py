@@ -37,7 +37,7 @@ def test_frame_crc_matches_independent_crc_over_data_id_and_payload(payload):
 LIMIT_VALUES = [
     CornerVelocity(0, 3.2767, -6.5536), CornerVelocity(3, -3.2768, 6.5534), CornerVelocity(1, 0.0, 0.0, 3),
     CornerAccel(2, 52.4287, -1048.576), CornerAccel(1, -52.4288, 1048.574, 2),
-    DamperCommand((0.0, 0.5, 0.000125, 0.499875), 3), DamperCommand((0.5, 0.5, 0.5, 0.5), 0),
+    DamperCommand((0.0, 0.5, 0.00025, 0.49975), 3, 0), DamperCommand((0.5, 0.5, 0.5, 0.5), 0, 15),
     DriverStatus((0.0, 1.023, 0.5, 0.001), 25.5, 3), DriverStatus((0.0,) * 4, 0.0, 0),
     DriverFaults((True, False, True, False), (False, True, False, True), (True, True, True, True), True),
     DriverFaults((False,) * 4, (False,) * 4, (False,) * 4, False),
@@ -152,11 +152,11 @@ def test_decode_reports_length_id_and_kind(m):
 
 
 def test_out_of_range_raw_value_with_good_crc_is_rejected(m):
-    """A current raw value above 0.5 A (4001..4095) is a well-formed frame but out of range."""
+    """A current raw value above 0.5 A (2001..2047) is a well-formed frame but out of range."""
     frame_id, data = m.encode(DamperCommand((0.5, 0, 0, 0), 1), 2)
     bad = bytearray(data)
     bad[2] = 0xFF
-    bad[3] |= 0x0F  # FL raw = 0xFFF
+    bad[3] |= 0x07  # FL raw = 0x7FF (11 bits)
     e2e.protect(bad, m.data_id("DMP_Command"), 2)
     assert m.decode(frame_id, bytes(bad)).status is FrameStatus.OUT_OF_RANGE
 

@@ -113,7 +113,8 @@ def test_startup_timeout_without_any_corner_is_failsafe():
 
 @pytest.mark.parametrize("demand,expected", [
     (0.5 - LSB, 0.5 - LSB), (0.5, 0.5), (0.5 + LSB, 0.5), (0.5 + LSB / 2, 0.5), (1e300, 0.5),
-    (0.0, 0.0), (-LSB, 0.0), (-1e300, 0.0), (0.49 * LSB, 0.0), (0.51 * LSB, LSB), (0.123456, 0.123500),
+    (0.0, 0.0), (-LSB, 0.0), (-1e300, 0.0), (0.49 * LSB, 0.0), (0.51 * LSB, LSB),
+    (0.123456, round(0.123456 / LSB) * LSB),
     (1.4999 * LSB, LSB), (1.5001 * LSB, 2 * LSB),
 ])
 def test_clamp_and_quantisation(demand, expected):
@@ -125,10 +126,12 @@ def test_clamp_and_quantisation(demand, expected):
 
 
 def test_quantisation_step_comes_from_the_dbc():
-    assert Ecu().limits.lsb_a == LSB == 0.000125 and Ecu().limits.raw_max == 4000
+    sig = M.signal("DMP_Command", "CurrentSetpointFL_A")
+    assert Ecu().limits.lsb_a == sig.scale == LSB
+    assert Ecu().limits.raw_max == round(min(0.5, sig.maximum) / LSB) <= 2 ** sig.length - 1
 
 
-SLEW = 10.0  # A/s: 0.02 A per 2 ms cycle = 160 LSB
+SLEW = 10.0  # A/s: 0.02 A per 2 ms cycle (a whole number of LSBs: 160 of 0.125 mA, 80 of 0.25 mA)
 STEP = 0.02
 
 
@@ -161,7 +164,7 @@ def test_slew_ramp_and_failsafe_is_immediate():
 
 
 @pytest.mark.parametrize("failsafe,expected", [(0.0, 0.0), (0.1, 0.1), (0.25, 0.25), (0.5, 0.5),
-                                               (0.1000624, 0.1), (0.1000626, 0.100125)])
+                                               (0.1001249, 0.1), (0.1001251, 0.10025)])
 def test_failsafe_current(failsafe, expected):
     ecu = Ecu(EcuConfig(failsafe_current_a=failsafe))
     feed = SensorFeed()

@@ -65,10 +65,9 @@ def test_limit_current(x, expected):
     assert limit_current(x) == expected
 
 
-@pytest.mark.xfail(strict=True, reason="limit_current's arithmetic clamp cancels above ~1e16 A "
-                   "(x - (x - 0.5) == 0); the ECU clamps with its own output stage instead")
 def test_limit_current_huge_demand():
     assert limit_current(1e300) == 0.5
+    assert limit_current(1e17) == 0.5 and limit_current(-1e300) == 0.0
 
 
 def test_limit_current_keeps_nan_for_the_output_stage():
