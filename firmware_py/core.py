@@ -20,6 +20,7 @@ out on every tick, the status frame at its DBC cycle time (in ``now``). State ma
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 from types import MappingProxyType
 from typing import Callable
 
@@ -34,6 +35,10 @@ from .output import OutputLimits, setpoint_raw
 from .states import LAW_CODES, SENSOR_STATUS_USABLE, EcuCounters, EcuState, TesterCommand
 
 __all__ = ["Ecu", "EcuCounters", "EcuState", "LAW_CODES", "TesterCommand"]
+
+#: DMP_Command carries InputCounterEcho (the alive counter of the last sensor frame accepted).
+_HAS_INPUT_ECHO = "input_counter" in {f.name for f in fields(DamperCommand)}
+NO_INPUT_COUNTER = 15
 
 
 def _bind(raw_law, gains):
@@ -92,6 +97,7 @@ class Ecu:
         self._raw = [self._fs_raw] * 4
         self._cmd_counter = 0
         self._status_counter = 0
+        self._input_counter = NO_INPUT_COUNTER
         self._forced = False
         self._fault_active = False
         self._fault_latched = False
@@ -167,6 +173,7 @@ class Ecu:
             if value.sensor_status == 2:
                 self._saturated += 1
             self._accept(corner, src, value, now)
+            self._input_counter = dec.counter
         elif frame_id == self._tst_id:
             if self._counter_ok(frame_id, dec.counter, None, None, allow_skip=True):
                 self._tester(value)
@@ -338,7 +345,10 @@ class Ecu:
     # --- output -------------------------------------------------------------------------------
     def _command_message(self, now: float):
         lsb = self.limits.lsb_a
-        cmd = DamperCommand(tuple(r * lsb for r in self._raw), int(self._state))
+        if _HAS_INPUT_ECHO:
+            cmd = DamperCommand(tuple(r * lsb for r in self._raw), int(self._state), self._input_counter)
+        else:
+            cmd = DamperCommand(tuple(r * lsb for r in self._raw), int(self._state))
         msg = self.matrix.message_for(cmd, self._cmd_counter, now if now == now else 0.0)
         self._cmd_counter = e2e.next_counter(self._cmd_counter)
         return msg

@@ -236,3 +236,19 @@ def test_shutdown_frame_is_failsafe():
     (msg,) = ecu.shutdown(t)
     d = M.decode_message(msg).value
     assert d.mode == EcuState.FAILSAFE and d.currents_a == (0.25,) * 4
+
+
+def test_command_echoes_the_last_accepted_sensor_counter():
+    if "InputCounterEcho" not in {s.name for s in M.message("DMP_Command").signals}:
+        pytest.skip("the matrix has no InputCounterEcho")
+    ecu = Ecu(EcuConfig())
+    (first,) = [f for f in ecu.tick(0.0) if f.arbitration_id == M.frame_id("DMP_Command")]
+    assert M.decode_message(first).value.input_counter == 15  # nothing accepted yet
+    feed = SensorFeed()
+    _, frames = feed.drive(ecu, 17)
+    echoes = [c.input_counter for c in commands(M, frames)]
+    assert echoes == [k % 15 for k in range(17)]
+    bad = feed.velocity(0, 0.0, 0.0)
+    bad.data[0] ^= 1  # a dropped frame does not change the echo
+    ecu.handle(bad, 1.0)
+    assert commands(M, ecu.tick(1.0))[0].input_counter == 16 % 15
