@@ -1,0 +1,334 @@
+"""The five cases of the paper's Section 4: what is run, and the numbers taken from the runs.
+
+Every run is described by its ``mr-sim`` command-line options (:class:`Run`), so the report can
+print the exact command that reproduces it and the run itself is built from those same options.
+MR runs are the closed loop with the firmware over python-can's virtual bus (``mr-sim sil``);
+passive runs are offline (``mr-sim run --control passive``). The analysis functions are pure:
+traces in, a :class:`CaseResult` (table rows of plain floats) out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import metrics
+from .roads import sweep_amplitude_m
+from .trace import Trace
+
+RATE_HZ = 500.0
+RECORD_HZ = 1000.0
+KD, M_EXP = 3.0, 2.0
+CONTROL_ARGV = ("--control", "skyhook", "--kd", "3", "--m", "2", "--rate", "500")
+PASSIVE_ARGV = ("--control", "passive", "--rate", "500")
+KEEP_COLUMNS = ("t", "a_g", "a_theta", "a_phi", "a_u1", "F_t1", "F_t2", "F_t3", "F_t4", "a_r1", "x_r1",
+                "i_1", "i_2", "i_3", "i_4")
+CASE_NAMES = ("harmonic", "asymmetric", "sweep", "pulse", "random")
+ROAD_CLASS = "C"
+RANDOM_SEED = 1
+UNITS = {"a_g": "m/s^2", "a_u1": "m/s^2", "a_theta": "rad/s^2", "a_phi": "rad/s^2", "F_t1": "N"}
+
+
+def _num(x: float) -> str:
+    return repr(float(x)) if not float(x).is_integer() else str(int(x))
+
+
+@dataclass(frozen=True)
+class Run:
+    """One simulated run, as the options of ``mr-sim sil`` (MR) or ``mr-sim run`` (passive)."""
+
+    key: str  # file stem, e.g. "harmonic_mr"
+    road_argv: tuple[str, ...]
+    duration_s: float
+    suspension: str  # "mr": firmware over the bus; "passive": offline
+
+    def argv(self) -> list[str]:
+        ctrl = CONTROL_ARGV if self.suspension == "mr" else PASSIVE_ARGV
+        return [*self.road_argv, *ctrl, "--duration", _num(self.duration_s)]
+
+    def command(self, csv_path: str | None = None) -> str:
+        head = ["mr-sim", "sil", "--bus", "virtual", "--pace", "lockstep"] if self.suspension == "mr" \
+            else ["mr-sim", "run"]
+        tail = ["--out", csv_path] if csv_path else []
+        return " ".join(head + self.argv() + tail)
+
+
+def _parser() -> argparse.ArgumentParser:
+    from .cli_options import add_road_and_control_args
+
+    p = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
+    add_road_and_control_args(p)
+    return p
+
+
+def parse_run(run: Run) -> argparse.Namespace:
+    """The options of ``run`` as ``mr-sim`` parses them."""
+    return _parser().parse_args(run.argv())
+
+
+def execute(run: Run, columns=KEEP_COLUMNS):
+    """Run it (as the CLI would) and return (Trace with ``columns``, SilStats or None)."""
+    from .cli_options import controller_spec_from_args, params_from_args, road_from_args
+
+    args = parse_run(run)
+    params = params_from_args(args)
+    road = road_from_args(args, params)
+    spec = controller_spec_from_args(args)
+    if run.suspension == "mr":
+        from .cli_sil import run_sil
+
+        res = run_sil(road, spec, args.duration, args.rate, params=params, bus="virtual", pace="lockstep",
+                      record_rate_hz=args.record_rate)
+        trace, stats = res.trace, res.stats
+    else:
+        from .runner import simulate
+
+        trace = simulate(road, None, args.duration, args.rate, "passive", params.vehicle, params.damper,
+                         params.driver, args.dt, args.record_rate)
+        stats = None
+    return Trace({c: np.asarray(trace[c]) for c in columns}, dict(trace.meta)), stats
+
+
+# --- the plan -------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Plan:
+    """Durations and windows of all cases (default, or ``quick`` for tests)."""
+
+    quick: bool = False
+    harmonic_s: float = 10.0
+    steady_measure_s: float = 4.0  # harmonic cases: whole periods in the last this many seconds
+    sweep_n: int = 40  # MR frequencies (firmware in the loop), log spaced
+    sweep_dense: int = 5  # passive/offline curve: this many points per MR interval
+    sweep_settle_s: float = 4.0
+    sweep_measure_s: float = 2.0
+    sweep_min_periods: int = 2
+    f_start_hz: float = 0.5
+    f_end_hz: float = 25.0
+    pulse_s: float = 5.0
+    random_s: float = 60.0
+    random_skip_s: float = 2.0  # start transient left out of the random-road statistics
+
+    @classmethod
+    def make(cls, quick: bool) -> "Plan":
+        if not quick:
+            return cls()
+        return cls(True, harmonic_s=3.0, steady_measure_s=1.4, sweep_n=4, sweep_dense=3, sweep_settle_s=1.0,
+                   sweep_measure_s=0.5, sweep_min_periods=1, pulse_s=2.0, random_s=8.0, random_skip_s=1.0)
+
+    def sweep_freqs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(MR frequencies, dense frequencies); dense[::sweep_dense] are the MR ones."""
+        dense = np.geomspace(self.f_start_hz, self.f_end_hz, 1 + (self.sweep_n - 1) * self.sweep_dense)
+        return dense[::self.sweep_dense].copy(), dense
+
+    def sweep_periods(self, f_hz: float) -> int:
+        return max(self.sweep_min_periods, int(math.ceil(self.sweep_measure_s * f_hz - 1e-9)))
+
+
+def harmonic_argv(left_m: float, right_m: float, f_hz: float, delay_s: float = 0.17) -> tuple[str, ...]:
+    return ("--road", "harmonic", "--amp-left", _num(left_m), "--amp-right", _num(right_m),
+            "--freq", _num(f_hz), "--delay", _num(delay_s))
+
+
+PULSE_ARGV = ("--road", "pulse", "--amp-left", "0.02", "--amp-right", "0.01", "--w0", "10.4", "--mu", "3",
+              "--delay", "0.17")
+RANDOM_ARGV = ("--road", "iso8608", "--class", ROAD_CLASS, "--speed", "50", "--delay", "0.199",
+               "--right-scale", "0.5", "--seed", str(RANDOM_SEED))
+
+
+def runs_for(case: str, plan: Plan) -> list[Run]:
+    """The runs of one case (MR and passive)."""
+    if case == "harmonic":
+        return _pair(case, harmonic_argv(0.02, 0.02, 1.5), plan.harmonic_s)
+    if case == "asymmetric":
+        return _pair(case, harmonic_argv(0.025, 0.005, 1.5), plan.harmonic_s)
+    if case == "pulse":
+        return _pair(case, PULSE_ARGV, plan.pulse_s)
+    if case == "random":
+        return _pair(case, RANDOM_ARGV, plan.random_s)
+    if case == "sweep":
+        freqs, _ = plan.sweep_freqs()
+        out = []
+        for k, f in enumerate(freqs):
+            a = float(sweep_amplitude_m(f))
+            d = plan.sweep_settle_s + plan.sweep_periods(f) / f
+            out.append(Run(f"sweep_mr_{k:02d}", harmonic_argv(a, a, f), d, "mr"))
+        return out
+    raise ValueError(f"unknown case {case!r}; choose from {', '.join(CASE_NAMES)}")
+
+
+def _pair(case: str, argv, duration_s: float) -> list[Run]:
+    return [Run(f"{case}_mr", tuple(argv), duration_s, "mr"), Run(f"{case}_passive", tuple(argv), duration_s, "passive")]
+
+
+# --- analysis (pure) --------------------------------------------------------------------------
+
+@dataclass
+class CaseResult:
+    name: str
+    rows: list[dict] = field(default_factory=list)  # {"label", "passive", "mr", "change_pct"}
+    window_s: tuple[float, float] | None = None
+    extra: dict = field(default_factory=dict)
+
+    def add(self, label: str, passive: float, mr: float, pct: bool = True) -> None:
+        """A table row; ``pct=False`` for quantities whose ratio means nothing (frequencies)."""
+        ok = pct and math.isfinite(passive) and math.isfinite(mr) and passive != 0.0
+        change = 100.0 * (mr / passive - 1.0) if ok else math.nan
+        self.rows.append({"label": label, "passive": float(passive), "mr": float(mr), "change_pct": change})
+
+    def row(self, label_start: str) -> dict:
+        for r in self.rows:
+            if r["label"].startswith(label_start):
+                return r
+        raise KeyError(label_start)
+
+
+def steady_window(trace: Trace, f_hz: float, measure_s: float, min_periods: int = 1) -> tuple[float, float]:
+    """(start, end) of the last whole periods of f_hz that fit in the last measure_s seconds."""
+    n = max(min_periods, int(math.floor(measure_s * f_hz + 1e-9)))
+    end = float(trace.t[-1])
+    return end - n / f_hz, end
+
+
+def _open_window(trace: Trace, window: tuple[float, float]) -> Trace:
+    """Samples with start < t <= end (whole periods: the start sample is the end one, shifted)."""
+    keep = (trace.t > window[0] + 1e-9) & (trace.t <= window[1] + 1e-9)
+    return Trace({k: v[keep] for k, v in trace.columns.items()})
+
+
+def fs_of(trace: Trace) -> float:
+    return 1.0 / float(np.median(np.diff(trace.t)))
+
+
+def _rms_peak_rows(res: CaseResult, p: Trace, m: Trace, names) -> None:
+    for n in names:
+        res.add(f"RMS {n} ({UNITS[n]})", metrics.rms(p[n]), metrics.rms(m[n]))
+    for n in names:
+        res.add(f"peak {n} ({UNITS[n]})", metrics.peak(p[n]), metrics.peak(m[n]))
+
+
+def analyse_steady(name: str, passive: Trace, mr: Trace, names, plan: Plan, f_hz: float = 1.5) -> CaseResult:
+    """Harmonic cases: RMS, peak and Wk RMS over whole periods of the steady state."""
+    window = steady_window(mr, f_hz, plan.steady_measure_s)
+    p, m = _open_window(passive, window), _open_window(mr, window)
+    res = CaseResult(name, window_s=window)
+    _rms_peak_rows(res, p, m, names)
+    res.add("ISO 2631 Wk RMS a_g (m/s^2)", metrics.wk_rms(p.a_g, fs_of(p)), metrics.wk_rms(m.a_g, fs_of(m)))
+    res.add("mean coil current FL (A)", 0.0, float(np.mean(m.i_1)), pct=False)
+    return res
+
+
+PULSE_SIGNALS = ("a_g", "a_theta", "a_phi", "F_t1")
+
+
+def analyse_pulse(passive: Trace, mr: Trace) -> CaseResult:
+    """Rounded pulse: peak, RMS and 5 % settling time (from t = 0) of each signal."""
+    res = CaseResult("pulse", window_s=(float(mr.t[0]), float(mr.t[-1])))
+    _rms_peak_rows(res, passive, mr, PULSE_SIGNALS)
+    for n in PULSE_SIGNALS:
+        res.add(f"settling time {n}, 5 % of peak (s)", metrics.settling_time(passive.t, passive[n], 0.05, 0.0),
+                metrics.settling_time(mr.t, mr[n], 0.05, 0.0))
+    res.add("ISO 2631 Wk RMS a_g (m/s^2)", metrics.wk_rms(passive.a_g, fs_of(passive)),
+            metrics.wk_rms(mr.a_g, fs_of(mr)))
+    return res
+
+
+RANDOM_SIGNALS = ("a_g", "a_theta", "a_phi", "F_t1")
+BANDS_HZ = ((0.5, 2.0), (2.0, 8.0))
+
+
+def band_mean(f, y, band) -> float:
+    """Mean of y over band[0] <= f <= band[1] (nan if no point falls in the band)."""
+    sel = (np.asarray(f) >= band[0]) & (np.asarray(f) <= band[1])
+    return float(np.mean(np.asarray(y)[sel])) if np.any(sel) else math.nan
+
+
+def random_psds(trace: Trace, skip_s: float) -> dict:
+    """Welch PSDs (metrics.psd defaults: 4 s Hann segments) of the random-road signals."""
+    w = trace.window(skip_s, None)
+    fs = fs_of(w)
+    out = {}
+    for n in RANDOM_SIGNALS:
+        f, pxx = metrics.psd(w[n], fs)
+        out["f_hz"] = f
+        out[n] = pxx
+    return out
+
+
+def analyse_random(passive: Trace, mr: Trace, plan: Plan, static_load_n: float) -> CaseResult:
+    window = (plan.random_skip_s, float(mr.t[-1]))
+    p, m = passive.window(*window), mr.window(*window)
+    res = CaseResult("random", window_s=window)
+    _rms_peak_rows(res, p, m, RANDOM_SIGNALS)
+    res.add("ISO 2631 Wk RMS a_g (m/s^2)", metrics.wk_rms(p.a_g, fs_of(p)), metrics.wk_rms(m.a_g, fs_of(m)))
+    res.add("DLC_1", metrics.dlc(p.F_t1, static_load_n), metrics.dlc(m.F_t1, static_load_n))
+    pp, pm = random_psds(passive, plan.random_skip_s), random_psds(mr, plan.random_skip_s)
+    for n in RANDOM_SIGNALS:
+        for band in BANDS_HZ:
+            res.add(f"mean PSD {n}, {band[0]:g}-{band[1]:g} Hz ({UNITS[n]})^2/Hz",
+                    band_mean(pp["f_hz"], pp[n], band), band_mean(pm["f_hz"], pm[n], band))
+    res.extra = {"psd_passive": pp, "psd_mr": pm}
+    return res
+
+
+def sweep_point_metrics(window: Trace, static_load_n: float) -> tuple[float, float]:
+    """(T_ag, DLC_1) over one steady-state window."""
+    return metrics.t_ag(window.a_g, window.a_r1), metrics.dlc(window.F_t1, static_load_n)
+
+
+def sweep_windows(traces, freqs, plan: Plan) -> list[Trace]:
+    """Each trace cut to its steady-state whole periods."""
+    out = []
+    for tr, f in zip(traces, freqs):
+        n = plan.sweep_periods(f)
+        out.append(_open_window(tr, (float(tr.t[-1]) - n / f, float(tr.t[-1]))))
+    return out
+
+
+SWEEP_BANDS_HZ = {"T_ag": ((2.0, 8.0),), "DLC_1": ((2.0, 6.5), (6.5, 15.5))}
+
+
+def analyse_sweep(freqs, mr: dict, passive: dict, dense: dict) -> CaseResult:
+    """T_ag and DLC_1 against frequency. ``mr``/``passive``: {"T_ag": array, "DLC_1": array} at
+    ``freqs``; ``dense``: {"f_hz", "T_ag_passive", "T_ag_offline", ...} on the fine grid."""
+    freqs = np.asarray(freqs)
+    res = CaseResult("sweep")
+    for q in ("T_ag", "DLC_1"):
+        kp, km = int(np.argmax(passive[q])), int(np.argmax(mr[q]))
+        res.add(f"peak {q}", passive[q][kp], mr[q][km])
+        res.add(f"frequency of the {q} peak (Hz)", freqs[kp], freqs[km], pct=False)
+    for q, bands in SWEEP_BANDS_HZ.items():
+        for band in bands:
+            res.add(f"mean {q}, {band[0]:g}-{band[1]:g} Hz", band_mean(freqs, passive[q], band),
+                    band_mean(freqs, mr[q], band))
+    kd = int(np.argmax(dense["T_ag_passive"]))
+    ko = int(np.argmax(dense["T_ag_offline"]))
+    res.extra = {"dense_peak_passive": (float(dense["f_hz"][kd]), float(dense["T_ag_passive"][kd])),
+                 "dense_peak_offline": (float(dense["f_hz"][ko]), float(dense["T_ag_offline"][ko]))}
+    return res
+
+
+SWEEP_COLUMNS = ("t", "a_g", "a_r1", "F_t1")
+
+
+def sweep_offline(plan: Plan) -> tuple[list[Trace], list[Trace]]:
+    """Steady-state windows on the dense grid: the passive car, and the MR car with the same
+    skyhook law evaluated offline (fused, no bus), one batched call each."""
+    from firmware_py.laws import LawGains, make_law
+
+    from .roads import sweep_point
+    from .runner import simulate_batch
+
+    _, dense = plan.sweep_freqs()
+    duration = plan.sweep_settle_s + max(plan.sweep_periods(f) / f for f in dense)
+    duration = math.ceil(duration * RATE_HZ) / RATE_HZ
+    roads = [sweep_point(f, 0.01, 1.3, 0.17) for f in dense]
+    out = []
+    for ctrl, susp in ((None, "passive"), (make_law("skyhook", LawGains(kd=KD, m=M_EXP)), "mr")):
+        traces = simulate_batch(roads, ctrl, duration, RATE_HZ, susp, record_rate_hz=RECORD_HZ,
+                                columns=list(SWEEP_COLUMNS))
+        out.append(sweep_windows(traces, dense, plan))
+    return out[0], out[1]
