@@ -36,7 +36,7 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Semi-active MR suspension ECU (modified skyhook over CAN).")
     p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
+    sub.required = False  # checked in main(), after unknown options (a clearer message)
     r = sub.add_parser("run", help="run the ECU on a python-can bus until SIGTERM/SIGINT")
     r.add_argument("--config", type=Path, help="TOML configuration (default: built-in defaults)")
     r.add_argument("--interface", help="python-can interface (socketcan, virtual, ...); "
@@ -227,7 +227,12 @@ COMMANDS = {"run": cmd_run, "check-config": cmd_check_config, "replay": cmd_repl
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    if args.command is None:
+        parser.error(f"missing COMMAND ({', '.join(COMMANDS)})")
     try:
         return COMMANDS[args.command](args)
     except CliError as exc:

@@ -32,7 +32,8 @@ def test_version_and_help():
     assert r.returncode == 0 and all(c in r.stdout for c in ("run", "check-config", "replay", "busload"))
 
 
-@pytest.mark.parametrize("argv", [["busload", "--bogus"], ["frobnicate"], ["replay"], ["busload", "--rate", "x"]])
+@pytest.mark.parametrize("argv", [["--bogus"], ["busload", "--bogus"], ["frobnicate"], ["replay"], [],
+                                  ["busload", "--rate", "x"]])
 def test_misuse_is_one_line_exit_2(argv):
     r = run_cli(*argv)
     assert r.returncode == 2
