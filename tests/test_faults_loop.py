@@ -104,7 +104,7 @@ def run(faults=(), duration_s: float = 1.0, seed: int = 0, mangle=None, config: 
 def law_a(v_body_mps: float, v_wheel_mps: float) -> float:
     """Eq. 5 written out, clamped to [0, 0.5 A] and rounded to the DBC's LSB (reference)."""
     i = GAINS.kd * abs(v_body_mps) ** GAINS.m if v_body_mps * (v_body_mps - v_wheel_mps) > 0 else 0.0
-    return round(min(i, 0.5) / LSB_A) * LSB_A
+    return math.floor(min(i, 0.5) / LSB_A + 0.5) * LSB_A
 
 
 def law_per_cycle(probe: Probe, corner: int) -> dict[float, float]:
@@ -153,11 +153,16 @@ def passive_rms() -> float:
 _CLEAN = {}
 
 
-def clean_rms() -> float:
-    if "rms" not in _CLEAN:
+def clean_trace():
+    """The fault-free closed-loop run over the RMS window (run once)."""
+    if "trace" not in _CLEAN:
         res, _ = run((), RMS_END_S)
-        _CLEAN["rms"] = rms_after_settling(res.trace)
-    return _CLEAN["rms"]
+        _CLEAN["trace"] = res.trace
+    return _CLEAN["trace"]
+
+
+def clean_rms() -> float:
+    return rms_after_settling(clean_trace())
 
 
 # --- hand-made manglers (faults the injector has no spec for) ----------------------------------
@@ -389,9 +394,11 @@ def test_sensor_noise_and_bias_cost_and_range():
     setpoints_in_range(probe)
 
 
-def test_stuck_sensor_with_valid_e2e_is_not_detected_known_limit():
-    """A sensor that keeps sending a plausible constant with good CRC and counter is used."""
-    res, probe = run([F.StuckSensor(corner=0, start_s=0.5)], RMS_END_S)
+@pytest.mark.parametrize("body,wheel", [(None, None), (0.0, 0.0), (0.4, 0.0)])
+def test_stuck_sensor_with_valid_e2e_is_not_detected_known_limit(body, wheel):
+    """A sensor that keeps sending a plausible constant with good CRC and counter is used: the ECU
+    has no plausibility check across corners or against the model (a known limit)."""
+    res, probe = run([F.StuckSensor(corner=0, body=body, wheel=wheel, start_s=0.5)], RMS_END_S)
     assert res.ecu.counters.rejected_total == 0
     cmds = [(t, cur, mode) for t, cur, mode in probe.commands() if t >= 0.5 - EPS]
     assert {mode for _, _, mode in cmds} == {EcuState.RUNNING}
@@ -399,10 +406,13 @@ def test_stuck_sensor_with_valid_e2e_is_not_detected_known_limit():
     assert isinstance(stuck, CornerVelocity)
     held_a = law_a(stuck.body_velocity_mps, stuck.wheel_velocity_mps)
     assert all(cur[0] == pytest.approx(held_a, abs=LSB_A / 2) for _, cur, _ in cmds)
-    r = rms_after_settling(res.trace)
-    print(f"\nFL stuck at v_body={stuck.body_velocity_mps} m/s, v_wheel={stuck.wheel_velocity_mps} m/s "
-          f"(FL held at {cmds[0][1][0]:.4f} A): rms a_g {r:.4f} (clean {clean_rms():.4f}, passive "
-          f"{passive_rms():.4f}); {100 * (r / clean_rms() - 1):+.1f} %")
+    for c in (1, 2, 3):
+        assert_follows_law(probe, c, 0.05)
+    w, w0 = clean_trace().window(SETTLE_S, RMS_END_S), res.trace.window(SETTLE_S, RMS_END_S)
+    print(f"\nFL stuck at v_body={stuck.body_velocity_mps:.4f} m/s, v_wheel={stuck.wheel_velocity_mps:.4f} m/s "
+          f"(FL held at {held_a:.4f} A): rms a_g {rms(w0['a_g']):.4f} m/s^2 (clean {rms(w['a_g']):.4f}, "
+          f"{100 * (rms(w0['a_g']) / rms(w['a_g']) - 1):+.1f} %); pitch {rms(w0['a_theta']):.4f} (clean "
+          f"{rms(w['a_theta']):.4f}), roll {rms(w0['a_phi']):.4f} (clean {rms(w['a_phi']):.4f}) rad/s^2")
 
 
 @pytest.mark.parametrize("delay_s", [0.002, 0.010, 0.030])
@@ -455,7 +465,7 @@ spec_st = st.one_of(
 )
 
 
-@settings(derandomize=True, max_examples=25, deadline=None, database=None,
+@settings(derandomize=True, max_examples=50, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(spec_st, min_size=1, max_size=5), st.integers(0, 2**16),
        st.sampled_from(("velocity", "accel")))
