@@ -1,0 +1,178 @@
+"""The closed loop on a real SocketCAN vcan: plant here, `mr-ecu run` in its own process.
+
+Run with ``scripts/with-vcan python -m pytest -m vcan``. Waits are on frames, files written by
+candump or process exits, each bounded; never on sleeps.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import can
+import numpy as np
+import pytest
+
+from can_dbc import dbc_path
+from can_dbc.codec import CornerVelocity, DamperCommand, FrameStatus, default_matrix
+from can_dbc.e2e import CounterStatus, CounterTracker
+from firmware_py import EcuConfig
+from firmware_py.laws import LawGains, make_law
+from sim_plant.cli_options import ControllerSpec
+from sim_plant.cli_sil import ecu_config_for, run_sil, spawn_ecu
+from sim_plant.metrics import rms
+from sim_plant.roads import Harmonic
+from sim_plant.runner import simulate
+
+pytestmark = pytest.mark.vcan
+
+ROAD = Harmonic(0.02, 0.02, 1.5, 0.17)
+SKYHOOK = ControllerSpec("skyhook", LawGains())
+RATE_HZ = 500.0
+PERIOD_S = 1.0 / RATE_HZ
+LSB_A = default_matrix().signal("DMP_Command", "CurrentSetpointFL_A").scale
+READY_ID, END_ID = 0x7FF, 0x7FE
+TIMEOUT_S = 30.0
+
+
+def _candump_path() -> str:
+    path = shutil.which("candump")
+    if path is None:
+        pytest.fail("candump (Debian package can-utils) is not installed") if os.environ.get("MR_VCAN") \
+            else pytest.skip("candump is not installed")
+    return path
+
+
+class Capture:
+    """``candump -L`` writing to a file in the background, started and stopped on frames."""
+
+    def __init__(self, channel: str, path) -> None:
+        self.channel, self.path = channel, path
+        self.out = open(path, "wb")
+        self.proc = subprocess.Popen([_candump_path(), "-L", "-r", str(1 << 23), channel], stdout=self.out, stderr=subprocess.PIPE)
+        self.bus = can.Bus(interface="socketcan", channel=channel)
+
+    def _wait_for(self, can_id: int, send: can.Message | None) -> None:
+        deadline = time.monotonic() + TIMEOUT_S
+        tag = f" {can_id:03X}#".encode()
+        while tag not in self.path.read_bytes():
+            assert time.monotonic() < deadline, f"candump never wrote a frame {can_id:03X}"
+            if send is not None:
+                self.bus.send(send)
+            self.bus.recv(timeout=0.01)  # paces the probe on the bus itself
+
+    def start(self) -> None:
+        self._wait_for(READY_ID, can.Message(arbitration_id=READY_ID, data=b"\x01", is_extended_id=False))
+
+    def stop(self) -> list[can.Message]:
+        self.bus.send(can.Message(arbitration_id=END_ID, data=b"\xee", is_extended_id=False))
+        self._wait_for(END_ID, None)
+        self.proc.send_signal(signal.SIGINT)
+        self.proc.communicate(timeout=TIMEOUT_S)
+        self.out.close()
+        self.bus.shutdown()
+        return [m for m in can.CanutilsLogReader(self.path) if m.arbitration_id not in (READY_ID, END_ID)]
+
+
+def _steady_rms(trace, start_s=3.0):
+    return rms(trace.a_g[trace.t >= start_s])
+
+
+def test_capture_decodes_passes_e2e_and_commands_follow_the_law(vcan_channel, tmp_path):
+    cap = Capture(vcan_channel, tmp_path / "capture.log")
+    cap.start()
+    try:
+        res = run_sil(ROAD, SKYHOOK, 2.0, RATE_HZ, bus="socketcan", channel=vcan_channel, ecu_mode="spawn")
+    finally:
+        frames = cap.stop()
+    assert res.stats.cycles == 1000 and res.stats.missed_commands == 0
+
+    # 1. the capture decodes with cantools' own command line against the project's DBC
+    out = subprocess.run([sys.executable, "-m", "cantools", "decode", "--single-line", str(dbc_path())],
+                         stdin=open(tmp_path / "capture.log"), capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.count("DMP_Command(") >= 1000 and out.stdout.count("SNS_FL_Velocity(") == 1000
+
+    # 2. every command frame passes E2E (CRC and counter continuity), and 3. follows the law.
+    # The ECU runs a cycle when every live corner has a fresh frame, or on its back-up timer
+    # (here when the guest descheduled it): a corner may then still hold an earlier frame, and
+    # the "all corners fresh" rule keeps such a one-frame phase shift of that corner afterwards,
+    # as it would with unsynchronised sensor nodes. So each corner's current must be the law
+    # applied to one of that corner's last three frames, and most commands to the latest ones.
+    m = default_matrix()
+    law = make_law("skyhook")
+    tracker = CounterTracker()
+    recent: dict[int, list[float]] = {c: [] for c in range(4)}  # law outputs of the last frames
+    n_cmd = n_checked = n_latest = 0
+    for msg in frames:
+        d = m.decode_message(msg)
+        assert d.status is FrameStatus.OK, (msg, d.status)
+        if isinstance(d.value, CornerVelocity):
+            v = d.value
+            recent[v.corner] = (recent[v.corner] + [law(v.body_velocity_mps, v.wheel_velocity_mps)])[-3:]
+        if isinstance(d.value, DamperCommand):
+            n_cmd += 1
+            assert tracker.update(msg.arbitration_id, d.counter) in (CounterStatus.OK, CounterStatus.INITIAL)
+            if d.value.mode == 1 and all(len(v) == 3 for v in recent.values()):  # Running: law on every corner
+                all_latest = True
+                for c in range(4):
+                    got = d.value.currents_a[c]
+                    back = [k for k, want in enumerate(reversed(recent[c])) if abs(got - want) <= LSB_A / 2 + 1e-9]
+                    assert back, (c, got, recent[c])
+                    all_latest &= back[0] == 0
+                n_checked += 1
+                n_latest += all_latest
+    assert n_latest >= 0.8 * n_checked, (n_latest, n_checked)
+    assert n_cmd >= 1000 and n_checked >= 950
+
+
+@pytest.mark.parametrize("bus", ["virtual", "socketcan"])
+def test_closed_loop_agrees_with_offline_run(bus, vcan_channel):
+    """The same back-to-back case on both interfaces: within 2 % of `mr-sim run`."""
+    res = run_sil(ROAD, SKYHOOK, 6.0, RATE_HZ, bus=bus, channel=vcan_channel if bus == "socketcan" else None)
+    offline = simulate(ROAD, make_law("skyhook"), 6.0, RATE_HZ, "mr")
+    assert res.stats.missed_commands == 0
+    assert _steady_rms(res.trace) == pytest.approx(_steady_rms(offline), rel=0.02)
+
+
+def test_killed_ecu_driver_falls_to_zero_and_restart_resumes_control(vcan_channel):
+    cfg = ecu_config_for(SKYHOOK, RATE_HZ, EcuConfig())
+    cfg = cfg.replace(backup_margin_s=cfg.period_s)
+    procs = [spawn_ecu(cfg, "socketcan", vcan_channel)]
+    kill_cycle, restart_cycle = 500, 600
+
+    def on_cycle(k: int) -> None:
+        if k == kill_cycle:
+            procs[-1].kill()  # SIGKILL: no goodbye frame, the driver must time out by itself
+            procs[-1].wait(TIMEOUT_S)
+        elif k == restart_cycle:
+            procs.append(spawn_ecu(cfg, "socketcan", vcan_channel))
+
+    try:
+        res = run_sil(ROAD, SKYHOOK, 3.0, RATE_HZ, bus="socketcan", channel=vcan_channel, ecu_mode="external",
+                      lockstep_timeout_s=0.01, on_cycle=on_cycle)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+                p.wait(TIMEOUT_S)
+    node = res.node
+    assert res.stats.cycles == 1500  # the plant ran on through the outage
+    t = res.trace.t
+    cur = np.stack([res.trace[f"i_{k}"] for k in range(1, 5)], axis=1)
+    t_kill = kill_cycle * PERIOD_S
+    before = cur[(t > t_kill - 0.1) & (t <= t_kill)]
+    assert before.max() > 0.0  # under control before
+    zero = (t > t_kill) & np.all(cur == 0.0, axis=1)
+    t_zero = t[zero][0]
+    assert t_zero - t_kill <= node.driver.command_timeout_s + 2 * PERIOD_S, t_zero - t_kill
+    assert node.driver.counters.timeouts >= 1
+    t_restart = restart_cycle * PERIOD_S
+    assert np.all(cur[(t >= t_zero) & (t <= t_restart)] == 0.0)  # held at 0 A while no ECU runs
+    # after the restart the driver takes commands again and the new ECU reaches Running
+    assert node.driver.last_mode == 1
+    assert cur[t > t[-1] - 0.3].max() > 0.0
