@@ -151,7 +151,8 @@ def run(node, bus: can.BusABC, duration_s: float, *, rate_hz: float = 500.0, pac
                     msg = bus.recv(left)
                     if msg is None:
                         break
-                    if take(msg, t_s) and first:
+                    if (take(msg, t_s) and first and msg.arbitration_id == cmd_id
+                            and node.driver.last_echo == node.sensors.last_counter):
                         stats.latencies_s.append(clock() - t_sent)
                         first = False
             send(node.advance(period), t_s)
