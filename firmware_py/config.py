@@ -73,6 +73,8 @@ class EcuConfig:
     gains: LawGains = field(default_factory=LawGains)
     control_rate_hz: float = field(default_factory=dbc_control_rate_hz)
     backup_margin_s: float = 0.0005  # timer back-up fires at period + margin after the last cycle
+    #: a cycle's sensor frames must all be this recent to trigger it (None: half a period; 0: any age)
+    gather_window_s: float | None = None
     slew_rate_a_per_s: float = 0.0  # 0 = no slew limit
     failsafe_current_a: float = FAILSAFE_CURRENT_A
     stale_cycles: int = STALE_CYCLES
@@ -91,6 +93,11 @@ class EcuConfig:
     @property
     def period_s(self) -> float:
         return 1.0 / self.control_rate_hz
+
+    @property
+    def gather_window(self) -> float:
+        """The effective gather window, s (see ``Ecu.cycle_due``)."""
+        return self.period_s / 2 if self.gather_window_s is None else self.gather_window_s
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "EcuConfig":
@@ -117,7 +124,7 @@ class EcuConfig:
 
 _GAIN_NAMES = tuple(f.name for f in fields(LawGains))
 _SECTIONS = {
-    "control": {"law", "rate_hz", "backup_margin_s", "slew_rate_a_per_s", *_GAIN_NAMES},
+    "control": {"law", "rate_hz", "backup_margin_s", "gather_window_s", "slew_rate_a_per_s", *_GAIN_NAMES},
     "safety": {"failsafe_current_a", "stale_cycles", "recovery_frames", "startup_timeout_s"},
     "inputs": {"kind", "prefer", "accel_highpass_hz", "corners"},
     "bus": {"interface", "channel", "bitrate"},
@@ -163,7 +170,7 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
     if "law" in ctl:
         out["law"] = _str(ctl["law"], "control.law")
     for key, name in (("rate_hz", "control_rate_hz"), ("backup_margin_s", "backup_margin_s"),
-                      ("slew_rate_a_per_s", "slew_rate_a_per_s")):
+                      ("gather_window_s", "gather_window_s"), ("slew_rate_a_per_s", "slew_rate_a_per_s")):
         if key in ctl:
             out[name] = _num(ctl[key], f"control.{key}")
     gains = {g: _num(ctl[g], f"control.{g}") for g in _GAIN_NAMES if g in ctl}
@@ -230,6 +237,10 @@ def _check(c: EcuConfig):
         e = _range("control.backup_margin_s", c.backup_margin_s, 0.0, c.period_s)
         if e:
             yield e
+        if c.gather_window_s is not None:
+            e = _range("control.gather_window_s", c.gather_window_s, 0.0, c.period_s)
+            if e:
+                yield e
         lsb = default_matrix().signal("DMP_Command", "CurrentSetpointFL_A").scale
         min_slew = lsb * c.control_rate_hz
         e = _range("control.slew_rate_a_per_s", c.slew_rate_a_per_s, 0.0)

@@ -229,18 +229,24 @@ class Ecu:
     # --- cycle --------------------------------------------------------------------------------
     def cycle_due(self, now: float) -> bool:
         """Trigger rule of the shell: every corner that is not stale has a fresh frame since the
-        last cycle, or the back-up timer (period + margin after the last cycle) has run out."""
+        last cycle, received within the gather window (half a period by default) before ``now``;
+        or the back-up timer (period + margin after the last cycle) has run out."""
         last = self._last_cycle_s
         if last is None or not now == now or now < last:
             return True
         if now >= last + self.config.period_s + self.config.backup_margin_s:
             return True
         stale_cycles = self.config.stale_cycles
+        oldest_ok = now - self.config.gather_window if self.config.gather_window > 0 else -math.inf
         waiting = False
         for c in self._corners:
             live = [s for s in c.sources.values() if s.missed_cycles < stale_cycles or s.fresh]
             if live:
-                if not any(s.fresh for s in live):
+                newest = max((s.last_valid_time_s for s in live if s.fresh), default=None)
+                # a corner whose fresh frame is older than the gather window belongs to an earlier
+                # burst (left over from a timer cycle): wait for its next frame, which re-aligns the
+                # cycle with the sensors instead of running every later cycle one frame behind
+                if newest is None or newest < oldest_ok:
                     return False
                 waiting = True
         return waiting

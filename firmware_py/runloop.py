@@ -131,14 +131,20 @@ def replay(ecu: Ecu, messages: Iterable[can.Message], *, max_timer_cycles: int =
     ``max_timer_cycles`` in a row, so an hour-long gap does not become two million cycles)."""
     for msg in messages:
         t = msg.timestamp
-        for _ in range(max_timer_cycles):
-            deadline = ecu.next_deadline_s()
-            if deadline is None or not deadline <= t:
-                break
-            yield from _tx(ecu.tick(deadline))
+        yield from timer_cycles(ecu, t, max_timer_cycles)
         ecu.handle(msg, t)
         if ecu.cycle_due(t):
             yield from _tx(ecu.tick(t))
+
+
+def timer_cycles(ecu: Ecu, until_s: float, max_cycles: int = 10_000) -> Iterator[can.Message]:
+    """The back-up timer's cycles whose deadlines fall at or before ``until_s``, each run at its
+    deadline, as the run loop does when no frame comes (at most ``max_cycles`` in a row)."""
+    for _ in range(max_cycles):
+        deadline = ecu.next_deadline_s()
+        if deadline is None or not deadline <= until_s:
+            break
+        yield from _tx(ecu.tick(deadline))
 
 
 def _tx(frames: list) -> list:

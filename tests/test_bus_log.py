@@ -1,0 +1,47 @@
+"""Bus logs of the closed loop hold every frame, and replay through `mr-ecu replay` to the same commands."""
+
+from __future__ import annotations
+
+import can
+import pytest
+
+from firmware_py.cli import main as ecu_main
+from firmware_py.laws import LawGains
+from sim_plant.cli_options import ControllerSpec
+from sim_plant.cli_sil import run_sil
+from sim_plant.roads import Harmonic
+
+ROAD = Harmonic(0.02, 0.02, 1.5, 0.17)
+SKYHOOK = ControllerSpec("skyhook", LawGains())
+CMD_ID = 0x100
+
+
+def _frames(path):
+    reader = can.LogReader(str(path))
+    try:
+        return list(reader)
+    finally:
+        getattr(reader, "stop", lambda: None)()
+
+
+def _key(m: can.Message):
+    return (m.arbitration_id, bytes(m.data))
+
+
+@pytest.mark.parametrize("ext", [".log", ".asc", ".blf"])
+def test_sil_log_is_lossless_and_replays_to_the_same_commands(tmp_path, ext, capsys):
+    log = tmp_path / f"bus{ext}"
+    res = run_sil(ROAD, SKYHOOK, 1.0, 500.0, bus="virtual", log_path=str(log))
+    frames = _frames(log)
+    sent = [m for m in frames if not m.is_rx]
+    received = [m for m in frames if m.is_rx]
+    assert len(sent) == res.stats.frames_sent and len(received) == res.stats.frames_received
+    commands = [m for m in received if m.arbitration_id == CMD_ID]
+    assert len(commands) == 500  # one per cycle, all of them logged
+
+    out = tmp_path / f"replayed{ext}"
+    assert ecu_main(["replay", str(log), "--out", str(out)]) == 0
+    replayed = [m for m in _frames(out) if m.arbitration_id == CMD_ID]
+    # the recorded run's ECU ran on the simulated clock: the replay is bit-for-bit the same
+    assert [_key(m) for m in replayed] == [_key(m) for m in commands]
+    assert [m.timestamp for m in replayed] == pytest.approx([m.timestamp for m in commands], abs=1e-6)

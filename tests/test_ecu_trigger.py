@@ -1,0 +1,76 @@
+"""The cycle trigger: all live corners fresh within the gather window, or the back-up timer."""
+
+import pytest
+
+from can_dbc.codec import CornerVelocity, default_matrix
+from firmware_py import Ecu, EcuConfig
+from firmware_py.config import ConfigError
+
+M = default_matrix()
+PERIOD = 0.002
+
+
+class Sensors:
+    def __init__(self):
+        self.counter = [0, 0, 0, 0]
+
+    def frame(self, corner):
+        msg = M.message_for(CornerVelocity(corner, 0.1, 0.0), self.counter[corner])
+        self.counter[corner] = (self.counter[corner] + 1) % 15
+        return msg
+
+
+def test_first_frames_then_a_full_burst_triggers_on_its_last_frame():
+    ecu, s = Ecu(EcuConfig()), Sensors()
+    for c in range(4):
+        ecu.handle(s.frame(c), 0.0)
+    assert ecu.cycle_due(0.0)
+    ecu.tick(0.0)
+    t = PERIOD
+    for c in range(3):
+        ecu.handle(s.frame(c), t)
+        assert not ecu.cycle_due(t)
+    ecu.handle(s.frame(3), t)
+    assert ecu.cycle_due(t)
+
+
+def test_a_left_over_frame_does_not_shift_every_later_cycle():
+    """A timer cycle ran after three of four frames; the fourth arrives just after it. Without the
+    gather window the next cycle would run on the fourth corner's old frame, and so on for ever."""
+    ecu, s = Ecu(EcuConfig()), Sensors()
+    for c in range(4):
+        ecu.handle(s.frame(c), 0.0)
+    ecu.tick(0.0)
+    t = PERIOD
+    for c in range(3):
+        ecu.handle(s.frame(c), t)
+    timer = t + 0.0005  # back-up deadline: period + margin after the last cycle, RR late
+    assert ecu.cycle_due(timer + 0.0005 + 1e-9) and ecu.next_deadline_s() == pytest.approx(PERIOD + 0.0005)
+    ecu.tick(ecu.next_deadline_s())
+    ecu.handle(s.frame(3), timer + 0.0001)  # RR of the same burst, after the timer cycle
+    t2 = 2 * PERIOD
+    for c in range(3):
+        ecu.handle(s.frame(c), t2)
+        assert not ecu.cycle_due(t2), c  # RR's frame is 1.4 ms old: wait for its next one
+    ecu.handle(s.frame(3), t2 + 0.0001)
+    assert ecu.cycle_due(t2 + 0.0001)  # re-aligned on the burst
+
+
+def test_gather_window_zero_is_the_plain_all_fresh_rule():
+    ecu, s = Ecu(EcuConfig(gather_window_s=0.0)), Sensors()
+    for c in range(4):
+        ecu.handle(s.frame(c), 0.0)
+    ecu.tick(0.0)
+    ecu.handle(s.frame(3), 0.0019)
+    for c in range(3):
+        ecu.handle(s.frame(c), 0.0030)
+    assert ecu.cycle_due(0.0030)
+
+
+@pytest.mark.parametrize("window,ok", [(-0.0001, False), (0.0, True), (0.002, True), (0.0021, False)])
+def test_gather_window_bounds(window, ok):
+    if ok:
+        assert EcuConfig(gather_window_s=window).gather_window == window
+    else:
+        with pytest.raises(ConfigError, match="control.gather_window_s"):
+            EcuConfig(gather_window_s=window)
