@@ -50,6 +50,7 @@ def add_road_and_control_args(parser: argparse.ArgumentParser) -> None:
     r.add_argument("--delay", type=_nonneg, help="rear-wheel delay, s (default (a+b)/speed)")
     r.add_argument("--w0", type=_positive, default=10.4, help="pulse: w0, rad/s (default 10.4)")
     r.add_argument("--mu", type=_positive, default=3.0, help="pulse: mu (default 3)")
+    r.add_argument("--pulse-start", type=_nonneg, default=0.0, help="pulse: onset time, s (default 0)")
     r.add_argument("--sweep-amp", type=_nonneg, default=0.01, help="sweep: a_m of Eq. 6, m (default 0.01)")
     r.add_argument("--f-t", type=_positive, default=1.3, help="sweep: f_T of Eq. 6, Hz (default 1.3)")
     r.add_argument("--f-start", type=_positive, default=0.5, help="sweep: start frequency, Hz (default 0.5)")
@@ -92,7 +93,7 @@ def road_from_args(args: argparse.Namespace, params: ParamSet | None = None):
     if args.road == "pulse":
         left = 0.02 if args.amp_left is None else args.amp_left
         right = 0.01 if args.amp_right is None else args.amp_right
-        return Pulse(left, right, args.w0, args.mu, delay)
+        return Pulse(left, right, args.w0, args.mu, delay, args.pulse_start)
     if args.road == "sweep":
         sweep_s = args.sweep_time if args.sweep_time is not None else args.duration
         return Sweep(args.f_start, args.f_end, sweep_s, args.sweep_amp, args.f_t, delay)

@@ -133,8 +133,11 @@ def harmonic_argv(left_m: float, right_m: float, f_hz: float, delay_s: float = 0
             "--freq", _num(f_hz), "--delay", _num(delay_s))
 
 
+#: The pulse comes 0.5 s into the run, after the firmware has left its start-up state (it spends
+#: its first ten frames at the fail-safe current before it trusts its inputs).
+PULSE_ONSET_S = 0.5
 PULSE_ARGV = ("--road", "pulse", "--amp-left", "0.02", "--amp-right", "0.01", "--w0", "10.4", "--mu", "3",
-              "--delay", "0.17")
+              "--delay", "0.17", "--pulse-start", "0.5")
 RANDOM_ARGV = ("--road", "iso8608", "--class", ROAD_CLASS, "--speed", "50", "--delay", "0.199",
                "--right-scale", "0.5", "--seed", str(RANDOM_SEED))
 
@@ -225,12 +228,14 @@ PULSE_SIGNALS = ("a_g", "a_theta", "a_phi", "F_t1")
 
 
 def analyse_pulse(passive: Trace, mr: Trace) -> CaseResult:
-    """Rounded pulse: peak, RMS and 5 % settling time (from t = 0) of each signal."""
+    """Rounded pulse: peak, RMS and 5 % settling time (from the onset) of each signal."""
+    passive, mr = passive.window(PULSE_ONSET_S, None), mr.window(PULSE_ONSET_S, None)
     res = CaseResult("pulse", window_s=(float(mr.t[0]), float(mr.t[-1])))
     _rms_peak_rows(res, passive, mr, PULSE_SIGNALS)
     for n in PULSE_SIGNALS:
-        res.add(f"settling time {n}, 5 % of peak (s)", metrics.settling_time(passive.t, passive[n], 0.05, 0.0),
-                metrics.settling_time(mr.t, mr[n], 0.05, 0.0))
+        res.add(f"settling time {n}, 5 % of peak (s)",
+                metrics.settling_time(passive.t, passive[n], 0.05, PULSE_ONSET_S),
+                metrics.settling_time(mr.t, mr[n], 0.05, PULSE_ONSET_S))
     res.add("ISO 2631 Wk RMS a_g (m/s^2)", metrics.wk_rms(passive.a_g, fs_of(passive)),
             metrics.wk_rms(mr.a_g, fs_of(mr)))
     return res

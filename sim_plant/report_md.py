@@ -202,7 +202,7 @@ def _setup_lines(meta: dict) -> list[str]:
 NOTES = {
     "harmonic": "Steady state: whole periods in the last {m:g} s of a {d:g} s run (window {w0:.3f}-{w1:.3f} s).",
     "asymmetric": "Steady state: whole periods in the last {m:g} s of a {d:g} s run (window {w0:.3f}-{w1:.3f} s).",
-    "pulse": "Whole run from t = 0 ({d:g} s); settling time: last instant |x| exceeds 5 % of its peak.",
+    "pulse": "From the pulse onset at 0.5 s to the end of the {d:g} s run; settling time: from the onset to the last instant |x| exceeds 5 % of its peak.",
     "random": "Statistics from t = {w0:g} s to the end of a {d:g} s run (seed {seed}); Welch PSD with 4 s Hann "
               "segments, 50 % overlap; band means are the mean PSD over the band.",
     "sweep": "Each frequency: {settle:g} s to settle, then whole periods (at least {mp}, about {ms:g} s) measured. "

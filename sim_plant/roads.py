@@ -138,21 +138,26 @@ class Sweep(_SideRoad):
 @dataclass(frozen=True)
 class Pulse(_SideRoad):
     """Rounded pulse (Eqs. 7-8): x_r = 0.25 a_m e^2 (mu w0 t)^2 exp(-mu w0 t) u(t), peak a_m at
-    mu w0 t = 2; the rear wheels get the same pulse delayed by rear_delay_s."""
+    mu w0 t = 2; the rear wheels get the same pulse delayed by rear_delay_s. ``start_s`` moves
+    the onset (t = 0 of the equations) later, e.g. to let a firmware finish its start-up first."""
 
     amp_left_m: float = 0.02
     amp_right_m: float = 0.01
     w0_radps: float = 10.4
     mu: float = 3.0
     rear_delay_s: float = 0.17
+    start_s: float = 0.0
 
     def __post_init__(self):
         if not (self.w0_radps > 0 and self.mu > 0):
             raise ValueError("pulse road: w0 and mu must be > 0")
+        if not self.start_s >= 0:
+            raise ValueError("pulse road: start must be >= 0 s")
 
     def _side(self, t, side, order):
         amp = self.amp_left_m if side == 0 else self.amp_right_m
         lam = self.mu * self.w0_radps
+        t = t - self.start_s
         tp = np.maximum(t, 0.0)
         s = lam * tp
         e = np.exp(-s) * (t >= 0)

@@ -131,15 +131,16 @@ def test_steady_state_tables_equal_metrics_of_csv(report, case, names):
 
 def test_pulse_table_equals_metrics_of_csv(report):
     out, _, _, tables = report
-    p, m = _load(out, "pulse_passive"), _load(out, "pulse_mr")
+    onset = 0.5  # the pulse comes after the firmware's start-up
+    p, m = (_load(out, k).window(onset, None) for k in ("pulse_passive", "pulse_mr"))
     t = tables["pulse"]
     for n in ("a_g", "a_theta", "a_phi", "F_t1"):
         label = next(k for k in t if k.startswith(f"peak {n} "))
         _close(t[label][1], metrics.peak(m[n]), label)
         label = f"settling time {n}, 5 % of peak (s)"
-        _close(t[label][0], metrics.settling_time(p.t, p[n], 0.05, 0.0), label)
-        _close(t[label][1], metrics.settling_time(m.t, m[n], 0.05, 0.0), label)
-    assert metrics.settling_time(m.t, m.a_g, 0.05, 0.0) < m.t[-1]  # the transient does end inside the run
+        _close(t[label][0], metrics.settling_time(p.t, p[n], 0.05, onset), label)
+        _close(t[label][1], metrics.settling_time(m.t, m[n], 0.05, onset), label)
+    assert metrics.settling_time(m.t, m.a_g, 0.05, onset) < m.t[-1] - onset  # the transient ends inside the run
 
 
 def test_random_table_and_psd_equal_metrics_of_csv(report):

@@ -156,3 +156,15 @@ def test_bad_road_parameters():
         Harmonic(0.01, 0.01, 0.0, 0.1)
     with pytest.raises(ValueError, match="speed"):
         iso8608("C", speed_mps=0.0)
+
+
+def test_pulse_onset_shifts_the_whole_pulse():
+    import numpy as np
+
+    from sim_plant.roads import Pulse
+
+    t = np.linspace(0.0, 1.0, 501)
+    late, now = Pulse(start_s=0.5), Pulse()
+    for f in ("displacement", "velocity", "acceleration"):
+        assert np.allclose(getattr(late, f)(t + 0.5), getattr(now, f)(t), atol=1e-15, rtol=0)
+    assert np.all(late.displacement(np.linspace(0.0, 0.5, 50, endpoint=False)) == 0.0)
