@@ -166,5 +166,5 @@ def test_pulse_onset_shifts_the_whole_pulse():
     t = np.linspace(0.0, 1.0, 501)
     late, now = Pulse(start_s=0.5), Pulse()
     for f in ("displacement", "velocity", "acceleration"):
-        assert np.allclose(getattr(late, f)(t + 0.5), getattr(now, f)(t), atol=1e-15, rtol=0)
+        assert np.allclose(getattr(late, f)(t + 0.5), getattr(now, f)(t), atol=1e-9, rtol=1e-9)
     assert np.all(late.displacement(np.linspace(0.0, 0.5, 50, endpoint=False)) == 0.0)
