@@ -44,6 +44,10 @@ ROAD = Harmonic(amp_left_m=0.02, amp_right_m=0.02, freq_hz=1.5, rear_delay_s=0.1
 SETTLE_S = 2.0  # RMS windows start here: whole periods of 1.5 Hz up to the end
 RMS_END_S = 6.0
 EPS = 1e-9
+#: A silent corner is counted stale after stale_cycles cycles; while the ECU waits for it, cycles
+#: come from the back-up timer (period + margin apart), and the last one may be taken off the bus
+#: up to one period later in lockstep.
+STALE_BOUND_S = CFG.stale_cycles * (PERIOD_S + CFG.backup_margin_s) + PERIOD_S
 
 
 # --- the probe --------------------------------------------------------------------------------
@@ -118,15 +122,28 @@ def law_per_cycle(probe: Probe, corner: int) -> dict[float, float]:
 
 
 def assert_follows_law(probe: Probe, corner: int, t_from: float, t_to: float = math.inf) -> int:
-    """Every command in [t_from, t_to) sets the corner to the law of the frame it got that cycle."""
+    """Every command taken off the bus in [t_from, t_to) sets the corner to the law of the frame it
+    got in that cycle, or in the one before (a back-up timer cycle runs before that cycle's frames)."""
     ref = law_per_cycle(probe, corner)
     n = 0
     for t, cur, _ in probe.commands():
         if t_from - EPS <= t < t_to - EPS:
-            assert cur[corner] == pytest.approx(ref[round(t, 9)], abs=LSB_A / 2), (corner, t)
+            options = [ref[k] for k in (round(t, 9), round(t - PERIOD_S, 9)) if k in ref]
+            assert any(abs(cur[corner] - x) <= LSB_A / 2 for x in options), (corner, t, cur[corner], options)
             n += 1
     assert n > 0
     return n
+
+
+def command_values(probe: Probe, t_from: float):
+    """(t, currents, mode) of the commands from t_from on (alive counters left out)."""
+    return [(round(t, 9), cur, mode) for t, cur, mode in probe.commands() if t >= t_from - EPS]
+
+
+def assert_no_gap(probe: Probe, max_gap_s: float = 2 * PERIOD_S) -> None:
+    """Once the ECU has started, a command comes at least every ``max_gap_s`` (back-up timer)."""
+    ts = [t for t, _ in probe.sent]
+    assert all(b - a <= max_gap_s + EPS for a, b in zip(ts, ts[1:])), max(b - a for a, b in zip(ts, ts[1:]))
 
 
 def setpoints_in_range(probe: Probe) -> None:
@@ -205,7 +222,9 @@ def test_unknown_ids_error_frames_and_foreign_frames_are_counted_and_change_noth
     assert res.ecu.counters.rejected_total - 5 * n + extra_ignored == n
     assert rej["bad_crc"] > 0.9 * n
     assert all(not c.rejected for c in res.ecu.corners)
-    assert [c for _, c in p1.sent] == [c for _, c in p0.sent]  # the very same commands
+    # the very same setpoints and modes (the first junk frame at t = 0 runs one extra Startup
+    # cycle before the first sensor frame, which shifts the commands' alive counters by one)
+    assert command_values(p1, 0.01) == command_values(p0, 0.01)
 
 
 BAD_FRAMES = {
@@ -227,8 +246,10 @@ def test_invalid_frames_of_a_corner_are_dropped_by_reason_and_never_used(reason)
     assert res.ecu.counters.rejected == {reason: expected}
     assert all(not c.rejected for c in res.ecu.corners[1:])
     t_last_good = 0.4 - PERIOD_S * (reason != "repeated_counter")
-    t_stale = t_last_good + CFG.stale_cycles * PERIOD_S
-    for t, cur, mode in probe.commands():
+    cmds = probe.commands()
+    t_stale = next(t for t, _, mode in cmds if t > 0.4 and mode == EcuState.DEGRADED)
+    assert t_stale - t_last_good <= STALE_BOUND_S + EPS
+    for t, cur, mode in cmds:
         if t >= t_stale - EPS:
             assert cur[0] == pytest.approx(FS_A, abs=LSB_A / 2) and mode == EcuState.DEGRADED, t
     assert_follows_law(probe, 0, 0.05, 0.4)  # before the fault, FL was controlled
@@ -270,8 +291,10 @@ def test_silent_corner_reaches_failsafe_within_the_timeout_and_recovers(stale_cy
     t_fs = _first(cmds, t0, lambda cur, mode: mode == EcuState.DEGRADED)
     detect_s = t_fs - t_last
     print(f"\nstale_cycles={stale_cycles}: FR fail-safe {detect_s * 1e3:.1f} ms after its last frame "
-          f"({(t_fs - t0) * 1e3:.1f} ms after the first missing one)")
-    assert detect_s == pytest.approx(stale_cycles * PERIOD_S, abs=1e-9)  # 10 cycles: 20 ms
+          f"({(t_fs - t0) * 1e3:.1f} ms after the first missing one); {stale_cycles} cycles of "
+          f"{1e3 * PERIOD_S:g} ms would be {1e3 * stale_cycles * PERIOD_S:g} ms")
+    bound = stale_cycles * (PERIOD_S + cfg.backup_margin_s) + PERIOD_S
+    assert stale_cycles * PERIOD_S - EPS <= detect_s <= bound + EPS
     for t, cur, mode in cmds:
         if t_fs - EPS <= t < t1 - EPS:
             assert mode == EcuState.DEGRADED and cur[1] == pytest.approx(FS_A, abs=LSB_A / 2)
@@ -289,6 +312,13 @@ def test_silent_corner_reaches_failsafe_within_the_timeout_and_recovers(stale_cy
     assert len(back) == CFG.recovery_frames
     assert_follows_law(probe, 1, t_back)
     setpoints_in_range(probe)
+
+
+@pytest.mark.xfail(strict=True, reason="the embedded ECU of sim_plant.sil runs its first cycle only when a "
+                   "frame comes in; the run loop of mr-ecu ticks from its start (firmware_py.runloop)")
+def test_an_ecu_that_hears_nothing_still_commands_the_failsafe_current():
+    res, probe = run([F.DropRandom(rate=1.0, direction="tx")], 0.5)  # nothing reaches the ECU
+    assert probe.sent and all(cur == (FS_A,) * 4 for _, cur, _ in probe.commands())
 
 
 # --- random frame loss: MR against passive ------------------------------------------------------
@@ -310,9 +340,10 @@ def test_babbler_flood_keeps_every_cycle_and_the_range():
     clean, p0 = run((), 1.0)
     res, p1 = run([F.Babbler(rate_per_cycle=50, frame_id=0x000)], 1.0, seed=3)
     n = res.stats.cycles
-    assert res.stats.missed_commands == 0 and res.node.driver.counters.accepted == n == len(p1.sent)
+    assert res.stats.missed_commands == 0 and res.node.driver.counters.timeouts == 0
+    assert {round(t, 9) for t, _ in p1.sent} == {round(k * PERIOD_S, 9) for k in range(n)}  # every cycle
     assert res.ecu.counters.rejected == {"unknown_id": 50 * n}
-    assert [c for _, c in p1.sent] == [c for _, c in p0.sent]
+    assert command_values(p1, 0.01) == command_values(p0, 0.01)  # as without the flood (see above)
     setpoints_in_range(p1)
 
 
@@ -429,10 +460,12 @@ def test_delayed_sensor_frames_are_used_late_not_rejected(delay_s):
 def test_reordered_sensor_frames():
     res, probe = run([F.Reorder(probability=0.3, frames=VEL_NAMES)], RMS_END_S, seed=2)
     r = rms_after_settling(res.trace)
-    print(f"\n30 % adjacent swaps: {res.node.driver.counters.accepted} commands, ECU rejected "
+    print(f"\n30 % adjacent swaps: {res.stats.missed_commands} of {res.stats.cycles} cycles without a new "
+          f"command (a held frame delays the cycle to the back-up timer), ECU rejected "
           f"{dict(res.ecu.counters.rejected)}; rms a_g {r:.4f} (clean {clean_rms():.4f}); "
           f"{100 * (r / clean_rms() - 1):+.1f} %")
-    assert res.stats.missed_commands == 0
+    assert res.ecu.counters.rejected_total == 0 and res.node.driver.counters.timeouts == 0
+    assert_no_gap(probe)
     assert r < passive_rms()
     setpoints_in_range(probe)
 
@@ -473,7 +506,8 @@ def test_no_combination_of_faults_breaks_the_output(specs, seed, kind):
     sensor = SensorModel(kinds=(kind,) * 4, velocity_noise_mps=0.01, accel_noise_mps2=0.1, seed=seed)
     res, probe = run(specs, 0.6, seed=seed, sensor=sensor)
     assert res.ecu.counters.handler_errors == 0
-    assert len(probe.sent) == res.stats.cycles  # one command per cycle, whatever came in
+    if probe.sent:  # once started, the back-up timer keeps commands coming, whatever comes in
+        assert_no_gap(probe)
     setpoints_in_range(probe)
     cur = np.column_stack([res.trace[f"i_{k}"] for k in range(1, 5)])
     assert np.all(np.isfinite(cur)) and np.all((cur >= 0.0) & (cur <= 0.5))
