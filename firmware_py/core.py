@@ -41,6 +41,14 @@ _HAS_INPUT_ECHO = "input_counter" in {f.name for f in fields(DamperCommand)}
 NO_INPUT_COUNTER = 15
 
 
+def _us(dt: float):
+    """A duration in whole microseconds. Times compared through it decide the same way whatever
+    the clock's epoch (a monotonic clock live, a log's wall-clock stamps in a replay), as long as
+    they lie on a microsecond grid, which the shell and the logs keep."""
+    us = dt * 1e6
+    return round(us) if us - us == 0.0 else us  # inf and NaN (also from overflow) pass through
+
+
 def _bind(raw_law, gains):
     """The raw (unclamped) law with its gains: the output stage clamps, exactly, in LSBs."""
 
@@ -232,12 +240,12 @@ class Ecu:
         last cycle, received within the gather window (half a period by default) before ``now``;
         or the back-up timer (period + margin after the last cycle) has run out."""
         last = self._last_cycle_s
-        if last is None or not now == now or now < last:
+        if last is None or not now == now or _us(now - last) < 0:
             return True
-        if now >= last + self.config.period_s + self.config.backup_margin_s:
+        if self.timer_due(now):
             return True
         stale_cycles = self.config.stale_cycles
-        oldest_ok = now - self.config.gather_window if self.config.gather_window > 0 else -math.inf
+        window_us = _us(self.config.gather_window) if self.config.gather_window > 0 else math.inf
         waiting = False
         for c in self._corners:
             live = [s for s in c.sources.values() if s.missed_cycles < stale_cycles or s.fresh]
@@ -246,10 +254,15 @@ class Ecu:
                 # a corner whose fresh frame is older than the gather window belongs to an earlier
                 # burst (left over from a timer cycle): wait for its next frame, which re-aligns the
                 # cycle with the sensors instead of running every later cycle one frame behind
-                if newest is None or newest < oldest_ok:
+                if newest is None or _us(now - newest) > window_us:
                     return False
                 waiting = True
         return waiting
+
+    def timer_due(self, now: float) -> bool:
+        """The back-up timer has run out: period + margin have passed since the last cycle."""
+        last = self._last_cycle_s
+        return last is not None and _us(now - last) >= _us(self.config.period_s + self.config.backup_margin_s)
 
     def next_deadline_s(self) -> float | None:
         """Time the back-up timer runs out (None before the first cycle: due at once)."""
@@ -299,7 +312,7 @@ class Ecu:
         if self._forced:
             base = EcuState.FAILSAFE
         elif not self._left_startup and healthy < 4 and not (
-                finite_now and self._t_start is not None and now - self._t_start >= cfg.startup_timeout_s):
+                finite_now and self._t_start is not None and _us(now - self._t_start) >= _us(cfg.startup_timeout_s)):
             base = EcuState.STARTUP
         else:
             self._left_startup = True
@@ -340,11 +353,11 @@ class Ecu:
 
     def _status_due(self, now: float) -> bool:
         nxt, period = self._next_status_s, self._status_period_s
-        if nxt is None or now < nxt - period:  # first status, or time went backwards
+        if nxt is None or _us(nxt - now) > _us(period):  # first status, or time went backwards
             self._next_status_s = now + period
             return True
-        if now >= nxt:
-            self._next_status_s = nxt + period if now - nxt < period else now + period
+        if _us(now - nxt) >= 0:
+            self._next_status_s = nxt + period if _us(now - nxt) < _us(period) else now + period
             return True
         return False
 

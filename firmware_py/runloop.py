@@ -68,13 +68,24 @@ def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
              wall: Callable[[], float] = time.time, max_cycles: int | None = None,
              log: Callable[[can.Message], None] | None = None, reporter: BusErrorReporter | None = None,
              on_cycle: Callable[[float], None] | None = None, error_backoff_s: float = 0.01) -> RunStats:
-    """Drive ``ecu`` on ``bus`` until ``stop`` is set (or ``max_cycles`` cycles have run)."""
+    """Drive ``ecu`` on ``bus`` until ``stop`` is set (or ``max_cycles`` cycles have run).
+
+    The order of events is exactly the one :func:`replay` follows, so that a log written here
+    replays to the same commands: after each receive, first the back-up timer's cycles whose
+    deadlines have passed run, each at its deadline; then the frame is handled; then a cycle
+    runs if the frame made one due. The log's timestamps are these same instants (the run's
+    monotonic clock, shifted once to wall-clock time), for received and sent frames alike."""
     stats = RunStats()
     rep = reporter or BusErrorReporter()
     cfg = ecu.config
     max_wait = cfg.period_s + cfg.backup_margin_s
+    # times on a microsecond grid, the resolution of the logs: a log replays to the same cycles
+    def now_us() -> float:
+        return round(clock() * 1e6) / 1e6
 
-    def send(msg: can.Message) -> bool:
+    to_wall = round((wall() - clock()) * 1e6) / 1e6
+
+    def send(msg: can.Message, t: float) -> bool:
         try:
             bus.send(msg)
         except BUS_ERRORS as exc:
@@ -84,13 +95,25 @@ def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
         rep.ok("send")
         stats.sent += 1
         if log is not None:
-            out = can.Message(timestamp=wall(), arbitration_id=msg.arbitration_id, is_extended_id=False,
+            out = can.Message(timestamp=t + to_wall, arbitration_id=msg.arbitration_id, is_extended_id=False,
                               data=msg.data, is_rx=False, channel=msg.channel)
             log(out)
         return True
 
-    while not stop.is_set():
-        now = clock()
+    def cycle(t: float) -> bool:
+        """One control cycle at time t; True when max_cycles is reached."""
+        t0 = perf()
+        for f in ecu.tick(t):
+            send(f, t)
+        ecu.record_cycle_time(perf() - t0)
+        stats.cycles += 1
+        if on_cycle is not None:
+            on_cycle(t)
+        return max_cycles is not None and stats.cycles >= max_cycles
+
+    done = False
+    while not done and not stop.is_set():
+        now = now_us()
         deadline = ecu.next_deadline_s()
         timeout = 0.0 if deadline is None else min(max(deadline - now, 0.0), max_wait)
         try:
@@ -101,25 +124,23 @@ def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
             stats.bus_errors = rep.errors
             msg = None
             stop.wait(error_backoff_s)
-        now = clock()
+        now = now_us()
+        while not done and ecu.timer_due(now):
+            done = cycle(ecu.next_deadline_s())  # the timer's cycles first, at their deadlines
+        if done:
+            break
         if msg is not None:
             stats.received += 1
             if log is not None:
+                msg.timestamp = now + to_wall
+                msg.is_rx = True  # SocketCAN flags every frame made on this host as not received (vcan)
                 log(msg)
             ecu.handle(msg, now)
         if ecu.cycle_due(now):
-            t0 = perf()
-            frames = ecu.tick(now)
-            for f in frames:
-                send(f)
-            ecu.record_cycle_time(perf() - t0)
-            stats.cycles += 1
-            if on_cycle is not None:
-                on_cycle(now)
-            if max_cycles is not None and stats.cycles >= max_cycles:
-                break
-    for f in ecu.shutdown(clock()):
-        stats.final_frame_sent = send(f)
+            done = cycle(now)
+    t_end = now_us()
+    for f in ecu.shutdown(t_end):
+        stats.final_frame_sent = send(f, t_end)
     return stats
 
 
@@ -129,22 +150,36 @@ def replay(ecu: Ecu, messages: Iterable[can.Message], *, max_timer_cycles: int =
     Like the run loop: each frame is handled at its timestamp and a cycle runs when the core
     says it is due; the back-up timer's cycles in a gap are emitted at their deadlines (at most
     ``max_timer_cycles`` in a row, so an hour-long gap does not become two million cycles)."""
+    t0 = None  # the core runs on time since the first frame: small numbers keep microseconds exact
     for msg in messages:
-        t = msg.timestamp
-        yield from timer_cycles(ecu, t, max_timer_cycles)
-        ecu.handle(msg, t)
-        if ecu.cycle_due(t):
-            yield from _tx(ecu.tick(t))
+        if t0 is None:
+            t0 = msg.timestamp
+        for f in step(ecu, msg, msg.timestamp - t0, max_timer_cycles):
+            yield _shift(f, t0)
+
+
+def step(ecu: Ecu, msg: can.Message, t: float, max_timer_cycles: int = 10_000) -> list[can.Message]:
+    """What the run loop does with one frame received at time ``t``: the back-up timer's overdue
+    cycles first (each at its deadline), then the frame, then a cycle if the frame made one due."""
+    out = list(timer_cycles(ecu, t, max_timer_cycles))
+    ecu.handle(msg, t)
+    if ecu.cycle_due(t):
+        out += _tx(ecu.tick(t))
+    return out
+
+
+def _shift(msg: can.Message, t0: float) -> can.Message:
+    msg.timestamp += t0
+    return msg
 
 
 def timer_cycles(ecu: Ecu, until_s: float, max_cycles: int = 10_000) -> Iterator[can.Message]:
     """The back-up timer's cycles whose deadlines fall at or before ``until_s``, each run at its
     deadline, as the run loop does when no frame comes (at most ``max_cycles`` in a row)."""
     for _ in range(max_cycles):
-        deadline = ecu.next_deadline_s()
-        if deadline is None or not deadline <= until_s:
+        if not ecu.timer_due(until_s):
             break
-        yield from _tx(ecu.tick(deadline))
+        yield from _tx(ecu.tick(ecu.next_deadline_s()))
 
 
 def _tx(frames: list) -> list:

@@ -46,24 +46,24 @@ class SilStats:
 class EmbeddedEcu:
     """The firmware core in this process, on its own bus object, with simulated time.
 
-    It follows the shell's trigger rule in simulated time (``firmware_py.runloop.replay``): each
-    frame is handled as it comes, a cycle runs when the core says it is due (every live corner
-    has a fresh frame), and the back-up timer's cycles run at their deadlines. A log of such a
-    run therefore replays through ``mr-ecu replay`` to the very same commands."""
+    It follows the shell's trigger rule in simulated time (``firmware_py.runloop.step``): the
+    back-up timer's overdue cycles run at their deadlines, each frame is handled as it comes, and
+    a cycle runs when the core says it is due (every live corner has a fresh frame). A log of
+    such a run therefore replays through ``mr-ecu replay`` to the very same commands."""
 
     def __init__(self, ecu, bus: can.BusABC) -> None:
-        from firmware_py.runloop import replay, timer_cycles
+        from firmware_py.runloop import step, timer_cycles
 
         self.ecu = ecu
         self.bus = bus
-        self._replay, self._timer_cycles = replay, timer_cycles
+        self._step, self._timer_cycles = step, timer_cycles
 
     def serve(self, now_s: float) -> None:
-        msgs = []
+        frames = list(self._timer_cycles(self.ecu, now_s))
         while (msg := self.bus.recv(0)) is not None:
-            msg.timestamp = now_s
-            msgs.append(msg)
-        frames = list(self._timer_cycles(self.ecu, now_s)) + list(self._replay(self.ecu, msgs))
+            frames += self._step(self.ecu, msg, now_s)
+        if self.ecu.cycle_due(now_s):  # only before the first cycle: the shell ticks from its start
+            frames += self.ecu.tick(now_s)
         for frame in frames:
             self.bus.send(frame)
 

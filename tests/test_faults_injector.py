@@ -321,7 +321,20 @@ class _ConstantEcu:
 
     def tick(self, now_s: float) -> list[can.Message]:
         self.k += 1
+        self.last = now_s
         return [M.message_for(DamperCommand((0.2,) * 4, 1), self.k - 1, timestamp=now_s)]
+
+    # the trigger rule the embedded ECU asks of the core: one cycle per control period
+    last = None
+
+    def timer_due(self, now_s: float) -> bool:
+        return False
+
+    def next_deadline_s(self):
+        return None
+
+    def cycle_due(self, now_s: float) -> bool:
+        return self.last != now_s
 
 
 def test_injector_in_the_closed_loop_hooks():

@@ -314,8 +314,6 @@ def test_silent_corner_reaches_failsafe_within_the_timeout_and_recovers(stale_cy
     setpoints_in_range(probe)
 
 
-@pytest.mark.xfail(strict=True, reason="the embedded ECU of sim_plant.sil runs its first cycle only when a "
-                   "frame comes in; the run loop of mr-ecu ticks from its start (firmware_py.runloop)")
 def test_an_ecu_that_hears_nothing_still_commands_the_failsafe_current():
     res, probe = run([F.DropRandom(rate=1.0, direction="tx")], 0.5)  # nothing reaches the ECU
     assert probe.sent and all(cur == (FS_A,) * 4 for _, cur, _ in probe.commands())
