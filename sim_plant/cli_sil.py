@@ -101,7 +101,6 @@ def run_sil(road, spec, duration_s: float, rate_hz: float = 500.0, *, params=Non
             record_rate_hz: float | None = 1000.0, injector=None, lockstep_timeout_s: float = 0.5,
             ecu_log_path: str | None = None, on_cycle=None) -> SilResult:
     """Closed loop of the car and the firmware over a python-can bus; see the module doc."""
-    from .cli_options import params_from_args  # noqa: F401  (keeps the import graph obvious)
     from .params import DamperParams, DriverParams, ParamSet, VehicleParams
 
     params = params or ParamSet(VehicleParams(), DamperParams(), DriverParams())

@@ -25,7 +25,7 @@ from .integrator import DEFAULT_DT_S, rk4_step
 from .model import N_OUT, N_STATE, OUT_INDEX, OUTPUT_COLUMNS, corner_velocities, outputs, pack_params, static_state
 from .params import DamperParams, DriverParams, VehicleParams
 from .plant import Plant, road_columns, steps_in
-from .trace import Trace, concat
+from .trace import Trace
 
 #: numba stand-in for firmware_py.laws.LawGains (same field names, floats)
 LawGainsTuple = collections.namedtuple("LawGainsTuple", [f.name for f in fields(_laws.LawGains)])

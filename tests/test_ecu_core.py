@@ -6,7 +6,7 @@ import can
 import pytest
 
 from can_dbc import e2e
-from can_dbc.codec import CORNERS, CornerVelocity, DiagnosticRequest, DriverStatus, default_matrix
+from can_dbc.codec import DiagnosticRequest, DriverStatus, default_matrix
 from firmware_py import Ecu, EcuConfig, EcuState
 from firmware_py import TesterCommand as Cmd
 from firmware_py.core import LAW_CODES
@@ -104,7 +104,7 @@ def test_dropped_sensor_frames_are_counted_by_reason(make, reason):
     assert ecu.counters.rejected_total == 1
     assert ecu.corners[0].rejected == {reason: 1}
     assert ecu.corners[1].rejected == {}
-    frames = ecu.tick(t)
+    ecu.tick(t)
     assert ecu.state is EcuState.RUNNING
     assert ecu.corners[0].sources[0].good_run == 0  # the run of good frames restarts
 
