@@ -14,7 +14,6 @@ Counter continuity is the receiver's state: see :class:`can_dbc.e2e.CounterTrack
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
@@ -197,8 +196,20 @@ _TO: dict[type, Callable] = {CornerVelocity: _vel_to, CornerAccel: _acc_to, Damp
 class _Entry(NamedTuple):
     message: Any  # cantools Message
     data_id: int
-    limits: tuple[tuple[str, float, float], ...]  # (signal, min, max) checked on decode
+    id_crc: int  # CRC over the data ID alone, the start of every frame's CRC
+    limits: tuple[tuple[str, float, float], ...]  # (signal, min, max) checked on encode
+    rx_limits: tuple[tuple[str, float, float], ...]  # those a raw value can exceed: checked on decode
     from_signals: Callable
+
+
+_E2E_SIGNALS = ("Crc", "AliveCounter")  # filled in by encode, checked by CRC and counter rules
+
+
+def _raw_range(s) -> tuple[float, float]:
+    """Physical values the signal's raw bits can carry."""
+    lo, hi = (-(1 << (s.length - 1)), (1 << (s.length - 1)) - 1) if s.is_signed else (0, (1 << s.length) - 1)
+    a, b = lo * s.scale + s.offset, hi * s.scale + s.offset
+    return min(a, b), max(a, b)
 
 
 class Matrix:
@@ -213,8 +224,12 @@ class Matrix:
             if "E2EDataId" not in attrs or msg.name not in _FROM:
                 raise ValueError(f"DBC message {msg.name} has no E2EDataId or no typed value in the codec")
             limits = tuple((s.name, s.minimum, s.maximum) for s in msg.signals
-                           if s.minimum is not None and s.maximum is not None)
-            entry = _Entry(msg, int(attrs["E2EDataId"].value), limits, _FROM[msg.name])
+                           if s.minimum is not None and s.maximum is not None and s.name not in _E2E_SIGNALS)
+            rx_limits = tuple((name, lo, hi) for name, lo, hi in limits
+                              if not (lo <= _raw_range(msg.get_signal_by_name(name))[0] + 1e-9
+                                      and _raw_range(msg.get_signal_by_name(name))[1] <= hi + 1e-9))
+            data_id = int(attrs["E2EDataId"].value)
+            entry = _Entry(msg, data_id, e2e.data_id_crc(data_id), limits, rx_limits, _FROM[msg.name])
             self._by_id[msg.frame_id] = entry
             self._by_name[msg.name] = entry
 
@@ -250,7 +265,7 @@ class Matrix:
             if not lo <= x <= hi:  # also rejects NaN
                 raise ValueError(f"{name}.{sig} = {x!r} is outside [{lo}, {hi}]")
         payload = bytearray(entry.message.encode(signals, scaling=True, strict=False))
-        e2e.protect(payload, entry.data_id, counter)
+        e2e.protect(payload, entry.data_id, counter, entry.id_crc)
         return entry.message.frame_id, bytes(payload)
 
     def message_for(self, value: Any, counter: int, timestamp: float = 0.0):
@@ -277,14 +292,13 @@ class Matrix:
         if len(payload) != msg.length:
             return Decoded(FrameStatus.BAD_LENGTH, None, -1, msg.name)
         counter = payload[1] & 0x0F
-        if payload[0] != e2e.frame_crc(entry.data_id, payload):
+        if payload[0] != e2e.frame_crc(entry.data_id, payload, entry.id_crc):
             return Decoded(FrameStatus.BAD_CRC, None, counter, msg.name)
         if counter == e2e.COUNTER_INVALID:
             return Decoded(FrameStatus.BAD_COUNTER, None, counter, msg.name)
         signals = msg.decode(payload, decode_choices=False, scaling=True)
-        for sig, lo, hi in entry.limits:
-            x = signals[sig]
-            if not lo - 1e-9 <= x <= hi + 1e-9 or (isinstance(x, float) and not math.isfinite(x)):
+        for sig, lo, hi in entry.rx_limits:  # values from integers: finite; only these can stray
+            if not lo - 1e-9 <= signals[sig] <= hi + 1e-9:
                 return Decoded(FrameStatus.OUT_OF_RANGE, None, counter, msg.name)
         return Decoded(FrameStatus.OK, entry.from_signals(msg.name, signals), counter, msg.name)
 

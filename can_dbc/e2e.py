@@ -25,15 +25,22 @@ def crc8_j1850(data: bytes) -> int:
     return calculate_crc8(data)
 
 
-def frame_crc(data_id: int, payload) -> int:
-    """CRC of a frame: over the data ID (low byte, high byte) and payload bytes 1..n-1."""
-    return calculate_crc8(bytes((data_id & 0xFF, (data_id >> 8) & 0xFF)) + bytes(payload[1:]))
+def data_id_crc(data_id: int) -> int:
+    """The CRC over the data ID alone (low byte, high byte): the start of every frame's CRC."""
+    return calculate_crc8(bytes((data_id & 0xFF, (data_id >> 8) & 0xFF)))
 
 
-def protect(payload: bytearray, data_id: int, counter: int) -> None:
+def frame_crc(data_id: int, payload, id_crc: int | None = None) -> int:
+    """CRC of a frame: over the data ID (low byte, high byte) and payload bytes 1..n-1.
+    ``id_crc`` (from :func:`data_id_crc`) saves recomputing the data ID part."""
+    start = data_id_crc(data_id) if id_crc is None else id_crc
+    return calculate_crc8(memoryview(payload)[1:], start, False)
+
+
+def protect(payload: bytearray, data_id: int, counter: int, id_crc: int | None = None) -> None:
     """Write ``counter`` into the low nibble of byte 1 and the CRC into byte 0, in place."""
     payload[1] = (payload[1] & 0xF0) | (counter % COUNTER_MODULO)
-    payload[0] = frame_crc(data_id, payload)
+    payload[0] = frame_crc(data_id, payload, id_crc)
 
 
 def crc_ok(payload, data_id: int) -> bool:
