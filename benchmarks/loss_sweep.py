@@ -137,6 +137,9 @@ def main(argv=None) -> int:
     print("  loss    mean     min     max   vs passive     vs fail-safe  "
           + "  ".join(f"{s[:5]:>5}" for s in STATES) + "  rejected/run   (state shares in % of cycles)")
     results = [row(rate, seeds, a.duration, refs) for rate in rates]
+    for k, name in enumerate(("passive", "the fail-safe current")):
+        worse = [f"{100 * r:g}" for r, b in zip(rates, results) if not b[k]]
+        print(f"grid rates (%) at which some seed does not beat {name}: {', '.join(worse) or 'none'}")
     crossing("passive", results, rates, seeds, a.duration, refs, 0, a.refine)
     crossing(f"the fail-safe {fs_a:g} A", results, rates, seeds, a.duration, refs, 1, a.refine)
     print(f"wall {time.perf_counter() - t0:.0f} s")
