@@ -4,23 +4,24 @@
 
 The model, parameters and integrator do not depend on the firmware; the offline runner
 (:func:`simulate`, :func:`simulate_batch`, :func:`frequency_sweep`) builds controllers from
-``firmware_py.laws`` and is imported on first use.
+``firmware_py.laws``. Every name is imported on first use, so that ``mr-sim`` can say plainly
+when the ``sim`` extra (numpy, scipy, numba, matplotlib) is not installed.
 """
 
-from . import roads
-from .params import DamperParams, DriverParams, ParamError, ParamSet, VehicleParams, load_params
-from .plant import Plant, Sensors
-from .trace import Trace
+import importlib
 
 __all__ = ["Plant", "Sensors", "Trace", "VehicleParams", "DamperParams", "DriverParams", "ParamSet",
            "ParamError", "load_params", "roads", "simulate", "simulate_batch", "frequency_sweep"]
 
-_LAZY = {"simulate": "runner", "simulate_batch": "runner", "frequency_sweep": "sweep"}
+_LAZY = {"simulate": "runner", "simulate_batch": "runner", "frequency_sweep": "sweep",
+         "Plant": "plant", "Sensors": "plant", "Trace": "trace", "VehicleParams": "params",
+         "DamperParams": "params", "DriverParams": "params", "ParamSet": "params", "ParamError": "params",
+         "load_params": "params"}
 
 
 def __getattr__(name):
+    if name == "roads":
+        return importlib.import_module(".roads", __name__)
     if name in _LAZY:
-        import importlib
-
         return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
     raise AttributeError(f"module 'sim_plant' has no attribute {name!r}")

@@ -3,18 +3,20 @@
 Each subcommand lives in a module listed in :data:`SUBCOMMAND_MODULES` that defines
 ``add_parser(subparsers) -> argparse.ArgumentParser`` and ``run(args) -> int``; a listed module
 that is absent, or has no ``add_parser``, adds nothing. Errors print one line and exit non-zero.
-The shared option helpers are re-exported here.
+The shared option helpers live in :mod:`sim_plant.cli_options`.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import sys
 
-from .cli_options import add_road_and_control_args, controller_spec_from_args, params_from_args, road_from_args
+__all__ = ["main", "build_parser"]
 
-__all__ = ["main", "add_road_and_control_args", "road_from_args", "controller_spec_from_args", "params_from_args"]
+#: What the simulator needs beyond the ECU's base install (the ``sim`` extra).
+SIM_PACKAGES = ("numpy", "scipy", "numba", "matplotlib")
 
 SUBCOMMAND_MODULES = (
     "sim_plant.cli_run",
@@ -62,7 +64,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _missing_sim_packages() -> list[str]:
+    def absent(name: str) -> bool:
+        if name in sys.modules:
+            return sys.modules[name] is None  # blocked on purpose
+        return importlib.util.find_spec(name) is None
+
+    return [name for name in SIM_PACKAGES if absent(name)]
+
+
 def main(argv: list[str] | None = None) -> int:
+    missing = _missing_sim_packages()
+    if missing:
+        print(f"{PROG}: error: the simulator needs the 'sim' extra ({', '.join(missing)} missing): "
+              f"pip install 'mr-suspension[sim]'", file=sys.stderr)
+        return 2
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -123,3 +123,15 @@ def test_entry_point_error_has_no_traceback(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+
+
+def test_mr_sim_without_the_sim_extra_says_what_to_install():
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['numpy'] = None\n"
+            "from sim_plant.cli import main\n"
+            "sys.exit(main(['run', '--duration', '1']))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and "pip install 'mr-suspension[sim]'" in r.stderr and "numpy" in r.stderr
