@@ -248,6 +248,8 @@ def test_invalid_frames_of_a_corner_are_dropped_by_reason_and_never_used(reason)
     t_last_good = 0.4 - PERIOD_S * (reason != "repeated_counter")
     cmds = probe.commands()
     t_stale = next(t for t, _, mode in cmds if t > 0.4 and mode == EcuState.DEGRADED)
+    print(f"\n{reason}: {expected} FL frames dropped; FL at the fail-safe current "
+          f"{1e3 * (t_stale - t_last_good):.1f} ms after its last good frame")
     assert t_stale - t_last_good <= STALE_BOUND_S + EPS
     for t, cur, mode in cmds:
         if t >= t_stale - EPS:
