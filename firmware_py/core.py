@@ -113,6 +113,7 @@ class Ecu:
         self._reset_counts()
         self._cycles = 0
         self._tester_requests = 0
+        self._heard_cycle: dict[int, int] = {}  # frame ID -> cycle in which a frame of it last came
 
     # --- counters -----------------------------------------------------------------------------
     def _reset_counts(self) -> None:
@@ -191,6 +192,13 @@ class Ecu:
             self._ignore(V.IGNORED_NOT_INPUT)
 
     def _counter_ok(self, frame_id: int, counter: int, corner, src, allow_skip: bool = False) -> bool:
+        last_heard = self._heard_cycle.get(frame_id)
+        self._heard_cycle[frame_id] = self._cycles
+        if last_heard is not None and self._cycles - last_heard >= self.config.stale_cycles:
+            # after a silence (no frame at all, valid or not) the sender's counter may have wrapped
+            # to any value (15 lost frames look like a repeat): re-synchronise on this frame, as E2E
+            # receivers do after a timeout. A sender repeating a frozen counter is not silent.
+            self._tracker.forget(frame_id)
         st = self._tracker.update(frame_id, counter)
         if st is e2e.CounterStatus.REPEATED:
             self._reject(V.REPEATED_COUNTER, corner, src)

@@ -173,16 +173,27 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     b.add_argument("--sensor-kind", default="velocity",
                    help="velocity | accel, for all corners or per corner as FL,FR,RL,RR (e.g. velocity,accel,...)")
     b.add_argument("--fault", action="append", default=[], help="inject a fault (repeatable), e.g. drop:rate=0.1")
+    n = p.add_argument_group("sensor imperfections (seeded by --seed)")
+    n.add_argument("--velocity-noise", type=float, default=0.0, help="velocity sensors: white noise std, m/s")
+    n.add_argument("--velocity-bias", type=float, default=0.0, help="velocity sensors: bias, m/s")
+    n.add_argument("--accel-noise", type=float, default=0.0, help="accelerometers: white noise std, m/s^2")
+    n.add_argument("--accel-bias", type=float, default=0.0, help="accelerometers: bias, m/s^2")
     return p
 
 
-def _sensor_model(text: str) -> SensorModel:
+def _sensor_model(args) -> SensorModel:
+    text = args.sensor_kind
     kinds = [k.strip() for k in text.split(",")]
     if len(kinds) == 1:
         kinds = kinds * 4
     if len(kinds) != 4:
         raise ValueError(f"--sensor-kind takes one kind or four (FL,FR,RL,RR), got {text!r}")
-    return SensorModel(kinds=tuple(kinds))
+    for name in ("velocity_noise", "accel_noise"):
+        if not getattr(args, name) >= 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
+    return SensorModel(kinds=tuple(kinds), velocity_noise_mps=args.velocity_noise,
+                       velocity_bias_mps=args.velocity_bias, accel_noise_mps2=args.accel_noise,
+                       accel_bias_mps2=args.accel_bias, seed=args.seed)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -203,7 +214,7 @@ def run(args: argparse.Namespace) -> int:
         injector = FaultInjector(parse_faults(args.fault), seed=args.seed)
     res = run_sil(road, spec, args.duration, args.rate, params=params, bus=args.bus, channel=args.channel,
                   ecu_mode=args.ecu_mode, pace=args.pace, log_path=args.log, ecu_config=base,
-                  sensor=_sensor_model(args.sensor_kind), dt_s=args.dt, record_rate_hz=args.record_rate,
+                  sensor=_sensor_model(args), dt_s=args.dt, record_rate_hz=args.record_rate,
                   injector=injector)
     if args.out:
         res.trace.to_csv(args.out)

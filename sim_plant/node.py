@@ -132,6 +132,8 @@ class DamperDriver:
         if d.status is not FrameStatus.OK:
             self._reject(d.status.name)
             return False
+        if self.timed_out(now_s):  # after a silence, re-synchronise on the counter (it may have wrapped)
+            self._counters.forget(self._cmd_id)
         cs = self._counters.update(self._cmd_id, d.counter)
         if cs in (e2e.CounterStatus.REPEATED, e2e.CounterStatus.INVALID):
             self._reject(f"COUNTER_{cs.name}")
@@ -148,7 +150,10 @@ class DamperDriver:
         return True
 
     def timed_out(self, now_s: float) -> bool:
-        if self._last_valid_s is None or now_s - self._last_valid_s > self.command_timeout_s:
+        """No valid command for command_timeout_s (or none yet)."""
+        # compared in whole microseconds, so the exact boundary does not depend on float rounding
+        if self._last_valid_s is None or round((now_s - self._last_valid_s) * 1e6) >= round(
+                self.command_timeout_s * 1e6):
             if not self._timed_out:
                 self.counters.timeouts += 1
             self._timed_out = True

@@ -74,3 +74,25 @@ def test_gather_window_bounds(window, ok):
     else:
         with pytest.raises(ConfigError, match="control.gather_window_s"):
             EcuConfig(gather_window_s=window)
+
+
+def _fl(counter, t, ecu):
+    ecu.handle(M.message_for(CornerVelocity(0, 0.1, 0.0), counter), t)
+
+
+def test_counter_resynchronises_after_a_silence_but_not_while_frozen():
+    """After a silence of stale_cycles cycles the sender's counter may have wrapped onto the last
+    value: the ECU re-synchronises on it. A sender repeating a frozen counter is never silent."""
+    ecu = Ecu(EcuConfig(stale_cycles=10))
+    t = 0.0
+    _fl(4, t, ecu)
+    for _ in range(10):  # ten cycles without any FL frame
+        ecu.tick(t)
+        t += PERIOD
+    _fl(4, t, ecu)  # e.g. 14 frames lost: the counter is back where it was
+    assert ecu.corners[0].rejected == {}
+    for _ in range(12):  # now frozen: the same counter every cycle
+        ecu.tick(t)
+        t += PERIOD
+        _fl(4, t, ecu)
+    assert ecu.corners[0].rejected == {"repeated_counter": 12}

@@ -352,14 +352,16 @@ def test_babbler_flood_keeps_every_cycle_and_the_range():
 def reference_driver(probe: Probe, times):
     """Currents the driver may apply at each time: the last accepted command until the command
     timeout has passed since it, then 0 A (independent of sim_plant.node). A command is accepted
-    unless its alive counter repeats the last accepted one (after exactly 15*k lost commands the
-    4-bit counter has wrapped onto itself). Returns (held, zero allowed, held allowed): exactly at
+    unless its alive counter repeats the last accepted one within the timeout (after the timeout
+    the driver re-synchronises on any counter, since 15*k lost commands wrap the 4-bit counter
+    onto itself). Returns (held, zero allowed, held allowed): exactly at
     the timeout both are allowed, as floating-point time decides."""
     held, may_zero, may_hold, k, last_t, last, last_ctr = [], [], [], 0, None, (0.0,) * 4, None
     dl = probe.delivered
     for t in times:
         while k < len(dl) and dl[k][0] <= t + EPS:
-            if dl[k][2] != last_ctr:
+            resync = last_t is None or dl[k][0] - last_t >= COMMAND_TIMEOUT_S - EPS  # after a timeout
+            if dl[k][2] != last_ctr or resync:
                 last_t, last, last_ctr = dl[k][0], dl[k][1].currents_a, dl[k][2]
             k += 1
         age = math.inf if last_t is None else t - last_t
@@ -398,7 +400,8 @@ def test_command_burst_longer_than_the_timeout_drops_the_driver_to_zero_then_it_
     assert np.all(np.all(cur[in_burst & (t >= zero[0])] == 0.0, axis=1))  # stays at 0 A in the burst
     k = int(np.argmin(np.abs(t - first_back_t)))
     assert tuple(cur[k]) == first_back.currents_a  # control taken back at once
-    assert res.node.driver.counters.timeouts == 1 and res.node.driver.counters.lost == 1
+    # after its timeout the driver re-synchronises on the next counter: the jump is not "lost"
+    assert res.node.driver.counters.timeouts == 1 and res.node.driver.counters.lost == 0
 
 
 def test_commands_lost_at_a_high_rate_driver_follows_the_timeout_rule():
