@@ -9,6 +9,7 @@ Prints p50/p99/max per cycle, and one cantools ``decode_message`` measured in th
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import platform
 import statistics
@@ -99,16 +100,22 @@ def main(argv=None) -> int:
     ap.add_argument("--cycles", type=int, default=50_000)
     ap.add_argument("--kind", choices=("velocity", "accel"), default="velocity")
     ap.add_argument("--law", default="skyhook")
+    ap.add_argument("--gc", choices=("on", "frozen"), default="frozen",
+                    help="garbage collector as `mr-ecu run` has it (frozen: gc.freeze() after start-up) or plain")
     args = ap.parse_args(argv)
     warm = max(1000, args.cycles // 10)
     bench_cycles(warm, args.kind, args.law)  # warm-up
+    if args.gc == "frozen":
+        gc.collect()
+        gc.freeze()
     ns, ecu = bench_cycles(args.cycles, args.kind, args.law)
     assert ecu.state is EcuState.RUNNING, ecu.state
     ns.sort()
     dec_us = bench_cantools_decode(20_000)
     p50, p99 = percentile(ns, 0.5), percentile(ns, 0.99)
     print(f"python {platform.python_version()} on {platform.machine()}, {platform.processor() or platform.platform()}")
-    print(f"ECU cycle ({args.kind} frames, law {args.law}, {args.cycles} cycles, 4 frames in + command out):")
+    print(f"ECU cycle ({args.kind} frames, law {args.law}, {args.cycles} cycles, 4 frames in + command out, "
+          f"gc {args.gc}):")
     print(f"  p50 {p50:.1f} us   p99 {p99:.1f} us   p99.9 {percentile(ns, 0.999):.1f} us   "
           f"max {ns[-1] / 1000:.1f} us   mean {statistics.fmean(ns) / 1000:.1f} us")
     print(f"cantools decode_message (one SNS_FL_Velocity frame), p50: {dec_us:.2f} us")

@@ -11,6 +11,7 @@ Misuse and bad input give one line on stderr and a non-zero status (2: usage, 1:
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import sys
 import threading
@@ -201,6 +202,10 @@ def cmd_run(args) -> int:
         old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
         notifier = SystemdNotifier()
         ecu = Ecu(cfg)
+        # everything built so far lives for the whole run: move it out of the collector's way, so
+        # that its passes in the control loop stay short (p99 cycle time, docs/performance.md)
+        gc.collect()
+        gc.freeze()
         notifier.ready()
         print(f"{PROG}: running, law {cfg.law}, {cfg.control_rate_hz:g} Hz on {bus.channel_info}",
               file=sys.stderr, flush=True)
