@@ -111,6 +111,8 @@ def run_sil(road, spec, duration_s: float, rate_hz: float = 500.0, *, params=Non
         raise ValueError(f"--ecu must be one of {', '.join(ECU_MODES)}, got {ecu_mode!r}")
     if bus == "virtual" and ecu_mode != "embedded":
         raise ValueError("the virtual bus lives in this process: it takes only --ecu embedded")
+    if bus == "virtual" and pace != "lockstep":
+        raise ValueError("--pace realtime needs the ECU in its own process: use --bus socketcan")
     cfg = ecu_config_for(spec, rate_hz, ecu_config)
     dt_s, subs, rec_every, _ = _grid(duration_s, rate_hz, dt_s, record_rate_hz)
     plant = Plant(road, "mr", params.vehicle, params.damper, params.driver, dt_s, rec_every * dt_s)
