@@ -193,6 +193,15 @@ _TO: dict[type, Callable] = {CornerVelocity: _vel_to, CornerAccel: _acc_to, Damp
                              DiagnosticRequest: _tst_to}
 
 
+_F4 = (False, False, False, False)
+#: One value of every message, for the self-test of a loaded DBC (exactly representable values).
+_SAMPLES = tuple([CornerVelocity(c, 0.5, -0.25, 0) for c in range(4)]
+                 + [CornerAccel(c, 1.5, -20.0, 0) for c in range(4)]
+                 + [DamperCommand((0.0, 0.125, 0.25, 0.5), 1, 3), DriverStatus((0.0, 0.125, 0.25, 0.5), 12.0, 1),
+                    DriverFaults((True, False, False, False), _F4, _F4, False),
+                    EcuStatus(1, _F4, (False, True, False, False), 0, False, False, 7, 2), DiagnosticRequest(1)])
+
+
 class _Entry(NamedTuple):
     message: Any  # cantools Message
     data_id: int
@@ -216,13 +225,23 @@ class Matrix:
     """The DBC loaded once, with per-frame E2E data IDs and range limits."""
 
     def __init__(self, path: str | Path | None = None) -> None:
-        self.db = load_database(path)
+        """Load and check a DBC. A file this codec cannot serve (unreadable, not a DBC, a message
+        or signal missing or different) raises ``ValueError`` with a one-line reason."""
+        where = str(path) if path else "the project's DBC"
+        try:
+            self.db = load_database(path)
+        except OSError as exc:
+            raise ValueError(f"{where}: cannot read: {exc.strerror or exc}") from None
+        except Exception as exc:  # cantools raises its own parse errors
+            raise ValueError(f"{where}: not a valid DBC: {str(exc).splitlines()[0] if str(exc) else exc!r}") from None
         self._by_id: dict[int, _Entry] = {}
         self._by_name: dict[str, _Entry] = {}
         for msg in self.db.messages:
             attrs = msg.dbc.attributes if msg.dbc else {}
-            if "E2EDataId" not in attrs or msg.name not in _FROM:
-                raise ValueError(f"DBC message {msg.name} has no E2EDataId or no typed value in the codec")
+            if msg.name not in _FROM:
+                raise ValueError(f"{where}: message {msg.name} is not one of this matrix's")
+            if "E2EDataId" not in attrs:
+                raise ValueError(f"{where}: message {msg.name} has no E2EDataId attribute")
             limits = tuple((s.name, s.minimum, s.maximum) for s in msg.signals
                            if s.minimum is not None and s.maximum is not None and s.name not in _E2E_SIGNALS)
             rx_limits = tuple((name, lo, hi) for name, lo, hi in limits
@@ -232,6 +251,25 @@ class Matrix:
             entry = _Entry(msg, data_id, e2e.data_id_crc(data_id), limits, rx_limits, _FROM[msg.name])
             self._by_id[msg.frame_id] = entry
             self._by_name[msg.name] = entry
+        self._self_test(where)
+
+    def _self_test(self, where: str) -> None:
+        """Every typed value must go through this DBC and come back: names, signals, E2E layout."""
+        missing = sorted(set(_FROM) - set(self._by_name))
+        if missing:
+            raise ValueError(f"{where}: message {missing[0]} is missing" + (
+                f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
+        for value in _SAMPLES:
+            name = _TO[type(value)](value)[0]
+            try:
+                frame_id, data = self.encode(value, 3)
+                d = self.decode(frame_id, data)
+            except (KeyError, ValueError, TypeError, AttributeError) as exc:
+                raise ValueError(f"{where}: message {name} does not match the codec ({type(exc).__name__}: "
+                                 f"{exc})") from None
+            if d.status is not FrameStatus.OK or d.value != value or d.counter != 3:
+                raise ValueError(f"{where}: message {name} does not round-trip ({d.status.name}); "
+                                 f"its layout differs from what the codec expects")
 
     # -- queries ---------------------------------------------------------------------------
     def message(self, name: str):
@@ -316,8 +354,15 @@ _DEFAULT: Matrix | None = None
 
 
 def default_matrix() -> Matrix:
-    """The project's matrix, loaded once per process."""
+    """The matrix of this process: the project's DBC, loaded once, unless
+    :func:`use_matrix` chose another."""
     global _DEFAULT
     if _DEFAULT is None:
         _DEFAULT = Matrix()
     return _DEFAULT
+
+
+def use_matrix(matrix: Matrix) -> None:
+    """Make ``matrix`` (e.g. ``Matrix("vehicle.dbc")``, already checked) the matrix of this process."""
+    global _DEFAULT
+    _DEFAULT = matrix

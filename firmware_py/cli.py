@@ -36,6 +36,7 @@ class CliError(Exception):
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Semi-active MR suspension ECU (modified skyhook over CAN).")
     p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    p.add_argument("--dbc", type=Path, help="CAN matrix to use instead of the packaged one (checked first)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = False  # checked in main(), after unknown options (a clearer message)
     r = sub.add_parser("run", help="run the ECU on a python-can bus until SIGTERM/SIGINT")
@@ -79,11 +80,11 @@ def _suffix(path: Path, what: str) -> str:
 # --- commands ------------------------------------------------------------------------------------
 
 def cmd_check_config(args) -> int:
-    from can_dbc import load_database
+    from can_dbc.codec import default_matrix
     from can_dbc.busload import BUSLOAD_LIMIT, compute
 
     cfg = _config(args.file)
-    load = compute(load_database(), cfg.bus.bitrate, cfg.control_rate_hz)
+    load = compute(default_matrix().db, cfg.bus.bitrate, cfg.control_rate_hz)
     if load.load > BUSLOAD_LIMIT:
         raise CliError(f"{args.file}: control.rate_hz: worst-case bus load {load.load * 100:.1f} % of "
                        f"{load.bitrate_bps / 1000:g} kbit/s at {cfg.control_rate_hz:g} Hz is over "
@@ -96,14 +97,14 @@ def cmd_check_config(args) -> int:
 
 
 def cmd_busload(args) -> int:
-    from can_dbc import load_database
+    from can_dbc.codec import default_matrix
     from can_dbc.busload import BUSLOAD_LIMIT, compute
 
     if args.rate is not None and not args.rate > 0:
         raise CliError(f"--rate: must be > 0, got {args.rate:g}")
     if args.bitrate is not None and args.bitrate <= 0:
         raise CliError(f"--bitrate: must be > 0, got {args.bitrate}")
-    load = compute(load_database(), args.bitrate, args.rate)
+    load = compute(default_matrix().db, args.bitrate, args.rate)
     print(load.table())
     return 0 if load.load <= BUSLOAD_LIMIT else 1
 
@@ -239,6 +240,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.error(f"missing COMMAND ({', '.join(COMMANDS)})")
     try:
+        if args.dbc is not None:
+            from can_dbc.codec import Matrix, use_matrix
+
+            try:
+                use_matrix(Matrix(args.dbc))
+            except ValueError as exc:
+                raise CliError(str(exc)) from None
         return COMMANDS[args.command](args)
     except CliError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
