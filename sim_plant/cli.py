@@ -37,10 +37,17 @@ def _unavailable(name: str, error: Exception):
     return run
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line (the usage block is what --help is for)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description="7-DOF car with MR dampers: simulate, measure, report.",
-                                     allow_abbrev=False)
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    parser = _Parser(prog=PROG, description="7-DOF car with MR dampers: simulate, measure, report.",
+                     allow_abbrev=False)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for modname in SUBCOMMAND_MODULES:
         try:

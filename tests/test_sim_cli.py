@@ -135,3 +135,16 @@ def test_mr_sim_without_the_sim_extra_says_what_to_install():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and "pip install 'mr-suspension[sim]'" in r.stderr and "numpy" in r.stderr
+
+
+def test_usage_errors_are_one_line(capsys):
+    import pytest as _pytest
+
+    from sim_plant.cli import main as sim_main
+
+    for argv in (["run", "--bogus"], [], ["sil", "--rate", "-1"], ["report"]):
+        with _pytest.raises(SystemExit) as exc:
+            sim_main(argv)
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "error:" in err, (argv, err)
