@@ -15,6 +15,7 @@ anywhere else on the bus (``external``: ``mr-ecu run`` in its own process on Soc
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -24,6 +25,7 @@ import can
 from can_dbc.codec import default_matrix
 
 PACINGS = ("lockstep", "realtime")
+_IFACE = re.compile(r"[a-z]+[0-9]{1,3}")  # network interface names such as can0, vcan0
 
 
 @dataclass
@@ -76,8 +78,11 @@ class _Recorder:
 
     def __call__(self, msg: can.Message, t_s: float, rx: bool) -> None:
         if self.logger is not None:
+            # a channel like "vcan0" goes into the log; an in-process virtual channel's generated
+            # name does not (BLF would read a number out of it and overflow its channel field)
+            channel = msg.channel if isinstance(msg.channel, str) and _IFACE.fullmatch(msg.channel) else None
             m = can.Message(timestamp=t_s, arbitration_id=msg.arbitration_id, data=msg.data,
-                            is_extended_id=msg.is_extended_id, is_rx=rx, channel=msg.channel,
+                            is_extended_id=msg.is_extended_id, is_rx=rx, channel=channel,
                             is_error_frame=msg.is_error_frame, is_remote_frame=msg.is_remote_frame)
             self.logger(m)
 

@@ -45,3 +45,25 @@ def test_sil_log_is_lossless_and_replays_to_the_same_commands(tmp_path, ext, cap
     # the recorded run's ECU ran on the simulated clock: the replay is bit-for-bit the same
     assert [_key(m) for m in replayed] == [_key(m) for m in commands]
     assert [m.timestamp for m in replayed] == pytest.approx([m.timestamp for m in commands], abs=1e-6)
+
+
+@pytest.mark.parametrize("ext", [".log", ".blf"])
+def test_truncated_log_replays_what_it_holds_and_keeps_the_output(tmp_path, ext, capsys):
+    """A log cut off mid-file: a one-line error (or a clean end), and the commands computed from
+    the frames before the cut are all in the output."""
+    log = tmp_path / f"bus{ext}"
+    run_sil(ROAD, SKYHOOK, 1.0, 500.0, bus="virtual", log_path=str(log))
+    full = tmp_path / f"full{ext}"
+    assert ecu_main(["replay", str(log), "--out", str(full)]) == 0
+    n_full = sum(m.arbitration_id == CMD_ID for m in _frames(full))
+    raw = log.read_bytes()
+    cut = tmp_path / f"cut{ext}"
+    cut.write_bytes(raw[: len(raw) // 2 + 7])  # mid-line / mid-block
+    out = tmp_path / f"cut.ecu{ext}"
+    capsys.readouterr()
+    rc = ecu_main(["replay", str(cut), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc in (0, 1) and (rc == 0 or (err.count("\n") == 1 and "cannot read log after" in err)), err
+    kept = [m for m in _frames(out) if m.arbitration_id == CMD_ID]
+    assert 0 < len(kept) < n_full
+    assert [_key(m) for m in kept] == [_key(m) for m in _frames(full) if m.arbitration_id == CMD_ID][:len(kept)]
