@@ -141,7 +141,7 @@ def test_closed_loop_agrees_with_offline_run(bus, vcan_channel):
     assert _steady_rms(res.trace) == pytest.approx(_steady_rms(offline), rel=0.02)
 
 
-def test_killed_ecu_driver_falls_to_zero_and_restart_resumes_control(vcan_channel):
+def test_killed_ecu_driver_falls_to_zero_and_restart_resumes_control(vcan_channel, tmp_path):
     cfg = ecu_config_for(SKYHOOK, RATE_HZ, EcuConfig())
     cfg = cfg.replace(backup_margin_s=cfg.period_s)
     procs = [spawn_ecu(cfg, "socketcan", vcan_channel)]
@@ -152,7 +152,7 @@ def test_killed_ecu_driver_falls_to_zero_and_restart_resumes_control(vcan_channe
             procs[-1].kill()  # SIGKILL: no goodbye frame, the driver must time out by itself
             procs[-1].wait(TIMEOUT_S)
         elif k == restart_cycle:
-            procs.append(spawn_ecu(cfg, "socketcan", vcan_channel))
+            procs.append(spawn_ecu(cfg, "socketcan", vcan_channel, log_path=str(tmp_path / "ecu2.log")))
 
     try:
         res = run_sil(ROAD, SKYHOOK, 3.0, RATE_HZ, bus="socketcan", channel=vcan_channel, ecu_mode="external",
@@ -175,9 +175,13 @@ def test_killed_ecu_driver_falls_to_zero_and_restart_resumes_control(vcan_channe
     assert node.driver.counters.timeouts >= 1
     t_restart = restart_cycle * PERIOD_S
     assert np.all(cur[(t >= t_zero) & (t <= t_restart)] == 0.0)  # held at 0 A while no ECU runs
-    # after the restart the driver takes commands again and the new ECU reaches Running
-    assert node.driver.last_mode == 1
-    assert cur[t > t[-1] - 0.3].max() > 0.0
+    # after the restart the driver takes commands again and the new ECU is back in control: its
+    # log holds a long stretch of Running commands with the law's currents
+    m = default_matrix()
+    modes = [m.decode_message(f).value.mode for f in _read_log(tmp_path / "ecu2.log")
+             if f.arbitration_id == 0x100 and not f.is_rx][:-1]  # the last is its goodbye (FailSafe)
+    assert modes.count(1) >= 300, {mode: modes.count(mode) for mode in set(modes)}
+    assert node.driver.counters.accepted > 0 and cur[t > t_restart].max() > 0.0
 
 
 def _read_log(path) -> list[can.Message]:
