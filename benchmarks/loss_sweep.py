@@ -61,10 +61,13 @@ class ModeCounter:
         return self.inj.filter(msgs, t_s, rx)
 
 
+MAX_COUNTER_JUMP = 1  # the ECU's inputs.max_counter_jump (--max-counter-jump)
+
+
 def one(rate: float, seed: int, duration_s: float):
     probe = ModeCounter(FaultInjector([DropRandom(rate=rate, frames=FRAMES)], seed=seed))
     res = run_sil(ROAD, ControllerSpec("skyhook", LawGains()), duration_s, RATE_HZ, injector=probe,
-                  record_rate_hz=RATE_HZ)
+                  record_rate_hz=RATE_HZ, ecu_config=EcuConfig(max_counter_jump=MAX_COUNTER_JUMP))
     assert res.ecu.counters.handler_errors == 0
     r = rms(res.trace.window(SETTLE_S, duration_s)["a_g"])
     return r, probe.modes, res.ecu.counters.rejected_total
@@ -119,7 +122,12 @@ def main(argv=None) -> int:
     ap.add_argument("--rates", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,0.95,0.99,1.0",
                     help="loss rates, comma-separated")
     ap.add_argument("--refine", type=int, default=4, help="extra rates between the bracketing grid points")
+    ap.add_argument("--max-counter-jump", type=int, default=1,
+                    help="the ECU's inputs.max_counter_jump (default 1: a frame after a lost one is dropped)")
     a = ap.parse_args(argv)
+    global MAX_COUNTER_JUMP
+    MAX_COUNTER_JUMP = a.max_counter_jump
+    print(f"ECU inputs.max_counter_jump = {MAX_COUNTER_JUMP}")
     seeds = list(range(1, a.seeds + 1))
     rates = [float(x) for x in a.rates.split(",")]
     t0 = time.perf_counter()

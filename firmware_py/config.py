@@ -9,6 +9,7 @@ TOML layout (every key optional; see ``firmware_py/deploy/ecu.toml``)::
                 firmware_py.laws.LawGains (kd, m, i_on_a, i_off_a, c_sky_nspm, ...)
     [safety]    failsafe_current_a, stale_cycles, recovery_frames, startup_timeout_s
     [inputs]    kind ("velocity" | "accel" | "auto", all corners), prefer, accel_highpass_hz,
+                max_counter_jump (1: a skipped alive counter drops the frame; 2..14 accept jumps),
                 and a sub-table [inputs.corners] with FL/FR/RL/RR = kind per corner
     [bus]       interface, channel, bitrate (used by ``mr-ecu run`` unless given on the command line)
 """
@@ -83,6 +84,9 @@ class EcuConfig:
     input_kinds: tuple[str, str, str, str] = ("auto", "auto", "auto", "auto")
     auto_prefer: str = "velocity"
     accel_highpass_hz: float = ACCEL_HIGHPASS_HZ
+    #: largest alive-counter step accepted (AUTOSAR's MaxDeltaCounter): 1 = every lost frame also
+    #: costs the next one; 2 lets a frame after one lost frame through, and so on
+    max_counter_jump: int = 1
     bus: BusConfig = field(default_factory=BusConfig)
 
     def __post_init__(self) -> None:
@@ -126,7 +130,7 @@ _GAIN_NAMES = tuple(f.name for f in fields(LawGains))
 _SECTIONS = {
     "control": {"law", "rate_hz", "backup_margin_s", "gather_window_s", "slew_rate_a_per_s", *_GAIN_NAMES},
     "safety": {"failsafe_current_a", "stale_cycles", "recovery_frames", "startup_timeout_s"},
-    "inputs": {"kind", "prefer", "accel_highpass_hz", "corners"},
+    "inputs": {"kind", "prefer", "accel_highpass_hz", "max_counter_jump", "corners"},
     "bus": {"interface", "channel", "bitrate"},
 }
 
@@ -191,6 +195,8 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
         out["auto_prefer"] = _str(inp["prefer"], "inputs.prefer")
     if "accel_highpass_hz" in inp:
         out["accel_highpass_hz"] = _num(inp["accel_highpass_hz"], "inputs.accel_highpass_hz")
+    if "max_counter_jump" in inp:
+        out["max_counter_jump"] = _int(inp["max_counter_jump"], "inputs.max_counter_jump")
     out["bus"] = BusConfig(
         interface=_str(bus["interface"], "bus.interface") if "interface" in bus else None,
         channel=str(bus["channel"]) if "channel" in bus else None,
@@ -217,6 +223,9 @@ def _check(c: EcuConfig):
 
     if c.law not in LAW_NAMES:
         yield f"control.law: must be one of {', '.join(LAW_NAMES)}, got {c.law!r}"
+    if isinstance(c.max_counter_jump, bool) or not isinstance(c.max_counter_jump, int) \
+            or not 1 <= c.max_counter_jump <= 14:
+        yield f"inputs.max_counter_jump: must be a whole number 1..14, got {c.max_counter_jump!r}"
     g = c.gains
     checks = [
         _range("control.rate_hz", c.control_rate_hz, RATE_MIN_HZ, RATE_MAX_HZ),

@@ -96,7 +96,7 @@ class Ecu:
         for c in self._corners:
             for kind, suffix in (("velocity", "Velocity"), ("accel", "Accel")):
                 self._source_of_id[m.frame_id(f"SNS_{CORNERS[c.index]}_{suffix}")] = (c, kind)
-        self._tracker = e2e.CounterTracker()
+        self._tracker = e2e.CounterTracker(self.config.max_counter_jump)
         self._state = EcuState.STARTUP
         self._left_startup = False
         self._t_start: float | None = None

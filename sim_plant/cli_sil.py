@@ -61,6 +61,7 @@ def config_toml(cfg) -> str:
     lines += ["[safety]", f"failsafe_current_a = {cfg.failsafe_current_a!r}", f"stale_cycles = {cfg.stale_cycles}",
               f"recovery_frames = {cfg.recovery_frames}", f"startup_timeout_s = {cfg.startup_timeout_s!r}",
               "[inputs]", f'prefer = "{cfg.auto_prefer}"', f"accel_highpass_hz = {cfg.accel_highpass_hz!r}",
+              f"max_counter_jump = {cfg.max_counter_jump}",
               "[inputs.corners]"]
     lines += [f'{c} = "{k}"' for c, k in zip(("FL", "FR", "RL", "RR"), cfg.input_kinds)]
     return "\n".join(lines) + "\n"

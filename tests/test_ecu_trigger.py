@@ -96,3 +96,30 @@ def test_counter_resynchronises_after_a_silence_but_not_while_frozen():
         t += PERIOD
         _fl(4, t, ecu)
     assert ecu.corners[0].rejected == {"repeated_counter": 12}
+
+
+@pytest.mark.parametrize("jump,ok", [(0, False), (1, True), (14, True), (15, False), (True, False), (2.0, False)])
+def test_max_counter_jump_bounds(jump, ok):
+    if ok:
+        assert EcuConfig(max_counter_jump=jump).max_counter_jump == jump
+    else:
+        with pytest.raises(ConfigError, match="inputs.max_counter_jump"):
+            EcuConfig(max_counter_jump=jump)
+
+
+@pytest.mark.parametrize("jump,rejected", [(1, {"skipped_counter": 1}), (2, {}), (3, {})])
+def test_frame_after_one_lost_frame(jump, rejected):
+    """Counters 0, 1, then 3 (frame 2 lost): dropped with the strict default, taken with jump >= 2."""
+    ecu = Ecu(EcuConfig(max_counter_jump=jump))
+    for counter, t in ((0, 0.0), (1, PERIOD), (3, 3 * PERIOD)):
+        _fl(counter, t, ecu)
+    assert ecu.corners[0].rejected == rejected
+
+
+def test_max_counter_jump_from_toml(tmp_path):
+    p = tmp_path / "e.toml"
+    p.write_text("[inputs]\nmax_counter_jump = 3\n")
+    assert EcuConfig.from_toml(p).max_counter_jump == 3
+    p.write_text("[inputs]\nmax_counter_jump = 0\n")
+    with pytest.raises(ConfigError, match="inputs.max_counter_jump: must be a whole number 1..14, got 0"):
+        EcuConfig.from_toml(p)
