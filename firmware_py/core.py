@@ -20,7 +20,6 @@ out on every tick, the status frame at its DBC cycle time (in ``now``). State ma
 from __future__ import annotations
 
 import math
-from dataclasses import fields
 from types import MappingProxyType
 from typing import Callable
 
@@ -28,7 +27,7 @@ from can_dbc import e2e
 from can_dbc.codec import CORNERS, CornerAccel, CornerVelocity, DamperCommand, EcuStatus, FrameStatus, \
     Matrix, default_matrix
 
-from . import validity as V
+from . import trigger, validity as V
 from .config import EcuConfig
 from .laws import law_function
 from .output import OutputLimits, setpoint_raw
@@ -36,17 +35,8 @@ from .states import LAW_CODES, SENSOR_STATUS_USABLE, EcuCounters, EcuState, Test
 
 __all__ = ["Ecu", "EcuCounters", "EcuState", "LAW_CODES", "TesterCommand"]
 
-#: DMP_Command carries InputCounterEcho (the alive counter of the last sensor frame accepted).
-_HAS_INPUT_ECHO = "input_counter" in {f.name for f in fields(DamperCommand)}
+#: InputCounterEcho before any sensor frame was accepted.
 NO_INPUT_COUNTER = 15
-
-
-def _us(dt: float):
-    """A duration in whole microseconds. Times compared through it decide the same way whatever
-    the clock's epoch (a monotonic clock live, a log's wall-clock stamps in a replay), as long as
-    they lie on a microsecond grid, which the shell and the logs keep."""
-    us = dt * 1e6
-    return round(us) if us - us == 0.0 else us  # inf and NaN (also from overflow) pass through
 
 
 def _bind(raw_law, gains):
@@ -56,25 +46,6 @@ def _bind(raw_law, gains):
         return raw_law(v_body_mps, v_wheel_mps, gains)
 
     return law
-
-
-class _Corner:
-    __slots__ = ("index", "input_kind", "order", "sources", "active", "rejected", "invalid_since_status",
-                 "ignored")
-
-    def __init__(self, index: int, input_kind: str, prefer: str, cfg: EcuConfig) -> None:
-        self.index = index
-        self.input_kind = input_kind
-        if input_kind == "auto":
-            self.order = (prefer, "accel" if prefer == "velocity" else "velocity")
-        else:
-            self.order = (input_kind,)
-        est = (cfg.accel_highpass_hz, cfg.period_s)
-        self.sources = {k: V.Source(k, cfg.stale_cycles, est if k == "accel" else None) for k in self.order}
-        self.active: V.Source | None = None
-        self.rejected: dict[str, int] = {}
-        self.invalid_since_status = False
-        self.ignored = 0
 
 
 class Ecu:
@@ -91,8 +62,8 @@ class Ecu:
         self._status_period_s = m.cycle_time_s("ECU_Status") or 0.1
         self._own_ids = {m.frame_id("DMP_Command"), m.frame_id("ECU_Status")}
         self._tst_id = m.frame_id("TST_Command")
-        self._corners = tuple(_Corner(i, k, cfg.auto_prefer, cfg) for i, k in enumerate(cfg.input_kinds))
-        self._source_of_id: dict[int, tuple[_Corner, str]] = {}
+        self._corners = tuple(V.Corner(i, k, cfg.auto_prefer, cfg) for i, k in enumerate(cfg.input_kinds))
+        self._source_of_id: dict[int, tuple[V.Corner, str]] = {}
         for c in self._corners:
             for kind, suffix in (("velocity", "Velocity"), ("accel", "Accel")):
                 self._source_of_id[m.frame_id(f"SNS_{CORNERS[c.index]}_{suffix}")] = (c, kind)
@@ -130,7 +101,7 @@ class Ecu:
             c.rejected.clear()
             c.ignored = 0
 
-    def _reject(self, reason: str, corner: _Corner | None, source: V.Source | None = None) -> None:
+    def _reject(self, reason: str, corner: V.Corner | None, source: V.Source | None = None) -> None:
         self._rejected[reason] = self._rejected.get(reason, 0) + 1
         self._rejected_total += 1
         if corner is not None:
@@ -211,7 +182,7 @@ class Ecu:
             return False
         return True
 
-    def _accept(self, corner: _Corner, src: V.Source, value, now: float) -> None:
+    def _accept(self, corner: V.Corner, src: V.Source, value, now: float) -> None:
         if type(value) is CornerVelocity:
             src.body_mps = value.body_velocity_mps
             src.wheel_mps = value.wheel_velocity_mps
@@ -244,33 +215,16 @@ class Ecu:
 
     # --- cycle --------------------------------------------------------------------------------
     def cycle_due(self, now: float) -> bool:
-        """Trigger rule of the shell: every corner that is not stale has a fresh frame since the
-        last cycle, received within the gather window (half a period by default) before ``now``;
-        or the back-up timer (period + margin after the last cycle) has run out."""
-        last = self._last_cycle_s
-        if last is None or not now == now or _us(now - last) < 0:
-            return True
-        if self.timer_due(now):
-            return True
-        stale_cycles = self.config.stale_cycles
-        window_us = _us(self.config.gather_window) if self.config.gather_window > 0 else math.inf
-        waiting = False
-        for c in self._corners:
-            live = [s for s in c.sources.values() if s.missed_cycles < stale_cycles or s.fresh]
-            if live:
-                newest = max((s.last_valid_time_s for s in live if s.fresh), default=None)
-                # a corner whose fresh frame is older than the gather window belongs to an earlier
-                # burst (left over from a timer cycle): wait for its next frame, which re-aligns the
-                # cycle with the sensors instead of running every later cycle one frame behind
-                if newest is None or _us(now - newest) > window_us:
-                    return False
-                waiting = True
-        return waiting
+        """Trigger rule of the shell (:mod:`firmware_py.trigger`): every corner that is not stale
+        has a fresh frame within the gather window, or the back-up timer has run out."""
+        cfg = self.config
+        return trigger.cycle_due((c.sources.values() for c in self._corners), self._last_cycle_s, now,
+                                 period_s=cfg.period_s, margin_s=cfg.backup_margin_s,
+                                 stale_cycles=cfg.stale_cycles, gather_window_s=cfg.gather_window)
 
     def timer_due(self, now: float) -> bool:
         """The back-up timer has run out: period + margin have passed since the last cycle."""
-        last = self._last_cycle_s
-        return last is not None and _us(now - last) >= _us(self.config.period_s + self.config.backup_margin_s)
+        return trigger.timer_due(self._last_cycle_s, now, self.config.period_s, self.config.backup_margin_s)
 
     def next_deadline_s(self) -> float | None:
         """Time the back-up timer runs out (None before the first cycle: due at once)."""
@@ -320,7 +274,7 @@ class Ecu:
         if self._forced:
             base = EcuState.FAILSAFE
         elif not self._left_startup and healthy < 4 and not (
-                finite_now and self._t_start is not None and _us(now - self._t_start) >= _us(cfg.startup_timeout_s)):
+                finite_now and self._t_start is not None and trigger.us(now - self._t_start) >= trigger.us(cfg.startup_timeout_s)):
             base = EcuState.STARTUP
         else:
             self._left_startup = True
@@ -360,22 +314,13 @@ class Ecu:
         return out
 
     def _status_due(self, now: float) -> bool:
-        nxt, period = self._next_status_s, self._status_period_s
-        if nxt is None or _us(nxt - now) > _us(period):  # first status, or time went backwards
-            self._next_status_s = now + period
-            return True
-        if _us(now - nxt) >= 0:
-            self._next_status_s = nxt + period if _us(now - nxt) < _us(period) else now + period
-            return True
-        return False
+        due, self._next_status_s = trigger.periodic_due(self._next_status_s, self._status_period_s, now)
+        return due
 
     # --- output -------------------------------------------------------------------------------
     def _command_message(self, now: float):
         lsb = self.limits.lsb_a
-        if _HAS_INPUT_ECHO:
-            cmd = DamperCommand(tuple(r * lsb for r in self._raw), int(self._state), self._input_counter)
-        else:
-            cmd = DamperCommand(tuple(r * lsb for r in self._raw), int(self._state))
+        cmd = DamperCommand(tuple(r * lsb for r in self._raw), int(self._state), self._input_counter)
         msg = self.matrix.message_for(cmd, self._cmd_counter, now if now == now else 0.0)
         self._cmd_counter = e2e.next_counter(self._cmd_counter)
         return msg
@@ -398,7 +343,7 @@ class Ecu:
         return [self._command_message(now)]
 
     # --- read-only state ----------------------------------------------------------------------
-    def _stale(self, c: _Corner) -> bool:
+    def _stale(self, c: V.Corner) -> bool:
         n = self.config.stale_cycles
         return all(s.missed_cycles >= n for s in c.sources.values())
 

@@ -120,3 +120,24 @@ def source_status(s: Source, stale_cycles: int) -> SourceStatus:
 
 def frozen_counts(counts: dict[str, int]) -> Mapping[str, int]:
     return MappingProxyType({k: v for k, v in counts.items() if v})
+
+
+class Corner:
+    """Mutable state of one corner (internal to the ECU): its sources by kind, the active one."""
+
+    __slots__ = ("index", "input_kind", "order", "sources", "active", "rejected", "invalid_since_status",
+                 "ignored")
+
+    def __init__(self, index: int, input_kind: str, prefer: str, cfg) -> None:
+        self.index = index
+        self.input_kind = input_kind
+        if input_kind == "auto":
+            self.order = (prefer, "accel" if prefer == "velocity" else "velocity")
+        else:
+            self.order = (input_kind,)
+        est = (cfg.accel_highpass_hz, cfg.period_s)
+        self.sources = {k: Source(k, cfg.stale_cycles, est if k == "accel" else None) for k in self.order}
+        self.active: Source | None = None
+        self.rejected: dict[str, int] = {}
+        self.invalid_since_status = False
+        self.ignored = 0

@@ -123,3 +123,24 @@ def test_max_counter_jump_from_toml(tmp_path):
     p.write_text("[inputs]\nmax_counter_jump = 0\n")
     with pytest.raises(ConfigError, match="inputs.max_counter_jump: must be a whole number 1..14, got 0"):
         EcuConfig.from_toml(p)
+
+
+def test_periodic_schedule_of_the_status_frame():
+    from firmware_py.trigger import periodic_due
+
+    assert periodic_due(None, 0.1, 5.0) == (True, pytest.approx(5.1))  # first call
+    assert periodic_due(5.1, 0.1, 5.05) == (False, 5.1)  # not yet
+    assert periodic_due(5.1, 0.1, 5.1) == (True, pytest.approx(5.2))  # on time
+    assert periodic_due(5.1, 0.1, 5.13) == (True, pytest.approx(5.2))  # late: the schedule holds
+    assert periodic_due(5.1, 0.1, 5.35) == (True, pytest.approx(5.45))  # a period missed: restart
+    assert periodic_due(5.1, 0.1, 4.0) == (True, pytest.approx(4.1))  # time went backwards
+
+
+def test_microsecond_comparison_ignores_the_epoch():
+    from firmware_py.trigger import timer_due, us
+
+    assert us(0.0025) == 2500 and us(float("inf")) == float("inf")
+    for epoch in (0.0, 1.0e5, 1.797e9):  # a monotonic clock, a wall clock
+        last = epoch + 0.123456
+        assert timer_due(last, last + 0.0025, 0.002, 0.0005)
+        assert not timer_due(last, last + 0.002499, 0.002, 0.0005)
