@@ -329,7 +329,7 @@ class Matrix:
             return Decoded(FrameStatus.BAD_LENGTH, None, -1, msg.name)
         if len(payload) != msg.length:
             return Decoded(FrameStatus.BAD_LENGTH, None, -1, msg.name)
-        counter = payload[1] & 0x0F
+        counter = e2e.counter_of(payload)
         if payload[0] != e2e.frame_crc(entry.data_id, payload, entry.id_crc):
             return Decoded(FrameStatus.BAD_CRC, None, counter, msg.name)
         if counter == e2e.COUNTER_INVALID:

@@ -16,6 +16,7 @@ TOML layout (every key optional; see ``firmware_py/deploy/ecu.toml``)::
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from dataclasses import dataclass, field, fields
@@ -122,6 +123,26 @@ class EcuConfig:
         values = {f.name: getattr(self, f.name) for f in fields(self)}
         values.update(changes)
         return EcuConfig(**values)
+
+    def to_toml(self) -> str:
+        """The TOML text that :meth:`from_toml` reads back as this configuration (every field)."""
+        q = json.dumps  # a TOML basic string is a JSON string for these plain names
+        ctl = [f"law = {q(self.law)}", f"rate_hz = {self.control_rate_hz!r}",
+               f"backup_margin_s = {self.backup_margin_s!r}", f"slew_rate_a_per_s = {self.slew_rate_a_per_s!r}"]
+        if self.gather_window_s is not None:
+            ctl.append(f"gather_window_s = {self.gather_window_s!r}")
+        ctl += [f"{name} = {float(getattr(self.gains, name))!r}" for name in _GAIN_NAMES]
+        lines = ["[control]", *ctl,
+                 "[safety]", f"failsafe_current_a = {self.failsafe_current_a!r}",
+                 f"stale_cycles = {self.stale_cycles}", f"recovery_frames = {self.recovery_frames}",
+                 f"startup_timeout_s = {self.startup_timeout_s!r}",
+                 "[inputs]", f"prefer = {q(self.auto_prefer)}", f"accel_highpass_hz = {self.accel_highpass_hz!r}",
+                 f"max_counter_jump = {self.max_counter_jump}"]
+        bus = [f"{k} = {q(v) if isinstance(v, str) else v}" for k, v in self.bus.kwargs().items()]
+        if bus:
+            lines += ["[bus]", *bus]
+        lines += ["[inputs.corners]"] + [f"{c} = {q(k)}" for c, k in zip(CORNERS, self.input_kinds)]
+        return "\n".join(lines) + "\n"
 
 
 # --- parsing -------------------------------------------------------------------------------

@@ -70,11 +70,10 @@ def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
              on_cycle: Callable[[float], None] | None = None, error_backoff_s: float = 0.01) -> RunStats:
     """Drive ``ecu`` on ``bus`` until ``stop`` is set (or ``max_cycles`` cycles have run).
 
-    The order of events is exactly the one :func:`replay` follows, so that a log written here
-    replays to the same commands: after each receive, first the back-up timer's cycles whose
-    deadlines have passed run, each at its deadline; then the frame is handled; then a cycle
-    runs if the frame made one due. The log's timestamps are these same instants (the run's
-    monotonic clock, shifted once to wall-clock time), for received and sent frames alike."""
+    After each receive the order of events is :func:`feed`'s, the one :func:`replay` follows, so
+    that a log written here replays to the same commands. The log's timestamps are the instants
+    the core used (the run's monotonic clock on a microsecond grid, shifted once to wall-clock
+    time), for received and sent frames alike."""
     stats = RunStats()
     rep = reporter or BusErrorReporter()
     cfg = ecu.config
@@ -111,6 +110,14 @@ def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
             on_cycle(t)
         return max_cycles is not None and stats.cycles >= max_cycles
 
+    def taken(m: can.Message) -> None:  # a received frame, just before the core takes it in
+        stats.received += 1
+        if log is not None:
+            m.timestamp = now + to_wall
+            m.is_rx = True  # SocketCAN flags every frame made on this host as not received (vcan)
+            log(m)
+
+    now = now_us()
     done = False
     while not done and not stop.is_set():
         now = now_us()
@@ -125,19 +132,7 @@ def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
             msg = None
             stop.wait(error_backoff_s)
         now = now_us()
-        while not done and ecu.timer_due(now):
-            done = cycle(ecu.next_deadline_s())  # the timer's cycles first, at their deadlines
-        if done:
-            break
-        if msg is not None:
-            stats.received += 1
-            if log is not None:
-                msg.timestamp = now + to_wall
-                msg.is_rx = True  # SocketCAN flags every frame made on this host as not received (vcan)
-                log(msg)
-            ecu.handle(msg, now)
-        if ecu.cycle_due(now):
-            done = cycle(now)
+        done = feed(ecu, msg, now, cycle, on_frame=taken, max_timer_cycles=None)
     t_end = now_us()
     for f in ecu.shutdown(t_end):
         stats.final_frame_sent = send(f, t_end)
@@ -158,28 +153,41 @@ def replay(ecu: Ecu, messages: Iterable[can.Message], *, max_timer_cycles: int =
             yield _shift(f, t0)
 
 
-def step(ecu: Ecu, msg: can.Message, t: float, max_timer_cycles: int = 10_000) -> list[can.Message]:
-    """What the run loop does with one frame received at time ``t``: the back-up timer's overdue
-    cycles first (each at its deadline), then the frame, then a cycle if the frame made one due."""
-    out = list(timer_cycles(ecu, t, max_timer_cycles))
-    ecu.handle(msg, t)
-    if ecu.cycle_due(t):
-        out += _tx(ecu.tick(t))
+def feed(ecu: Ecu, msg: can.Message | None, t: float, cycle: Callable[[float], bool], *,
+         on_frame: Callable[[can.Message], None] | None = None, max_timer_cycles: int | None = 10_000) -> bool:
+    """The ECU shell's order of events at time ``t``, one implementation for the run loop,
+    :func:`replay` and the embedded closed loop (``sim_plant.sil``): first the back-up timer's
+    overdue cycles, each at its deadline; then the frame (``msg``; None when the receive timed
+    out), handed to ``on_frame`` and then to the core; then a cycle if the frame made one due
+    (or before the very first cycle). ``cycle(t)`` runs one control cycle and returns True to
+    stop; ``feed`` returns True when it did."""
+    n = 0
+    while ecu.timer_due(t) and (max_timer_cycles is None or n < max_timer_cycles):
+        n += 1
+        if cycle(ecu.next_deadline_s()):
+            return True
+    if msg is not None:
+        if on_frame is not None:
+            on_frame(msg)
+        ecu.handle(msg, t)
+    return ecu.cycle_due(t) and cycle(t)
+
+
+def step(ecu: Ecu, msg: can.Message | None, t: float, max_timer_cycles: int = 10_000) -> list[can.Message]:
+    """:func:`feed` for one frame (or none) at time ``t``; the frames the ECU sends meanwhile."""
+    out: list[can.Message] = []
+
+    def cycle(tc: float) -> bool:
+        out.extend(_tx(ecu.tick(tc)))
+        return False
+
+    feed(ecu, msg, t, cycle, max_timer_cycles=max_timer_cycles)
     return out
 
 
 def _shift(msg: can.Message, t0: float) -> can.Message:
     msg.timestamp += t0
     return msg
-
-
-def timer_cycles(ecu: Ecu, until_s: float, max_cycles: int = 10_000) -> Iterator[can.Message]:
-    """The back-up timer's cycles whose deadlines fall at or before ``until_s``, each run at its
-    deadline, as the run loop does when no frame comes (at most ``max_cycles`` in a row)."""
-    for _ in range(max_cycles):
-        if not ecu.timer_due(until_s):
-            break
-        yield from _tx(ecu.tick(ecu.next_deadline_s()))
 
 
 def _tx(frames: list) -> list:

@@ -22,6 +22,8 @@ from can_dbc.codec import (CORNERS, CornerAccel, CornerVelocity, DamperCommand, 
 SENSOR_OK, SENSOR_SATURATED = 0, 2
 DRIVER_OFF, DRIVER_ACTIVE, DRIVER_TIMEOUT = 0, 1, 2
 
+#: InputCounterEcho of an ECU that has accepted no sensor frame yet.
+NO_ECHO = 15
 #: Default command timeout of the driver: 10 control cycles at 500 Hz.
 COMMAND_TIMEOUT_S = 0.020
 
@@ -116,7 +118,7 @@ class DamperDriver:
         self._last_valid_s: float | None = None
         self._timed_out = True
         self.last_mode = 0
-        self.last_echo = 15  # InputCounterEcho of the last valid command
+        self.last_echo = NO_ECHO  # InputCounterEcho of the last valid command
         self.counters = DriverCounters()
         self._tx_counter = {"DRV_Status": 0, "DRV_Faults": 0}
         self._next_tx = {"DRV_Status": 0.0, "DRV_Faults": 0.0}

@@ -122,7 +122,9 @@ def law_of(controller):
     return None
 
 
-def _grid(duration_s, rate_hz, dt_s, record_rate_hz):
+def step_grid(duration_s, rate_hz, dt_s, record_rate_hz):
+    """(dt_s, steps per control period, steps per record, control periods) of a run: the same
+    grid for the offline run and the closed loop, so that the two integrate alike."""
     if not rate_hz > 0:
         raise ValueError(f"controller rate must be > 0 Hz, got {rate_hz!r}")
     if not duration_s > 0:
@@ -146,7 +148,7 @@ def simulate(road, controller, duration_s: float, rate_hz: float = 1000.0, suspe
     if law_of(controller) is not None and not generic:
         return simulate_batch([road], controller, duration_s, rate_hz, suspension, [vehicle], [damper],
                               [driver], dt_s, record_rate_hz)[0]
-    dt_s, subs, rec_every, n_ctrl = _grid(duration_s, rate_hz, dt_s, record_rate_hz)
+    dt_s, subs, rec_every, n_ctrl = step_grid(duration_s, rate_hz, dt_s, record_rate_hz)
     plant = Plant(road, suspension, vehicle, damper, driver, dt_s, rec_every * dt_s)
     period = subs * dt_s
     cmd = np.zeros(4)
@@ -185,7 +187,7 @@ def simulate_batch(roads, controller, duration_s: float, rate_hz: float = 1000.0
     vehicles = _per_run(vehicles, nb, VehicleParams())
     dampers = _per_run(dampers, nb, DamperParams())
     drivers = _per_run(drivers, nb, DriverParams())
-    dt_s, subs, rec_every, n_ctrl = _grid(duration_s, rate_hz, dt_s, record_rate_hz)
+    dt_s, subs, rec_every, n_ctrl = step_grid(duration_s, rate_hz, dt_s, record_rate_hz)
     names = list(OUTPUT_COLUMNS) if columns is None else [c for c in columns if c in OUT_INDEX]
     cols = np.array([OUT_INDEX[c] for c in names], dtype=np.int64)
     P = np.stack([pack_params(v, d, r, suspension) for v, d, r in zip(vehicles, dampers, drivers)])

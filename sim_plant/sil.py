@@ -22,7 +22,7 @@ from typing import Callable
 
 import can
 
-from can_dbc.codec import default_matrix
+from .node import NO_ECHO
 
 PACINGS = ("lockstep", "realtime")
 _IFACE = re.compile(r"[a-z]+[0-9]{1,3}")  # network interface names such as can0, vcan0
@@ -54,18 +54,19 @@ class EmbeddedEcu:
     such a run therefore replays through ``mr-ecu replay`` to the very same commands."""
 
     def __init__(self, ecu, bus: can.BusABC) -> None:
-        from firmware_py.runloop import step, timer_cycles
+        from firmware_py.runloop import step
 
         self.ecu = ecu
         self.bus = bus
-        self._step, self._timer_cycles = step, timer_cycles
+        self._step = step
 
     def serve(self, now_s: float) -> None:
-        frames = list(self._timer_cycles(self.ecu, now_s))
+        msgs = []
         while (msg := self.bus.recv(0)) is not None:
+            msgs.append(msg)
+        frames = []
+        for msg in msgs or [None]:  # no frame: the timer's cycles (and the first one) still run
             frames += self._step(self.ecu, msg, now_s)
-        if self.ecu.cycle_due(now_s):  # only before the first cycle: the shell ticks from its start
-            frames += self.ecu.tick(now_s)
         for frame in frames:
             self.bus.send(frame)
 
@@ -106,7 +107,6 @@ def run(node, bus: can.BusABC, duration_s: float, *, rate_hz: float = 500.0, pac
         raise ValueError("realtime pacing needs an ECU on the bus (external), not an embedded one")
     period = 1.0 / rate_hz
     n_cycles = int(round(duration_s * rate_hz))
-    cmd_id = default_matrix().frame_id("DMP_Command")
     stats = SilStats()
     rec = _Recorder(log_path)
     keep = bus_filter or (lambda msgs, t, rx: msgs)
@@ -120,6 +120,11 @@ def run(node, bus: can.BusABC, duration_s: float, *, rate_hz: float = 500.0, pac
         for m in keep([msg], t_s, True):
             ok = node.handle(m) or ok
         return ok
+
+    def answered(echo_ok=(NO_ECHO,)) -> bool:
+        """The command just taken was computed from the frames just sent (InputCounterEcho)."""
+        echo = node.driver.last_echo
+        return echo == node.sensors.last_counter or echo in echo_ok
 
     def send(msgs, t_s: float) -> None:
         for m in keep(msgs, t_s, False):
@@ -153,10 +158,9 @@ def run(node, bus: can.BusABC, duration_s: float, *, rate_hz: float = 500.0, pac
                     if msg is None:
                         stats.missed_commands += 1
                         break
-                    # this cycle's answer: a valid command computed from the frames just sent
-                    # (InputCounterEcho); an older one is applied too, but waited past
-                    got = (take(msg, t_s) and msg.arbitration_id == cmd_id
-                           and node.driver.last_echo in (node.sensors.last_counter, 15))
+                    # this cycle's answer (an ECU without inputs echoes none); an older command
+                    # is applied too, but waited past
+                    got = take(msg, t_s) and answered()
             else:  # realtime: serve the bus until this cycle's wall deadline
                 deadline = t_wall0 + (k + 1) * period
                 first = True
@@ -164,8 +168,7 @@ def run(node, bus: can.BusABC, duration_s: float, *, rate_hz: float = 500.0, pac
                     msg = bus.recv(left)
                     if msg is None:
                         break
-                    if (take(msg, t_s) and first and msg.arbitration_id == cmd_id
-                            and node.driver.last_echo == node.sensors.last_counter):
+                    if take(msg, t_s) and first and answered(echo_ok=()):
                         stats.latencies_s.append(clock() - t_sent)
                         first = False
             send(node.advance(period), t_s)

@@ -101,3 +101,19 @@ def test_constructor_validates_too():
         EcuConfig(stale_cycles=-3)
     with pytest.raises(ConfigError, match=r"control.backup_margin_s: must be <= 0.002"):
         EcuConfig(backup_margin_s=0.01)
+
+
+def test_to_toml_reads_back_as_the_same_configuration(tmp_path):
+    from firmware_py.config import BusConfig
+    from firmware_py.laws import LawGains
+
+    cfg = EcuConfig(law="hybrid", gains=LawGains(kd=2.5, alpha=0.4), control_rate_hz=250.0,
+                    backup_margin_s=0.001, gather_window_s=0.0015, slew_rate_a_per_s=10.0,
+                    failsafe_current_a=0.3, stale_cycles=7, recovery_frames=4, startup_timeout_s=1.5,
+                    input_kinds=("velocity", "accel", "auto", "auto"), auto_prefer="accel",
+                    accel_highpass_hz=0.2, max_counter_jump=3,
+                    bus=BusConfig(interface="socketcan", channel="can1", bitrate=500000))
+    for c in (cfg, EcuConfig()):
+        p = tmp_path / "c.toml"
+        p.write_text(c.to_toml())
+        assert EcuConfig.from_toml(p) == c
