@@ -26,7 +26,7 @@ from . import sil
 from .cli_options import add_road_and_control_args, controller_spec_from_args, params_from_args, road_from_args
 from .node import COMMAND_TIMEOUT_S, DamperDriver, PlantNode, SensorModel
 from .plant import Plant
-from .runner import _grid
+from .runner import step_grid
 
 BUSES = ("virtual", "socketcan")
 ECU_MODES = ("embedded", "spawn", "external")
@@ -50,21 +50,19 @@ def ecu_config_for(spec, rate_hz: float, base=None):
     return cfg.replace(law=spec.name, gains=spec.gains, control_rate_hz=float(rate_hz))
 
 
-def config_toml(cfg) -> str:
-    """A TOML text that EcuConfig.from_toml reads back as ``cfg`` (for a spawned ECU)."""
-    from dataclasses import fields
+#: Timer cycles (one period plus the margin apart) before a corner is stale, for an ECU process
+#: in lockstep with the plant: 250 is a second of plant pause at 500 Hz.
+LOCKSTEP_STALE_CYCLES = 250
 
-    g = cfg.gains
-    lines = ["[control]", f'law = "{cfg.law}"', f"rate_hz = {cfg.control_rate_hz!r}",
-             f"backup_margin_s = {cfg.backup_margin_s!r}", f"slew_rate_a_per_s = {cfg.slew_rate_a_per_s!r}"]
-    lines += [f"{f.name} = {float(getattr(g, f.name))!r}" for f in fields(g)]
-    lines += ["[safety]", f"failsafe_current_a = {cfg.failsafe_current_a!r}", f"stale_cycles = {cfg.stale_cycles}",
-              f"recovery_frames = {cfg.recovery_frames}", f"startup_timeout_s = {cfg.startup_timeout_s!r}",
-              "[inputs]", f'prefer = "{cfg.auto_prefer}"', f"accel_highpass_hz = {cfg.accel_highpass_hz!r}",
-              f"max_counter_jump = {cfg.max_counter_jump}",
-              "[inputs.corners]"]
-    lines += [f'{c} = "{k}"' for c, k in zip(("FL", "FR", "RL", "RR"), cfg.input_kinds)]
-    return "\n".join(lines) + "\n"
+
+def lockstep_ecu_config(cfg):
+    """The configuration of an ECU process paced by a lockstep plant. In lockstep the plant, not
+    the wall clock, sets the pace, but the ECU process keeps its own wall clock: its back-up timer
+    is set to the longest the ECU allows (one period beyond the cycle), so that it rarely races
+    the plant, and a pause of the plant (a descheduled process, a slow guest) must not look like
+    silent sensors, so staleness takes LOCKSTEP_STALE_CYCLES timer cycles. Only the bench's timing
+    changes: the law, limits and validity checks are the configured ones."""
+    return cfg.replace(backup_margin_s=cfg.period_s, stale_cycles=max(cfg.stale_cycles, LOCKSTEP_STALE_CYCLES))
 
 
 def spawn_ecu(cfg, interface: str, channel: str, log_path: str | None = None,
@@ -72,7 +70,7 @@ def spawn_ecu(cfg, interface: str, channel: str, log_path: str | None = None,
     """Start ``mr-ecu run`` in its own process on the given bus."""
     fd, path = tempfile.mkstemp(prefix="mr-ecu-", suffix=".toml")
     with os.fdopen(fd, "w") as f:
-        f.write(config_toml(cfg))
+        f.write(cfg.to_toml())
     cmd = [sys.executable, "-m", "firmware_py.cli", "run", "--config", path, "--interface", interface,
            "--channel", channel]
     if log_path:
@@ -115,7 +113,7 @@ def run_sil(road, spec, duration_s: float, rate_hz: float = 500.0, *, params=Non
     if bus == "virtual" and pace != "lockstep":
         raise ValueError("--pace realtime needs the ECU in its own process: use --bus socketcan")
     cfg = ecu_config_for(spec, rate_hz, ecu_config)
-    dt_s, subs, rec_every, _ = _grid(duration_s, rate_hz, dt_s, record_rate_hz)
+    dt_s, subs, rec_every, _ = step_grid(duration_s, rate_hz, dt_s, record_rate_hz)
     plant = Plant(road, "mr", params.vehicle, params.damper, params.driver, dt_s, rec_every * dt_s)
     node = PlantNode(plant, sensor, DamperDriver(command_timeout_s))
     hooks = {}
@@ -137,8 +135,8 @@ def run_sil(road, spec, duration_s: float, rate_hz: float = 500.0, *, params=Non
         return SilResult(plant.trace(), stats, ecu, node)
 
     channel = channel or "vcan0"
-    if pace == "lockstep":  # the plant is the clock: the ECU's back-up timer must not race it
-        cfg = cfg.replace(backup_margin_s=cfg.period_s)  # the longest the ECU allows
+    if pace == "lockstep":
+        cfg = lockstep_ecu_config(cfg)
     proc = None
     with can.Bus(interface="socketcan", channel=channel, receive_own_messages=False) as plant_bus:
         try:

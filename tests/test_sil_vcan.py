@@ -23,7 +23,7 @@ from can_dbc.e2e import CounterStatus, CounterTracker
 from firmware_py import EcuConfig
 from firmware_py.laws import LawGains, make_law
 from sim_plant.cli_options import ControllerSpec
-from sim_plant.cli_sil import ecu_config_for, run_sil, spawn_ecu
+from sim_plant.cli_sil import ecu_config_for, lockstep_ecu_config, run_sil, spawn_ecu
 from sim_plant.metrics import rms
 from sim_plant.roads import Harmonic
 from sim_plant.runner import simulate
@@ -143,7 +143,7 @@ def test_closed_loop_agrees_with_offline_run(bus, vcan_channel):
 
 def test_killed_ecu_driver_falls_to_zero_and_restart_resumes_control(vcan_channel, tmp_path):
     cfg = ecu_config_for(SKYHOOK, RATE_HZ, EcuConfig())
-    cfg = cfg.replace(backup_margin_s=cfg.period_s)
+    cfg = lockstep_ecu_config(cfg)
     procs = [spawn_ecu(cfg, "socketcan", vcan_channel)]
     kill_cycle, restart_cycle = 500, 600
 
@@ -216,10 +216,7 @@ def test_logs_at_full_rate_hold_every_frame_and_replay_to_the_same_commands(vcan
 
     out = tmp_path / "replayed.log"
     cfg = tmp_path / "ecu.toml"
-    from sim_plant.cli_sil import config_toml
-
-    cfg.write_text(config_toml(ecu_config_for(SKYHOOK, RATE_HZ, EcuConfig()).replace(
-        backup_margin_s=1.0 / RATE_HZ)))
+    cfg.write_text(lockstep_ecu_config(ecu_config_for(SKYHOOK, RATE_HZ, EcuConfig())).to_toml())  # as run_sil ran it
     assert ecu_main(["replay", str(ecu_log), "--out", str(out), "--config", str(cfg)]) == 0
     cmds = lambda frames: [key(m) for m in frames if m.arbitration_id == 0x100 and not m.is_rx]  # noqa: E731
     live, replayed = cmds(ecu)[:-1], cmds(_read_log(out))  # the live run's last one is the fail-safe goodbye
