@@ -6,7 +6,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-fast bench clean
+.PHONY: demo test test-fast lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -17,8 +17,12 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/mr-sim report --out report
 
-# Host first (all but the SocketCAN tests), then the vcan-marked tests on a real vcan0.
-test: $(STAMP)
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+# Lint, then the host tests (all but the SocketCAN tests), then the vcan-marked tests on a real vcan0.
+test: $(STAMP) lint
 	$(BIN)/python -m pytest -q -m "not vcan"
 	scripts/with-vcan $(BIN)/python -m pytest -q -m vcan
 

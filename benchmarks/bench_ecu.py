@@ -100,8 +100,12 @@ def main(argv=None) -> int:
     ap.add_argument("--cycles", type=int, default=50_000)
     ap.add_argument("--kind", choices=("velocity", "accel"), default="velocity")
     ap.add_argument("--law", default="skyhook")
-    ap.add_argument("--gc", choices=("on", "frozen"), default="frozen",
-                    help="garbage collector as `mr-ecu run` has it (frozen: gc.freeze() after start-up) or plain")
+    ap.add_argument(
+        "--gc",
+        choices=("on", "frozen"),
+        default="frozen",
+        help="garbage collector as `mr-ecu run` has it (frozen: gc.freeze() after start-up) or plain",
+    )
     args = ap.parse_args(argv)
     warm = max(1000, args.cycles // 10)
     bench_cycles(warm, args.kind, args.law)  # warm-up
@@ -113,15 +117,23 @@ def main(argv=None) -> int:
     ns.sort()
     dec_us = bench_cantools_decode(20_000)
     p50, p99 = percentile(ns, 0.5), percentile(ns, 0.99)
-    print(f"python {platform.python_version()} on {platform.machine()}, {platform.processor() or platform.platform()}")
-    print(f"ECU cycle ({args.kind} frames, law {args.law}, {args.cycles} cycles, 4 frames in + command out, "
-          f"gc {args.gc}):")
-    print(f"  p50 {p50:.1f} us   p99 {p99:.1f} us   p99.9 {percentile(ns, 0.999):.1f} us   "
-          f"max {ns[-1] / 1000:.1f} us   mean {statistics.fmean(ns) / 1000:.1f} us")
+    print(
+        f"python {platform.python_version()} on {platform.machine()}, {platform.processor() or platform.platform()}"
+    )
+    print(
+        f"ECU cycle ({args.kind} frames, law {args.law}, {args.cycles} cycles, 4 frames in + command out, "
+        f"gc {args.gc}):"
+    )
+    print(
+        f"  p50 {p50:.1f} us   p99 {p99:.1f} us   p99.9 {percentile(ns, 0.999):.1f} us   "
+        f"max {ns[-1] / 1000:.1f} us   mean {statistics.fmean(ns) / 1000:.1f} us"
+    )
     print(f"cantools decode_message (one SNS_FL_Velocity frame), p50: {dec_us:.2f} us")
     cdec, cenc = bench_codec(20_000)
-    print(f"shared codec, p50: decode_message {cdec:.2f} us/frame, DMP_Command message_for {cenc:.2f} us; "
-          f"4 decodes + 1 encode = {4 * cdec + cenc:.1f} us of the cycle")
+    print(
+        f"shared codec, p50: decode_message {cdec:.2f} us/frame, DMP_Command message_for {cenc:.2f} us; "
+        f"4 decodes + 1 encode = {4 * cdec + cenc:.1f} us of the cycle"
+    )
     print(f"ratio ECU cycle p50 / one cantools decode: {p50 / dec_us:.1f}; p99 / decode: {p99 / dec_us:.1f}")
     print(f"goal p99 <= 100 us: {'met' if p99 <= 100 else 'NOT met'}")
     return 0

@@ -67,22 +67,28 @@ def main() -> int:
     args = ap.parse_args()
 
     from firmware_py.laws import LawGains
-    from sim_plant.cli_options import ControllerSpec
-    from sim_plant.cli_sil import run_sil
-    from sim_plant.roads import Harmonic
+    from sim_plant.cli.options import ControllerSpec
+    from sim_plant.cli.sil import run_sil
+    from sim_plant.physics.roads import Harmonic
 
     road, spec = Harmonic(0.02, 0.02, 1.5, 0.17), ControllerSpec("skyhook", LawGains())
-    print(f"# {platform.node()} {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
-          f"{time.strftime('%Y-%m-%d')}")
+    print(
+        f"# {platform.node()} {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
+        f"{time.strftime('%Y-%m-%d')}"
+    )
     run_sil(road, spec, 0.2, 500.0)  # warm-up (imports, numba cache)
     res = run_sil(road, spec, args.duration, 500.0, bus="virtual")
-    print(f"lockstep virtual  : {res.stats.sim_per_wall:6.2f} sim s / wall s  ({res.stats.cycles} cycles, "
-          f"{res.stats.wall_s:.2f} s wall, missed {res.stats.missed_commands})")
+    print(
+        f"lockstep virtual  : {res.stats.sim_per_wall:6.2f} sim s / wall s  ({res.stats.cycles} cycles, "
+        f"{res.stats.wall_s:.2f} s wall, missed {res.stats.missed_commands})"
+    )
     if not args.vcan:
         return 0
     res = run_sil(road, spec, args.duration, 500.0, bus="socketcan", channel=args.vcan)
-    print(f"lockstep socketcan: {res.stats.sim_per_wall:6.2f} sim s / wall s  ({res.stats.cycles} cycles, "
-          f"{res.stats.wall_s:.2f} s wall, missed {res.stats.missed_commands})")
+    print(
+        f"lockstep socketcan: {res.stats.sim_per_wall:6.2f} sim s / wall s  ({res.stats.cycles} cycles, "
+        f"{res.stats.wall_s:.2f} s wall, missed {res.stats.missed_commands})"
+    )
     rtt_before = round_trips(args.vcan, 2000)
     res = run_sil(road, spec, args.duration, 500.0, bus="socketcan", channel=args.vcan, pace="realtime")
     rtt_after = round_trips(args.vcan, 2000)
@@ -90,8 +96,10 @@ def main() -> int:
     rtt = rtt_before + rtt_after
     print(f"realtime socketcan: {len(lat)} of {res.stats.cycles} cycles answered within their period")
     for name, xs in (("sensor->command latency", lat), ("raw python-can round trip", rtt)):
-        print(f"  {name:<26} p50 {pct(xs, 0.5) * 1e6:8.0f} us   p99 {pct(xs, 0.99) * 1e6:8.0f} us   "
-              f"max {max(xs) * 1e6:8.0f} us   (n={len(xs)})")
+        print(
+            f"  {name:<26} p50 {pct(xs, 0.5) * 1e6:8.0f} us   p99 {pct(xs, 0.99) * 1e6:8.0f} us   "
+            f"max {max(xs) * 1e6:8.0f} us   (n={len(xs)})"
+        )
     print(f"  ratio of medians latency / round trip: {statistics.median(lat) / statistics.median(rtt):.2f}")
     return 0
 

@@ -44,10 +44,15 @@ MATRIX_IDS = sorted(m.frame_id for m in M.db.messages)
 MODES = frozenset(int(s) for s in EcuState)
 CYCLES_PER_EPISODE = 2000
 ODD_TIMES = (math.nan, math.inf, -math.inf, 1e300, -1e300, 0.0, -1.0)
-SIGNALS = {"velocity": (CornerVelocity, "SNS_FL_Velocity", ("BodyVelocity_mps", 0.3), ("WheelVelocity_mps", 1.0)),
-           "accel": (CornerAccel, "SNS_FL_Accel", ("BodyAccel_mps2", 5.0), ("WheelAccel_mps2", 50.0))}
-LIMITS = {(msg, sig): (M.signal(msg, sig).minimum, M.signal(msg, sig).maximum, M.signal(msg, sig).scale)
-          for _, msg, *sigs in SIGNALS.values() for sig, _ in sigs}
+SIGNALS = {
+    "velocity": (CornerVelocity, "SNS_FL_Velocity", ("BodyVelocity_mps", 0.3), ("WheelVelocity_mps", 1.0)),
+    "accel": (CornerAccel, "SNS_FL_Accel", ("BodyAccel_mps2", 5.0), ("WheelAccel_mps2", 50.0)),
+}
+LIMITS = {
+    (msg, sig): (M.signal(msg, sig).minimum, M.signal(msg, sig).maximum, M.signal(msg, sig).scale)
+    for _, msg, *sigs in SIGNALS.values()
+    for sig, _ in sigs
+}
 
 
 class Episode:
@@ -56,16 +61,28 @@ class Episode:
     def __init__(self, seed: int, index: int):
         self.rng = rng = random.Random(f"fuzz_long/{seed}/{index}")
         self.cfg = EcuConfig(
-            law=rng.choice(LAW_NAMES), slew_rate_a_per_s=rng.choice((0.0, 5.0, 100.0)),
+            law=rng.choice(LAW_NAMES),
+            slew_rate_a_per_s=rng.choice((0.0, 5.0, 100.0)),
             input_kinds=tuple(rng.choice(("velocity", "accel", "auto")) for _ in range(4)),
-            auto_prefer=rng.choice(("velocity", "accel")), failsafe_current_a=rng.uniform(0.0, 0.5),
-            stale_cycles=rng.randint(1, 20), recovery_frames=rng.randint(1, 20),
-            startup_timeout_s=rng.uniform(0.0, 3.0))
+            auto_prefer=rng.choice(("velocity", "accel")),
+            failsafe_current_a=rng.uniform(0.0, 0.5),
+            stale_cycles=rng.randint(1, 20),
+            recovery_frames=rng.randint(1, 20),
+            startup_timeout_s=rng.uniform(0.0, 3.0),
+        )
         self.kinds = tuple(rng.choice(("velocity", "accel")) for _ in range(4))
         u = rng.uniform
-        self.p = dict(send=u(0.6, 1.0), other=u(0.0, 0.2), extreme=u(0.0, 0.5), status=u(0.0, 0.2),
-                      copy=u(0.0, 0.3), junk=u(0.0, 0.8), odd=u(0.0, 0.05), tester=u(0.0, 0.01),
-                      jitter=u(0.0, 0.002))
+        self.p = dict(
+            send=u(0.6, 1.0),
+            other=u(0.0, 0.2),
+            extreme=u(0.0, 0.5),
+            status=u(0.0, 0.2),
+            copy=u(0.0, 0.3),
+            junk=u(0.0, 0.8),
+            odd=u(0.0, 0.05),
+            tester=u(0.0, 0.01),
+            jitter=u(0.0, 0.002),
+        )
         self.ecu = Ecu(self.cfg)
         self.counter: dict[int, int] = {}
         self.period = self.cfg.period_s
@@ -92,7 +109,9 @@ class Episode:
         for c in range(4):
             own = self.kinds[c]
             other = "accel" if own == "velocity" else "velocity"
-            for kind in ((own,) if rng.random() < p["send"] else ()) + ((other,) if rng.random() < p["other"] else ()):
+            for kind in ((own,) if rng.random() < p["send"] else ()) + (
+                (other,) if rng.random() < p["other"] else ()
+            ):
                 cls, msg, (sb, gb), (sw, gw) = SIGNALS[kind]
                 status = rng.choice((1, 2, 3)) if rng.random() < p["status"] else 0
                 f = self._frame(cls(c, self._value(msg, sb, gb), self._value(msg, sw, gw), status), now)
@@ -116,7 +135,7 @@ class Episode:
             data[1] |= 0x0F
             data[0] = e2e.frame_crc(M.data_id(name), data)
         elif how == 2:
-            data = data[:rng.randrange(len(data))] if rng.random() < 0.5 else data + b"\0"
+            data = data[: rng.randrange(len(data))] if rng.random() < 0.5 else data + b"\0"
         elif how == 3:
             data[2] ^= 0xFF
             e2e.protect(data, M.data_id(name), e2e.counter_of(data))
@@ -134,7 +153,9 @@ class Episode:
         if kind == 1:
             return can.Message(arbitration_id=rng.randrange(1 << 29), data=data, is_extended_id=True)
         if kind == 2:
-            return can.Message(arbitration_id=fid, is_extended_id=False, is_remote_frame=True, dlc=rng.randrange(9))
+            return can.Message(
+                arbitration_id=fid, is_extended_id=False, is_remote_frame=True, dlc=rng.randrange(9)
+            )
         if kind == 3:
             return can.Message(arbitration_id=fid, is_error_frame=True, data=b"")
         return can.Message(arbitration_id=fid, data=data, is_extended_id=False, is_fd=True)
@@ -169,13 +190,13 @@ def run_episode(seed: int, index: int, findings: list, max_frames: int | None = 
         for f in frames:
             try:
                 ecu.handle(f, now)
-            except Exception as exc:  # noqa: BLE001 - a finding, not a crash of the fuzzer
+            except Exception as exc:
                 findings.append((index, k, f"handle raised {type(exc).__name__}: {exc}"))
         n += len(frames)
         try:
             ecu.cycle_due(now)
             out = ecu.tick(now)
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:
             findings.append((index, k, f"tick raised {type(exc).__name__}: {exc}"))
             continue
         problems, ctr = check_tick(out, ctr)
@@ -193,8 +214,11 @@ def fuzz(a) -> int:
     findings: list = []
     t0 = time.perf_counter()
     frames = episodes = 0
-    print(f"{platform.python_version()} on {platform.machine()}; seed {a.seed}; "
-          f"{CYCLES_PER_EPISODE} cycles per episode", flush=True)
+    print(
+        f"{platform.python_version()} on {platform.machine()}; seed {a.seed}; "
+        f"{CYCLES_PER_EPISODE} cycles per episode",
+        flush=True,
+    )
     if a.episode is not None:
         frames = run_episode(a.seed, a.episode, findings)
         episodes = 1
@@ -203,13 +227,20 @@ def fuzz(a) -> int:
             frames += run_episode(a.seed, episodes, findings, a.frames - frames)
             episodes += 1
             if episodes % 50 == 0:
-                print(f"  {frames} frames, {episodes} episodes, {len(findings)} findings, "
-                      f"{time.perf_counter() - t0:.0f} s", flush=True)
+                print(
+                    f"  {frames} frames, {episodes} episodes, {len(findings)} findings, "
+                    f"{time.perf_counter() - t0:.0f} s",
+                    flush=True,
+                )
     wall = time.perf_counter() - t0
-    print(f"frames {frames}  episodes {episodes}  findings {len(findings)}  seed {a.seed}  "
-          f"wall {wall:.0f} s ({frames / wall:.0f} frames/s)")
+    print(
+        f"frames {frames}  episodes {episodes}  findings {len(findings)}  seed {a.seed}  "
+        f"wall {wall:.0f} s ({frames / wall:.0f} frames/s)"
+    )
     for ep, k, what in findings[:20]:
-        print(f"  episode {ep} cycle {k}: {what}   replay: benchmarks/fuzz_long.py --seed {a.seed} --episode {ep}")
+        print(
+            f"  episode {ep} cycle {k}: {what}   replay: benchmarks/fuzz_long.py --seed {a.seed} --episode {ep}"
+        )
     return 0
 
 
@@ -252,7 +283,7 @@ def costs(a) -> int:
         h = ecu.handle
         for k in range(n_ // 4):
             t = k * period
-            for m in sensor[4 * k:4 * k + 4]:
+            for m in sensor[4 * k : 4 * k + 4]:
                 h(m, t)
             ecu.tick(t)
         assert ecu.state is EcuState.RUNNING
@@ -266,12 +297,18 @@ def costs(a) -> int:
     print(f"{platform.python_version()} on {platform.machine()}; best of 3, {n} frames each")
     print(f"  Ecu.handle, junk frame (ID 0x000, 8 bytes): {j_us:.2f} us")
     print(f"  Ecu.handle, valid sensor frame:             {s_us:.2f} us")
-    print(f"  one cycle in Running: 4 sensor frames + tick = {base_us:.1f} us ({100 * base_us / (period * 1e6):.1f} %"
-          f" of the period)")
-    print(f"  compute exceeds the {period * 1e3:g} ms period at {flood:.0f} junk frames per cycle "
-          f"({flood / period:.0f} frames/s)")
-    print(f"  a {bitrate / 1000:g} kbit/s classic CAN bus carries at most {wire:.1f} (worst-case stuffing) to "
-          f"{wire_best:.1f} 8-byte frames per {period * 1e3:g} ms")
+    print(
+        f"  one cycle in Running: 4 sensor frames + tick = {base_us:.1f} us ({100 * base_us / (period * 1e6):.1f} %"
+        f" of the period)"
+    )
+    print(
+        f"  compute exceeds the {period * 1e3:g} ms period at {flood:.0f} junk frames per cycle "
+        f"({flood / period:.0f} frames/s)"
+    )
+    print(
+        f"  a {bitrate / 1000:g} kbit/s classic CAN bus carries at most {wire:.1f} (worst-case stuffing) to "
+        f"{wire_best:.1f} 8-byte frames per {period * 1e3:g} ms"
+    )
     loop_costs()
     return 0
 
@@ -279,26 +316,32 @@ def costs(a) -> int:
 def loop_costs() -> None:
     """Wall time per cycle of the whole closed loop (plant, virtual bus, ECU) with a babbler."""
     from firmware_py.laws import LawGains
-    from sim_plant.cli_options import ControllerSpec
-    from sim_plant.cli_sil import run_sil
-    from sim_plant.faults import Babbler, FaultInjector
-    from sim_plant.roads import Harmonic
+    from sim_plant.cli.options import ControllerSpec
+    from sim_plant.cli.sil import run_sil
+    from sim_plant.closedloop.faults import Babbler, FaultInjector
+    from sim_plant.physics.roads import Harmonic
 
     spec = ControllerSpec("skyhook", LawGains())
     for rate in (0, 50, 200):
         inj = FaultInjector([Babbler(rate_per_cycle=rate, frame_id=0x000)] if rate else [], seed=1)
         res = run_sil(Harmonic(), spec, 2.0, 500.0, injector=inj)
         st = res.stats
-        print(f"  closed loop, babbler {rate:3d} frames/cycle: {1e6 * st.wall_s / st.cycles:7.1f} us wall per cycle "
-              f"(plant, virtual bus, ECU), missed commands {st.missed_commands}")
+        print(
+            f"  closed loop, babbler {rate:3d} frames/cycle: {1e6 * st.wall_s / st.cycles:7.1f} us wall per cycle "
+            f"(plant, virtual bus, ECU), missed commands {st.missed_commands}"
+        )
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=1_500_000, help="frames to hand to the ECU (default 1.5 million)")
+    ap.add_argument(
+        "--frames", type=int, default=1_500_000, help="frames to hand to the ECU (default 1.5 million)"
+    )
     ap.add_argument("--seed", type=int, default=1, help="seed of the whole run (default 1)")
     ap.add_argument("--episode", type=int, help="replay only this episode of the seed")
-    ap.add_argument("--costs", action="store_true", help="measure handle/tick costs and the flood limit instead")
+    ap.add_argument(
+        "--costs", action="store_true", help="measure handle/tick costs and the flood limit instead"
+    )
     ap.add_argument("--cost-frames", type=int, default=100_000, help="frames per cost measurement")
     a = ap.parse_args(argv)
     if a.frames <= 0 or a.cost_frames <= 0:

@@ -24,12 +24,12 @@ import numpy as np
 from can_dbc.codec import CORNERS, default_matrix
 from firmware_py import EcuConfig
 from firmware_py.laws import LawGains, make_law
-from sim_plant.cli_options import ControllerSpec
-from sim_plant.cli_sil import run_sil
-from sim_plant.faults import DropRandom, FaultInjector
-from sim_plant.metrics import rms
-from sim_plant.roads import Harmonic
-from sim_plant.runner import simulate
+from sim_plant.cli.options import ControllerSpec
+from sim_plant.cli.sil import run_sil
+from sim_plant.closedloop.faults import DropRandom, FaultInjector
+from sim_plant.offline.metrics import rms
+from sim_plant.offline.runner import simulate
+from sim_plant.physics.roads import Harmonic
 
 RATE_HZ = 500.0
 SETTLE_S = 2.0
@@ -66,8 +66,15 @@ MAX_COUNTER_JUMP = 1  # the ECU's inputs.max_counter_jump (--max-counter-jump)
 
 def one(rate: float, seed: int, duration_s: float):
     probe = ModeCounter(FaultInjector([DropRandom(rate=rate, frames=FRAMES)], seed=seed))
-    res = run_sil(ROAD, ControllerSpec("skyhook", LawGains()), duration_s, RATE_HZ, injector=probe,
-                  record_rate_hz=RATE_HZ, ecu_config=EcuConfig(max_counter_jump=MAX_COUNTER_JUMP))
+    res = run_sil(
+        ROAD,
+        ControllerSpec("skyhook", LawGains()),
+        duration_s,
+        RATE_HZ,
+        injector=probe,
+        record_rate_hz=RATE_HZ,
+        ecu_config=EcuConfig(max_counter_jump=MAX_COUNTER_JUMP),
+    )
     assert res.ecu.counters.handler_errors == 0
     r = rms(res.trace.window(SETTLE_S, duration_s)["a_g"])
     return r, probe.modes, res.ecu.counters.rejected_total
@@ -83,9 +90,17 @@ def row(rate, seeds, duration_s, refs):
         rejected += rej
     share = 100 * modes / modes.sum()
     beats = [all(r < ref for r in rs) for ref in refs]
-    print(f"{100 * rate:6.1f} %  {np.mean(rs):.4f}  {min(rs):.4f}  {max(rs):.4f}  "
-          + "  ".join(f"{100 * (np.mean(rs) / ref - 1):+6.1f} % {'yes' if b else 'NO ':>3}" for ref, b in zip(refs, beats))
-          + "  " + "  ".join(f"{x:5.1f}" for x in share) + f"  {rejected / len(seeds):8.0f}", flush=True)
+    print(
+        f"{100 * rate:6.1f} %  {np.mean(rs):.4f}  {min(rs):.4f}  {max(rs):.4f}  "
+        + "  ".join(
+            f"{100 * (np.mean(rs) / ref - 1):+6.1f} % {'yes' if b else 'NO ':>3}"
+            for ref, b in zip(refs, beats)
+        )
+        + "  "
+        + "  ".join(f"{x:5.1f}" for x in share)
+        + f"  {rejected / len(seeds):8.0f}",
+        flush=True,
+    )
     return beats
 
 
@@ -111,19 +126,28 @@ def crossing(name, results, rates, seeds, duration_s, refs, k, refine):
             else:
                 first_no = float(rate)
                 break
-    print(f"vs {name}: MR no longer beats it (for every seed) from {100 * first_no:.1f} % loss; "
-          f"last rate that still does: {100 * last_yes:.1f} %")
+    print(
+        f"vs {name}: MR no longer beats it (for every seed) from {100 * first_no:.1f} % loss; "
+        f"last rate that still does: {100 * last_yes:.1f} %"
+    )
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3, help="seeds per rate (default 3)")
     ap.add_argument("--duration", type=float, default=6.0, help="simulated seconds per run (default 6)")
-    ap.add_argument("--rates", default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,0.95,0.99,1.0",
-                    help="loss rates, comma-separated")
+    ap.add_argument(
+        "--rates",
+        default="0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,0.95,0.99,1.0",
+        help="loss rates, comma-separated",
+    )
     ap.add_argument("--refine", type=int, default=4, help="extra rates between the bracketing grid points")
-    ap.add_argument("--max-counter-jump", type=int, default=1,
-                    help="the ECU's inputs.max_counter_jump (default 1: a frame after a lost one is dropped)")
+    ap.add_argument(
+        "--max-counter-jump",
+        type=int,
+        default=1,
+        help="the ECU's inputs.max_counter_jump (default 1: a frame after a lost one is dropped)",
+    )
     a = ap.parse_args(argv)
     global MAX_COUNTER_JUMP
     MAX_COUNTER_JUMP = a.max_counter_jump
@@ -138,12 +162,19 @@ def main(argv=None) -> int:
     failsafe = rms(simulate(ROAD, held, a.duration, RATE_HZ, "mr").window(*window)["a_g"])
     clean = one(0.0, 0, a.duration)[0]
     refs = (passive, failsafe)
-    print(f"{platform.python_version()} on {platform.machine()}; harmonic 2 cm 1.5 Hz, delay 0.17 s; "
-          f"{a.duration:g} s per run, RMS from {SETTLE_S:g} s; seeds {seeds}")
-    print(f"rms a_g: passive {passive:.4f}, MR held at the fail-safe {fs_a:g} A {failsafe:.4f}, "
-          f"MR without loss {clean:.4f} m/s^2")
-    print("  loss    mean     min     max   vs passive     vs fail-safe  "
-          + "  ".join(f"{s[:5]:>5}" for s in STATES) + "  rejected/run   (state shares in % of cycles)")
+    print(
+        f"{platform.python_version()} on {platform.machine()}; harmonic 2 cm 1.5 Hz, delay 0.17 s; "
+        f"{a.duration:g} s per run, RMS from {SETTLE_S:g} s; seeds {seeds}"
+    )
+    print(
+        f"rms a_g: passive {passive:.4f}, MR held at the fail-safe {fs_a:g} A {failsafe:.4f}, "
+        f"MR without loss {clean:.4f} m/s^2"
+    )
+    print(
+        "  loss    mean     min     max   vs passive     vs fail-safe  "
+        + "  ".join(f"{s[:5]:>5}" for s in STATES)
+        + "  rejected/run   (state shares in % of cycles)"
+    )
     results = [row(rate, seeds, a.duration, refs) for rate in rates]
     for k, name in enumerate(("passive", "the fail-safe current")):
         worse = [f"{100 * r:g}" for r, b in zip(rates, results) if not b[k]]

@@ -55,10 +55,14 @@ class BusLoad:
     def table(self) -> str:
         rows = [f"{'message':<18} {'DLC':>3} {'bits':>5} {'rate/Hz':>8} {'kbit/s':>8}  counted"]
         for m in self.messages:
-            rows.append(f"{m.name:<18} {m.dlc:>3} {m.bits:>5} {m.rate_hz:>8.1f} {m.bits_per_s / 1000:>8.2f}  "
-                        f"{'yes' if m.counted else 'no (alternative)'}")
-        rows.append(f"worst-case load {self.load * 100:.1f} % of {self.bitrate_bps / 1000:g} kbit/s "
-                    f"at a {self.control_rate_hz:g} Hz control rate (limit {BUSLOAD_LIMIT * 100:.0f} %)")
+            rows.append(
+                f"{m.name:<18} {m.dlc:>3} {m.bits:>5} {m.rate_hz:>8.1f} {m.bits_per_s / 1000:>8.2f}  "
+                f"{'yes' if m.counted else 'no (alternative)'}"
+            )
+        rows.append(
+            f"worst-case load {self.load * 100:.1f} % of {self.bitrate_bps / 1000:g} kbit/s "
+            f"at a {self.control_rate_hz:g} Hz control rate (limit {BUSLOAD_LIMIT * 100:.0f} %)"
+        )
         return "\n".join(rows)
 
 

@@ -14,9 +14,10 @@ Counter continuity is the receiver's state: see :class:`can_dbc.e2e.CounterTrack
 from __future__ import annotations
 
 import enum
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, NamedTuple
+from typing import Any, NamedTuple
 
 from . import e2e, load_database
 
@@ -87,6 +88,15 @@ class EcuStatus:
 
 
 @dataclass(frozen=True)
+class EcuFaults:
+    bus_state: int  # BusState value table of the DBC
+    corner_fault: tuple[int, int, int, int]  # CornerFault value table of the DBC
+    second_ecu: bool
+    driver_fault: bool
+    missed_cycles: int
+
+
+@dataclass(frozen=True)
 class DiagnosticRequest:
     command: int
 
@@ -100,6 +110,7 @@ class Decoded(NamedTuple):
 
 # --- field mapping: dataclass <-> signal dict (names only; layout is in the DBC) -------------
 
+
 def _corner_of(name: str) -> int:
     return CORNERS.index(name.split("_")[1])
 
@@ -110,8 +121,10 @@ def _vel_from(name, s):
 
 def _vel_to(v: CornerVelocity):
     return f"SNS_{CORNERS[v.corner]}_Velocity", {
-        "SensorStatus": v.sensor_status, "BodyVelocity_mps": v.body_velocity_mps,
-        "WheelVelocity_mps": v.wheel_velocity_mps}
+        "SensorStatus": v.sensor_status,
+        "BodyVelocity_mps": v.body_velocity_mps,
+        "WheelVelocity_mps": v.wheel_velocity_mps,
+    }
 
 
 def _acc_from(name, s):
@@ -120,12 +133,16 @@ def _acc_from(name, s):
 
 def _acc_to(v: CornerAccel):
     return f"SNS_{CORNERS[v.corner]}_Accel", {
-        "SensorStatus": v.sensor_status, "BodyAccel_mps2": v.body_accel_mps2,
-        "WheelAccel_mps2": v.wheel_accel_mps2}
+        "SensorStatus": v.sensor_status,
+        "BodyAccel_mps2": v.body_accel_mps2,
+        "WheelAccel_mps2": v.wheel_accel_mps2,
+    }
 
 
 def _cmd_from(name, s):
-    return DamperCommand(tuple(s[f"CurrentSetpoint{c}_A"] for c in CORNERS), s["EcuMode"], s["InputCounterEcho"])
+    return DamperCommand(
+        tuple(s[f"CurrentSetpoint{c}_A"] for c in CORNERS), s["EcuMode"], s["InputCounterEcho"]
+    )
 
 
 def _cmd_to(v: DamperCommand):
@@ -136,7 +153,9 @@ def _cmd_to(v: DamperCommand):
 
 
 def _drv_from(name, s):
-    return DriverStatus(tuple(s[f"CoilCurrent{c}_A"] for c in CORNERS), s["SupplyVoltage_V"], s["DriverState"])
+    return DriverStatus(
+        tuple(s[f"CoilCurrent{c}_A"] for c in CORNERS), s["SupplyVoltage_V"], s["DriverState"]
+    )
 
 
 def _drv_to(v: DriverStatus):
@@ -161,18 +180,50 @@ def _flt_to(v: DriverFaults):
 
 def _ecu_from(name, s):
     return EcuStatus(
-        s["EcuState"], tuple(bool(s[f"CornerStale{c}"]) for c in CORNERS),
-        tuple(bool(s[f"CornerInvalid{c}"]) for c in CORNERS), s["ControlLaw"],
-        bool(s["InternalFault"]), bool(s["TesterFailSafe"]), s["RejectedFrames"], s["CycleOverruns"])
+        s["EcuState"],
+        tuple(bool(s[f"CornerStale{c}"]) for c in CORNERS),
+        tuple(bool(s[f"CornerInvalid{c}"]) for c in CORNERS),
+        s["ControlLaw"],
+        bool(s["InternalFault"]),
+        bool(s["TesterFailSafe"]),
+        s["RejectedFrames"],
+        s["CycleOverruns"],
+    )
 
 
 def _ecu_to(v: EcuStatus):
     d = {f"CornerStale{c}": int(v.corner_stale[k]) for k, c in enumerate(CORNERS)}
     d.update({f"CornerInvalid{c}": int(v.corner_invalid[k]) for k, c in enumerate(CORNERS)})
-    d.update(EcuState=v.state, ControlLaw=v.control_law, InternalFault=int(v.internal_fault),
-             TesterFailSafe=int(v.tester_failsafe), RejectedFrames=v.rejected_frames % 65536,
-             CycleOverruns=v.cycle_overruns % 65536)
+    d.update(
+        EcuState=v.state,
+        ControlLaw=v.control_law,
+        InternalFault=int(v.internal_fault),
+        TesterFailSafe=int(v.tester_failsafe),
+        RejectedFrames=v.rejected_frames % 65536,
+        CycleOverruns=v.cycle_overruns % 65536,
+    )
     return "ECU_Status", d
+
+
+def _efl_from(name, s):
+    return EcuFaults(
+        s["BusState"],
+        tuple(s[f"CornerFault{c}"] for c in CORNERS),
+        bool(s["SecondEcu"]),
+        bool(s["DriverFault"]),
+        s["MissedCycles"],
+    )
+
+
+def _efl_to(v: EcuFaults):
+    d = {f"CornerFault{c}": v.corner_fault[k] for k, c in enumerate(CORNERS)}
+    d.update(
+        BusState=v.bus_state,
+        SecondEcu=int(v.second_ecu),
+        DriverFault=int(v.driver_fault),
+        MissedCycles=v.missed_cycles % 65536,
+    )
+    return "ECU_Faults", d
 
 
 def _tst_from(name, s):
@@ -183,23 +234,43 @@ def _tst_to(v: DiagnosticRequest):
     return "TST_Command", {"TesterCommand": v.command}
 
 
-_FROM: dict[str, Callable] = {"DMP_Command": _cmd_from, "DRV_Status": _drv_from, "DRV_Faults": _flt_from,
-                              "ECU_Status": _ecu_from, "TST_Command": _tst_from}
+_FROM: dict[str, Callable] = {
+    "DMP_Command": _cmd_from,
+    "DRV_Status": _drv_from,
+    "DRV_Faults": _flt_from,
+    "ECU_Status": _ecu_from,
+    "ECU_Faults": _efl_from,
+    "TST_Command": _tst_from,
+}
 for _c in CORNERS:
     _FROM[f"SNS_{_c}_Velocity"] = _vel_from
     _FROM[f"SNS_{_c}_Accel"] = _acc_from
-_TO: dict[type, Callable] = {CornerVelocity: _vel_to, CornerAccel: _acc_to, DamperCommand: _cmd_to,
-                             DriverStatus: _drv_to, DriverFaults: _flt_to, EcuStatus: _ecu_to,
-                             DiagnosticRequest: _tst_to}
+_TO: dict[type, Callable] = {
+    CornerVelocity: _vel_to,
+    CornerAccel: _acc_to,
+    DamperCommand: _cmd_to,
+    DriverStatus: _drv_to,
+    DriverFaults: _flt_to,
+    EcuStatus: _ecu_to,
+    EcuFaults: _efl_to,
+    DiagnosticRequest: _tst_to,
+}
 
 
 _F4 = (False, False, False, False)
 #: One value of every message, for the self-test of a loaded DBC (exactly representable values).
-_SAMPLES = tuple([CornerVelocity(c, 0.5, -0.25, 0) for c in range(4)]
-                 + [CornerAccel(c, 1.5, -20.0, 0) for c in range(4)]
-                 + [DamperCommand((0.0, 0.125, 0.25, 0.5), 1, 3), DriverStatus((0.0, 0.125, 0.25, 0.5), 12.0, 1),
-                    DriverFaults((True, False, False, False), _F4, _F4, False),
-                    EcuStatus(1, _F4, (False, True, False, False), 0, False, False, 7, 2), DiagnosticRequest(1)])
+_SAMPLES = tuple(
+    [CornerVelocity(c, 0.5, -0.25, 0) for c in range(4)]
+    + [CornerAccel(c, 1.5, -20.0, 0) for c in range(4)]
+    + [
+        DamperCommand((0.0, 0.125, 0.25, 0.5), 1, 3),
+        DriverStatus((0.0, 0.125, 0.25, 0.5), 12.0, 1),
+        DriverFaults((True, False, False, False), _F4, _F4, False),
+        EcuStatus(1, _F4, (False, True, False, False), 0, False, False, 7, 2),
+        EcuFaults(3, (0, 1, 5, 11), True, False, 9),
+        DiagnosticRequest(1),
+    ]
+)
 
 
 class _Entry(NamedTuple):
@@ -233,7 +304,9 @@ class Matrix:
         except OSError as exc:
             raise ValueError(f"{where}: cannot read: {exc.strerror or exc}") from None
         except Exception as exc:  # cantools raises its own parse errors
-            raise ValueError(f"{where}: not a valid DBC: {str(exc).splitlines()[0] if str(exc) else exc!r}") from None
+            raise ValueError(
+                f"{where}: not a valid DBC: {str(exc).splitlines()[0] if str(exc) else exc!r}"
+            ) from None
         self._by_id: dict[int, _Entry] = {}
         self._by_name: dict[str, _Entry] = {}
         for msg in self.db.messages:
@@ -242,11 +315,19 @@ class Matrix:
                 raise ValueError(f"{where}: message {msg.name} is not one of this matrix's")
             if "E2EDataId" not in attrs:
                 raise ValueError(f"{where}: message {msg.name} has no E2EDataId attribute")
-            limits = tuple((s.name, s.minimum, s.maximum) for s in msg.signals
-                           if s.minimum is not None and s.maximum is not None and s.name not in _E2E_SIGNALS)
-            rx_limits = tuple((name, lo, hi) for name, lo, hi in limits
-                              if not (lo <= _raw_range(msg.get_signal_by_name(name))[0] + 1e-9
-                                      and _raw_range(msg.get_signal_by_name(name))[1] <= hi + 1e-9))
+            limits = tuple(
+                (s.name, s.minimum, s.maximum)
+                for s in msg.signals
+                if s.minimum is not None and s.maximum is not None and s.name not in _E2E_SIGNALS
+            )
+            rx_limits = tuple(
+                (name, lo, hi)
+                for name, lo, hi in limits
+                if not (
+                    lo <= _raw_range(msg.get_signal_by_name(name))[0] + 1e-9
+                    and _raw_range(msg.get_signal_by_name(name))[1] <= hi + 1e-9
+                )
+            )
             data_id = int(attrs["E2EDataId"].value)
             entry = _Entry(msg, data_id, e2e.data_id_crc(data_id), limits, rx_limits, _FROM[msg.name])
             self._by_id[msg.frame_id] = entry
@@ -257,19 +338,24 @@ class Matrix:
         """Every typed value must go through this DBC and come back: names, signals, E2E layout."""
         missing = sorted(set(_FROM) - set(self._by_name))
         if missing:
-            raise ValueError(f"{where}: message {missing[0]} is missing" + (
-                f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
+            raise ValueError(
+                f"{where}: message {missing[0]} is missing"
+                + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else "")
+            )
         for value in _SAMPLES:
             name = _TO[type(value)](value)[0]
             try:
                 frame_id, data = self.encode(value, 3)
                 d = self.decode(frame_id, data)
             except (KeyError, ValueError, TypeError, AttributeError) as exc:
-                raise ValueError(f"{where}: message {name} does not match the codec ({type(exc).__name__}: "
-                                 f"{exc})") from None
+                raise ValueError(
+                    f"{where}: message {name} does not match the codec ({type(exc).__name__}: {exc})"
+                ) from None
             if d.status is not FrameStatus.OK or d.value != value or d.counter != 3:
-                raise ValueError(f"{where}: message {name} does not round-trip ({d.status.name}); "
-                                 f"its layout differs from what the codec expects")
+                raise ValueError(
+                    f"{where}: message {name} does not round-trip ({d.status.name}); "
+                    f"its layout differs from what the codec expects"
+                )
 
     # -- queries ---------------------------------------------------------------------------
     def message(self, name: str):
@@ -283,6 +369,19 @@ class Matrix:
 
     def signal(self, message_name: str, signal_name: str):
         return self._by_name[message_name].message.get_signal_by_name(signal_name)
+
+    def value_of(self, message_name: str, signal_name: str, label: str) -> int:
+        """The raw value that the signal's value table gives ``label`` (KeyError when absent)."""
+        choices = self.signal(message_name, signal_name).choices or {}
+        for raw, text in choices.items():
+            if str(text) == label:
+                return int(raw)
+        raise KeyError(f"{message_name}.{signal_name} has no value {label!r}")
+
+    def value_table(self, message_name: str, signal_name: str) -> dict[str, int]:
+        """The signal's value table as label -> raw value."""
+        choices = self.signal(message_name, signal_name).choices or {}
+        return {str(text): int(raw) for raw, text in choices.items()}
 
     def cycle_time_s(self, name: str) -> float | None:
         ms = self._by_name[name].message.cycle_time
@@ -314,8 +413,16 @@ class Matrix:
         return can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp)
 
     # -- decode ----------------------------------------------------------------------------
-    def decode(self, frame_id: int, data, *, is_extended_id: bool = False, is_remote_frame: bool = False,
-               is_error_frame: bool = False, is_fd: bool = False) -> Decoded:
+    def decode(
+        self,
+        frame_id: int,
+        data,
+        *,
+        is_extended_id: bool = False,
+        is_remote_frame: bool = False,
+        is_error_frame: bool = False,
+        is_fd: bool = False,
+    ) -> Decoded:
         """Check and decode one frame. Never raises."""
         if is_error_frame or is_remote_frame or is_fd:
             return Decoded(FrameStatus.NOT_DATA, None, -1, "")
@@ -343,9 +450,14 @@ class Matrix:
     def decode_message(self, msg) -> Decoded:
         """Check and decode a ``can.Message`` (or anything with its attributes). Never raises."""
         try:
-            return self.decode(msg.arbitration_id, msg.data, is_extended_id=msg.is_extended_id,
-                               is_remote_frame=msg.is_remote_frame, is_error_frame=msg.is_error_frame,
-                               is_fd=getattr(msg, "is_fd", False))
+            return self.decode(
+                msg.arbitration_id,
+                msg.data,
+                is_extended_id=msg.is_extended_id,
+                is_remote_frame=msg.is_remote_frame,
+                is_error_frame=msg.is_error_frame,
+                is_fd=getattr(msg, "is_fd", False),
+            )
         except Exception:  # a foreign object with odd attributes: still a dropped frame, not a crash
             return Decoded(FrameStatus.NOT_DATA, None, -1, "")
 

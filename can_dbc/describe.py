@@ -21,23 +21,36 @@ def _attr(obj, name):
 
 def markdown(db=None) -> str:
     db = db or load_database()
-    out = [BEGIN, "", "### Messages", "",
-           "| ID | message | sender | DLC | cycle | E2E data ID | comment |",
-           "|---|---|---|---|---|---|---|"]
+    out = [
+        BEGIN,
+        "",
+        "### Messages",
+        "",
+        "| ID | message | sender | DLC | cycle | E2E data ID | comment |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for m in sorted(db.messages, key=lambda m: m.frame_id):
         cyc = f"{m.cycle_time} ms" if m.cycle_time else f"event, >= {_attr(m, 'GenMsgDelayTime')} ms apart"
-        out.append(f"| 0x{m.frame_id:03X} | {m.name} | {', '.join(m.senders)} | {m.length} | {cyc} | "
-                   f"0x{int(_attr(m, 'E2EDataId')):04X} | {m.comment or ''} |")
-    out += ["", "### Signals (all little-endian / Intel)", "",
-            "| message | signal | bits | signed | scale | range | unit | values / comment |",
-            "|---|---|---|---|---|---|---|---|"]
+        out.append(
+            f"| 0x{m.frame_id:03X} | {m.name} | {', '.join(m.senders)} | {m.length} | {cyc} | "
+            f"0x{int(_attr(m, 'E2EDataId')):04X} | {m.comment or ''} |"
+        )
+    out += [
+        "",
+        "### Signals (all little-endian / Intel)",
+        "",
+        "| message | signal | bits | signed | scale | range | unit | values / comment |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for m in sorted(db.messages, key=lambda m: m.frame_id):
         for s in m.signals:
             choices = ", ".join(f"{k} {v}" for k, v in sorted(s.choices.items())) if s.choices else ""
             note = choices or (s.comment or "")
-            out.append(f"| {m.name} | {s.name} | {s.start}..{s.start + s.length - 1} | "
-                       f"{'yes' if s.is_signed else 'no'} | {s.scale:g} | {s.minimum:g} .. {s.maximum:g} | "
-                       f"{s.unit or ''} | {note} |")
+            out.append(
+                f"| {m.name} | {s.name} | {s.start}..{s.start + s.length - 1} | "
+                f"{'yes' if s.is_signed else 'no'} | {s.scale:g} | {s.minimum:g} .. {s.maximum:g} | "
+                f"{s.unit or ''} | {note} |"
+            )
     out += ["", "### Worst-case bus load (`mr-ecu busload`)", "", "```", compute(db).table(), "```", "", END]
     return "\n".join(out) + "\n"
 

@@ -10,9 +10,18 @@ The core and the ``mr-ecu`` shell need only python-can, cantools and autosar-e2e
 
 __version__ = "0.1.0"
 
-from .config import BusConfig, ConfigError, EcuConfig  # noqa: E402
-from .core import Ecu, EcuCounters, EcuState, TesterCommand  # noqa: E402
-from .validity import CornerStatus  # noqa: E402
+from .config import BusConfig, ConfigError, EcuConfig
+from .core import Ecu, EcuCounters, EcuState, TesterCommand
+from .validity import CornerStatus
 
-__all__ = ["BusConfig", "ConfigError", "CornerStatus", "Ecu", "EcuConfig", "EcuCounters", "EcuState",
-           "TesterCommand", "__version__"]
+__all__ = [
+    "BusConfig",
+    "ConfigError",
+    "CornerStatus",
+    "Ecu",
+    "EcuConfig",
+    "EcuCounters",
+    "EcuState",
+    "TesterCommand",
+    "__version__",
+]

@@ -41,8 +41,11 @@ def _parser() -> argparse.ArgumentParser:
     sub.required = False  # checked in main(), after unknown options (a clearer message)
     r = sub.add_parser("run", help="run the ECU on a python-can bus until SIGTERM/SIGINT")
     r.add_argument("--config", type=Path, help="TOML configuration (default: built-in defaults)")
-    r.add_argument("--interface", help="python-can interface (socketcan, virtual, ...); "
-                                       "default: the config's [bus], else python-can's own config")
+    r.add_argument(
+        "--interface",
+        help="python-can interface (socketcan, virtual, ...); "
+        "default: the config's [bus], else python-can's own config",
+    )
     r.add_argument("--channel", help="bus channel (can0, ...)")
     r.add_argument("--bitrate", type=int, help="bit rate in bit/s (SocketCAN: set with ip link instead)")
     r.add_argument("--log", type=Path, help="log every frame received and sent (.log, .asc, .blf)")
@@ -51,10 +54,15 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("file", type=Path)
     rp = sub.add_parser("replay", help="run a recorded bus log through the ECU offline")
     rp.add_argument("log", type=Path, help="input log (.log candump -L, .asc, .blf)")
-    rp.add_argument("--out", type=Path, help="output log (format by extension; default LOG with .ecu "
-                                             "before the extension)")
+    rp.add_argument(
+        "--out",
+        type=Path,
+        help="output log (format by extension; default LOG with .ecu before the extension)",
+    )
     rp.add_argument("--config", type=Path)
-    rp.add_argument("--with-status", action="store_true", help="also write the ECU_Status frames")
+    rp.add_argument(
+        "--with-status", action="store_true", help="also write the ECU_Status and ECU_Faults frames"
+    )
     b = sub.add_parser("busload", help="worst-case bus load of the CAN matrix")
     b.add_argument("--rate", type=float, help="control rate in Hz (default: the DBC's)")
     b.add_argument("--bitrate", type=int, help="bit rate in bit/s (default: the DBC's)")
@@ -73,32 +81,39 @@ def _config(path: Path | None) -> EcuConfig:
 def _suffix(path: Path, what: str) -> str:
     s = path.suffix.lower()
     if s not in LOG_SUFFIXES:
-        raise CliError(f"{path}: unsupported {what} log format {s or '(none)'!r}; use {', '.join(LOG_SUFFIXES)}")
+        raise CliError(
+            f"{path}: unsupported {what} log format {s or '(none)'!r}; use {', '.join(LOG_SUFFIXES)}"
+        )
     return s
 
 
 # --- commands ------------------------------------------------------------------------------------
 
+
 def cmd_check_config(args) -> int:
-    from can_dbc.codec import default_matrix
     from can_dbc.busload import BUSLOAD_LIMIT, compute
+    from can_dbc.codec import default_matrix
 
     cfg = _config(args.file)
     load = compute(default_matrix().db, cfg.bus.bitrate, cfg.control_rate_hz)
     if load.load > BUSLOAD_LIMIT:
-        raise CliError(f"{args.file}: control.rate_hz: worst-case bus load {load.load * 100:.1f} % of "
-                       f"{load.bitrate_bps / 1000:g} kbit/s at {cfg.control_rate_hz:g} Hz is over "
-                       f"{BUSLOAD_LIMIT * 100:.0f} %")
+        raise CliError(
+            f"{args.file}: control.rate_hz: worst-case bus load {load.load * 100:.1f} % of "
+            f"{load.bitrate_bps / 1000:g} kbit/s at {cfg.control_rate_hz:g} Hz is over "
+            f"{BUSLOAD_LIMIT * 100:.0f} %"
+        )
     g = cfg.gains
-    print(f"{args.file}: ok: law {cfg.law} (kd {g.kd:g}, m {g.m:g}), {cfg.control_rate_hz:g} Hz, fail-safe "
-          f"{cfg.failsafe_current_a:g} A, stale after {cfg.stale_cycles} cycles, recovery {cfg.recovery_frames} "
-          f"frames, inputs {'/'.join(cfg.input_kinds)}, bus load {load.load * 100:.1f} %")
+    print(
+        f"{args.file}: ok: law {cfg.law} (kd {g.kd:g}, m {g.m:g}), {cfg.control_rate_hz:g} Hz, fail-safe "
+        f"{cfg.failsafe_current_a:g} A, stale after {cfg.stale_cycles} cycles, recovery {cfg.recovery_frames} "
+        f"frames, inputs {'/'.join(cfg.input_kinds)}, bus load {load.load * 100:.1f} %"
+    )
     return 0
 
 
 def cmd_busload(args) -> int:
-    from can_dbc.codec import default_matrix
     from can_dbc.busload import BUSLOAD_LIMIT, compute
+    from can_dbc.codec import default_matrix
 
     if args.rate is not None and not args.rate > 0:
         raise CliError(f"--rate: must be > 0, got {args.rate:g}")
@@ -122,7 +137,7 @@ def cmd_replay(args) -> int:
         raise CliError(f"{out}: output would overwrite the input log")
     cfg = _config(args.config)
     ecu = Ecu(cfg)
-    status_id = ecu.matrix.frame_id("ECU_Status")
+    status_ids = {ecu.matrix.frame_id("ECU_Status"), ecu.matrix.frame_id("ECU_Faults")}
     if not args.log.is_file():
         raise CliError(f"{args.log}: no such log file")
     n_in = n_out = 0
@@ -132,13 +147,15 @@ def cmd_replay(args) -> int:
     except Exception as exc:  # python-can raises OSError, ValueError, struct errors...
         raise CliError(f"{args.log}: cannot read log: {exc}") from None
     try:
+
         def counted():
             nonlocal n_in
             for m in reader:
                 n_in += 1
                 yield m
+
         for f in replay(ecu, counted()):
-            if args.with_status or f.arbitration_id != status_id:
+            if args.with_status or f.arbitration_id not in status_ids:
                 writer.on_message_received(f)
                 n_out += 1
     except Exception as exc:
@@ -149,8 +166,10 @@ def cmd_replay(args) -> int:
         if stop:
             stop()
     c = ecu.counters
-    print(f"{args.log}: {n_in} frame(s) in, {n_out} frame(s) out to {out}; {c.cycles} cycles, "
-          f"{c.rejected_total} rejected, final state {ecu.state.name}")
+    print(
+        f"{args.log}: {n_in} frame(s) in, {n_out} frame(s) out to {out}; {c.cycles} cycles, "
+        f"{c.rejected_total} rejected, final state {ecu.state.name}"
+    )
     return 0
 
 
@@ -208,20 +227,34 @@ def cmd_run(args) -> int:
         gc.collect()
         gc.freeze()
         notifier.ready()
-        print(f"{PROG}: running, law {cfg.law}, {cfg.control_rate_hz:g} Hz on {bus.channel_info}",
-              file=sys.stderr, flush=True)
+        print(
+            f"{PROG}: running, law {cfg.law}, {cfg.control_rate_hz:g} Hz on {bus.channel_info}",
+            file=sys.stderr,
+            flush=True,
+        )
         try:
-            stats = run_loop(ecu, bus, stop, max_cycles=args.max_cycles, reporter=BusErrorReporter(),
-                             log=logger.on_message_received if logger else None, on_cycle=notifier.cycle)
+            stats = run_loop(
+                ecu,
+                bus,
+                stop,
+                max_cycles=args.max_cycles,
+                reporter=BusErrorReporter(),
+                log=logger.on_message_received if logger else None,
+                on_cycle=notifier.cycle,
+            )
         finally:
             notifier.stopping()
             for s, h in old.items():
                 signal.signal(s, h)
         c = ecu.counters
-        print(f"{PROG}: stopped after {stats.cycles} cycles: {stats.received} frames in, {stats.sent} out, "
-              f"{c.rejected_total} rejected, {c.cycle_overruns} overruns, {stats.bus_errors} bus errors, "
-              f"max cycle {c.max_cycle_time_s * 1e6:.0f} us; final fail-safe frame "
-              f"{'sent' if stats.final_frame_sent else 'NOT sent'}", file=sys.stderr, flush=True)
+        print(
+            f"{PROG}: stopped after {stats.cycles} cycles: {stats.received} frames in, {stats.sent} out, "
+            f"{c.rejected_total} rejected, {c.cycle_overruns} overruns, {stats.bus_errors} bus errors, "
+            f"max cycle {c.max_cycle_time_s * 1e6:.0f} us; final fail-safe frame "
+            f"{'sent' if stats.final_frame_sent else 'NOT sent'}",
+            file=sys.stderr,
+            flush=True,
+        )
     finally:
         if logger is not None:
             logger.stop()

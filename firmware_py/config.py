@@ -65,8 +65,11 @@ class BusConfig:
     bitrate: int | None = None
 
     def kwargs(self) -> dict[str, Any]:
-        return {k: v for k, v in (("interface", self.interface), ("channel", self.channel),
-                                  ("bitrate", self.bitrate)) if v is not None}
+        return {
+            k: v
+            for k, v in (("interface", self.interface), ("channel", self.channel), ("bitrate", self.bitrate))
+            if v is not None
+        }
 
 
 @dataclass(frozen=True)
@@ -105,11 +108,11 @@ class EcuConfig:
         return self.period_s / 2 if self.gather_window_s is None else self.gather_window_s
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "EcuConfig":
+    def from_dict(cls, data: dict[str, Any]) -> EcuConfig:
         return cls(**_parse(data))
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> "EcuConfig":
+    def from_toml(cls, path: str | Path) -> EcuConfig:
         try:
             with open(path, "rb") as f:
                 data = tomllib.load(f)
@@ -119,7 +122,7 @@ class EcuConfig:
             raise ConfigError(f"invalid TOML: {exc}") from None
         return cls.from_dict(data)
 
-    def replace(self, **changes: Any) -> "EcuConfig":
+    def replace(self, **changes: Any) -> EcuConfig:
         values = {f.name: getattr(self, f.name) for f in fields(self)}
         values.update(changes)
         return EcuConfig(**values)
@@ -127,17 +130,28 @@ class EcuConfig:
     def to_toml(self) -> str:
         """The TOML text that :meth:`from_toml` reads back as this configuration (every field)."""
         q = json.dumps  # a TOML basic string is a JSON string for these plain names
-        ctl = [f"law = {q(self.law)}", f"rate_hz = {self.control_rate_hz!r}",
-               f"backup_margin_s = {self.backup_margin_s!r}", f"slew_rate_a_per_s = {self.slew_rate_a_per_s!r}"]
+        ctl = [
+            f"law = {q(self.law)}",
+            f"rate_hz = {self.control_rate_hz!r}",
+            f"backup_margin_s = {self.backup_margin_s!r}",
+            f"slew_rate_a_per_s = {self.slew_rate_a_per_s!r}",
+        ]
         if self.gather_window_s is not None:
             ctl.append(f"gather_window_s = {self.gather_window_s!r}")
         ctl += [f"{name} = {float(getattr(self.gains, name))!r}" for name in _GAIN_NAMES]
-        lines = ["[control]", *ctl,
-                 "[safety]", f"failsafe_current_a = {self.failsafe_current_a!r}",
-                 f"stale_cycles = {self.stale_cycles}", f"recovery_frames = {self.recovery_frames}",
-                 f"startup_timeout_s = {self.startup_timeout_s!r}",
-                 "[inputs]", f"prefer = {q(self.auto_prefer)}", f"accel_highpass_hz = {self.accel_highpass_hz!r}",
-                 f"max_counter_jump = {self.max_counter_jump}"]
+        lines = [
+            "[control]",
+            *ctl,
+            "[safety]",
+            f"failsafe_current_a = {self.failsafe_current_a!r}",
+            f"stale_cycles = {self.stale_cycles}",
+            f"recovery_frames = {self.recovery_frames}",
+            f"startup_timeout_s = {self.startup_timeout_s!r}",
+            "[inputs]",
+            f"prefer = {q(self.auto_prefer)}",
+            f"accel_highpass_hz = {self.accel_highpass_hz!r}",
+            f"max_counter_jump = {self.max_counter_jump}",
+        ]
         bus = [f"{k} = {q(v) if isinstance(v, str) else v}" for k, v in self.bus.kwargs().items()]
         if bus:
             lines += ["[bus]", *bus]
@@ -194,8 +208,12 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if "law" in ctl:
         out["law"] = _str(ctl["law"], "control.law")
-    for key, name in (("rate_hz", "control_rate_hz"), ("backup_margin_s", "backup_margin_s"),
-                      ("gather_window_s", "gather_window_s"), ("slew_rate_a_per_s", "slew_rate_a_per_s")):
+    for key, name in (
+        ("rate_hz", "control_rate_hz"),
+        ("backup_margin_s", "backup_margin_s"),
+        ("gather_window_s", "gather_window_s"),
+        ("slew_rate_a_per_s", "slew_rate_a_per_s"),
+    ):
         if key in ctl:
             out[name] = _num(ctl[key], f"control.{key}")
     gains = {g: _num(ctl[g], f"control.{g}") for g in _GAIN_NAMES if g in ctl}
@@ -221,14 +239,15 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
     out["bus"] = BusConfig(
         interface=_str(bus["interface"], "bus.interface") if "interface" in bus else None,
         channel=str(bus["channel"]) if "channel" in bus else None,
-        bitrate=_int(bus["bitrate"], "bus.bitrate") if "bitrate" in bus else None)
+        bitrate=_int(bus["bitrate"], "bus.bitrate") if "bitrate" in bus else None,
+    )
     return out
 
 
 # --- validation ------------------------------------------------------------------------------
 
-def _range(name: str, x: float, lo: float | None = None, hi: float | None = None, *,
-           lo_open: bool = False):
+
+def _range(name: str, x: float, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False):
     if not isinstance(x, (int, float)) or isinstance(x, bool) or not math.isfinite(x):
         return f"{name}: must be a finite number, got {x!r}"
     if lo is not None and (x <= lo if lo_open else x < lo):
@@ -244,17 +263,24 @@ def _check(c: EcuConfig):
 
     if c.law not in LAW_NAMES:
         yield f"control.law: must be one of {', '.join(LAW_NAMES)}, got {c.law!r}"
-    if isinstance(c.max_counter_jump, bool) or not isinstance(c.max_counter_jump, int) \
-            or not 1 <= c.max_counter_jump <= 14:
+    if (
+        isinstance(c.max_counter_jump, bool)
+        or not isinstance(c.max_counter_jump, int)
+        or not 1 <= c.max_counter_jump <= 14
+    ):
         yield f"inputs.max_counter_jump: must be a whole number 1..14, got {c.max_counter_jump!r}"
     g = c.gains
     checks = [
         _range("control.rate_hz", c.control_rate_hz, RATE_MIN_HZ, RATE_MAX_HZ),
-        _range("control.kd", g.kd, 0.0), _range("control.kd_ground", g.kd_ground, 0.0),
+        _range("control.kd", g.kd, 0.0),
+        _range("control.kd_ground", g.kd_ground, 0.0),
         _range("control.m", g.m, 0.0, GAIN_EXPONENT_MAX, lo_open=True),
-        _range("control.i_on_a", g.i_on_a, 0.0, I_MAX_A), _range("control.i_off_a", g.i_off_a, 0.0, I_MAX_A),
-        _range("control.constant_a", g.constant_a, 0.0, I_MAX_A), _range("control.alpha", g.alpha, 0.0, 1.0),
-        _range("control.c_sky_nspm", g.c_sky_nspm, 0.0), _range("control.c_min_nspm", g.c_min_nspm, 0.0),
+        _range("control.i_on_a", g.i_on_a, 0.0, I_MAX_A),
+        _range("control.i_off_a", g.i_off_a, 0.0, I_MAX_A),
+        _range("control.constant_a", g.constant_a, 0.0, I_MAX_A),
+        _range("control.alpha", g.alpha, 0.0, 1.0),
+        _range("control.c_sky_nspm", g.c_sky_nspm, 0.0),
+        _range("control.c_min_nspm", g.c_min_nspm, 0.0),
         _range("control.c_max_nspm", g.c_max_nspm, 0.0),
         _range("safety.failsafe_current_a", c.failsafe_current_a, 0.0, I_MAX_A),
         _range("safety.startup_timeout_s", c.startup_timeout_s, 0.0, 600.0),
@@ -277,12 +303,19 @@ def _check(c: EcuConfig):
         if e:
             yield e
         elif 0.0 < c.slew_rate_a_per_s < min_slew:
-            yield (f"control.slew_rate_a_per_s: must be 0 (off) or >= {min_slew:g} (one {lsb:g} A step "
-                   f"per cycle), got {c.slew_rate_a_per_s:g}")
-        e = _range("inputs.accel_highpass_hz", c.accel_highpass_hz, 0.0, c.control_rate_hz / 20.0, lo_open=True)
+            yield (
+                f"control.slew_rate_a_per_s: must be 0 (off) or >= {min_slew:g} (one {lsb:g} A step "
+                f"per cycle), got {c.slew_rate_a_per_s:g}"
+            )
+        e = _range(
+            "inputs.accel_highpass_hz", c.accel_highpass_hz, 0.0, c.control_rate_hz / 20.0, lo_open=True
+        )
         if e:
             yield e
-    for name, v, lo in (("safety.stale_cycles", c.stale_cycles, 1), ("safety.recovery_frames", c.recovery_frames, 1)):
+    for name, v, lo in (
+        ("safety.stale_cycles", c.stale_cycles, 1),
+        ("safety.recovery_frames", c.recovery_frames, 1),
+    ):
         if isinstance(v, bool) or not isinstance(v, int):
             yield f"{name}: must be an integer, got {v!r}"
         elif not lo <= v <= 100_000:

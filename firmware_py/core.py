@@ -20,14 +20,24 @@ out on every tick, the status frame at its DBC cycle time (in ``now``). State ma
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from types import MappingProxyType
-from typing import Callable
 
 from can_dbc import e2e
-from can_dbc.codec import CORNERS, CornerAccel, CornerVelocity, DamperCommand, EcuStatus, FrameStatus, \
-    Matrix, default_matrix
+from can_dbc.codec import (
+    CORNERS,
+    CornerAccel,
+    CornerVelocity,
+    DamperCommand,
+    EcuFaults,
+    EcuStatus,
+    FrameStatus,
+    Matrix,
+    default_matrix,
+)
 
-from . import trigger, validity as V
+from . import trigger
+from . import validity as V
 from .config import EcuConfig
 from .laws import law_function
 from .output import OutputLimits, setpoint_raw
@@ -37,6 +47,15 @@ __all__ = ["Ecu", "EcuCounters", "EcuState", "LAW_CODES", "TesterCommand"]
 
 #: InputCounterEcho before any sensor frame was accepted.
 NO_INPUT_COUNTER = 15
+
+
+#: BusState label of the DBC -> fault key of :attr:`Ecu.active_faults`.
+_BUS_FAULT_KEYS = {
+    "ErrorPassive": "bus_error_passive",
+    "BusOff": "bus_off",
+    "LinkDown": "link_down",
+    "SendFailing": "send_failing",
+}
 
 
 def _bind(raw_law, gains):
@@ -51,13 +70,19 @@ def _bind(raw_law, gains):
 class Ecu:
     """The suspension ECU. ``law`` overrides the configured one (a raw ``f(v_body, v_wheel)``)."""
 
-    def __init__(self, config: EcuConfig | None = None, *, matrix: Matrix | None = None,
-                 law: Callable[[float, float], float] | None = None) -> None:
+    def __init__(
+        self,
+        config: EcuConfig | None = None,
+        *,
+        matrix: Matrix | None = None,
+        law: Callable[[float, float], float] | None = None,
+    ) -> None:
         self.config = cfg = config if config is not None else EcuConfig()
         self.matrix = m = matrix if matrix is not None else default_matrix()
         self._law = law if law is not None else _bind(law_function(cfg.law), cfg.gains)
-        self.limits = OutputLimits.from_signal(m.signal("DMP_Command", "CurrentSetpointFL_A"),
-                                               cfg.slew_rate_a_per_s, cfg.control_rate_hz)
+        self.limits = OutputLimits.from_signal(
+            m.signal("DMP_Command", "CurrentSetpointFL_A"), cfg.slew_rate_a_per_s, cfg.control_rate_hz
+        )
         self._fs_raw = self.limits.raw_of(cfg.failsafe_current_a)
         self._status_period_s = m.cycle_time_s("ECU_Status") or 0.1
         self._own_ids = {m.frame_id("DMP_Command"), m.frame_id("ECU_Status")}
@@ -85,6 +110,12 @@ class Ecu:
         self._cycles = 0
         self._tester_requests = 0
         self._heard_cycle: dict[int, int] = {}  # frame ID -> cycle in which a frame of it last came
+        self._faults_counter = 0
+        fault_codes = m.value_table("ECU_Faults", "CornerFaultFL")
+        self._fault_code = fault_codes  # CornerFault label -> raw value, from the DBC
+        self._bus_code = m.value_table("ECU_Faults", "BusState")
+        self._bus_state = self._bus_code["Ok"]
+        self._missed_cycles = 0
 
     # --- counters -----------------------------------------------------------------------------
     def _reset_counts(self) -> None:
@@ -127,8 +158,11 @@ class Ecu:
         dec = self.matrix.decode_message(msg)
         status = dec.status
         if status is not FrameStatus.OK:
-            hit = self._source_of_id.get(getattr(msg, "arbitration_id", None)) \
-                if status not in (FrameStatus.UNKNOWN_ID, FrameStatus.NOT_DATA) else None
+            hit = (
+                self._source_of_id.get(getattr(msg, "arbitration_id", None))
+                if status not in (FrameStatus.UNKNOWN_ID, FrameStatus.NOT_DATA)
+                else None
+            )
             if hit is None:
                 self._reject(V.REASON_OF_STATUS[status], None)
             else:
@@ -206,21 +240,40 @@ class Ecu:
         self._tester_requests += 1
         cmd = req.command
         if cmd == TesterCommand.RESET_COUNTERS:
-            self._reset_counts()
-            self._fault_latched = self._fault_active
+            self.reset_counters()
         elif cmd == TesterCommand.FORCE_FAILSAFE:
-            self._forced = True
+            self.force_failsafe()
         elif cmd == TesterCommand.RELEASE_FAILSAFE:
-            self._forced = False
+            self.release_failsafe()
+
+    # --- tester functions (TST_Command today; the diagnostic interface calls these) -----------
+    def force_failsafe(self) -> None:
+        """Every corner at the fail-safe current until :meth:`release_failsafe`."""
+        self._forced = True
+
+    def release_failsafe(self) -> None:
+        """End a forced fail-safe (the ECU then leaves FailSafe only if nothing else holds it)."""
+        self._forced = False
+
+    def reset_counters(self) -> None:
+        """Clear the diagnostic counters; a latched internal fault clears unless still active."""
+        self._reset_counts()
+        self._fault_latched = self._fault_active
 
     # --- cycle --------------------------------------------------------------------------------
     def cycle_due(self, now: float) -> bool:
         """Trigger rule of the shell (:mod:`firmware_py.trigger`): every corner that is not stale
         has a fresh frame within the gather window, or the back-up timer has run out."""
         cfg = self.config
-        return trigger.cycle_due((c.sources.values() for c in self._corners), self._last_cycle_s, now,
-                                 period_s=cfg.period_s, margin_s=cfg.backup_margin_s,
-                                 stale_cycles=cfg.stale_cycles, gather_window_s=cfg.gather_window)
+        return trigger.cycle_due(
+            (c.sources.values() for c in self._corners),
+            self._last_cycle_s,
+            now,
+            period_s=cfg.period_s,
+            margin_s=cfg.backup_margin_s,
+            stale_cycles=cfg.stale_cycles,
+            gather_window_s=cfg.gather_window,
+        )
 
     def timer_due(self, now: float) -> bool:
         """The back-up timer has run out: period + margin have passed since the last cycle."""
@@ -273,12 +326,21 @@ class Ecu:
         # state without the internal fault
         if self._forced:
             base = EcuState.FAILSAFE
-        elif not self._left_startup and healthy < 4 and not (
-                finite_now and self._t_start is not None and trigger.us(now - self._t_start) >= trigger.us(cfg.startup_timeout_s)):
+        elif (
+            not self._left_startup
+            and healthy < 4
+            and not (
+                finite_now
+                and self._t_start is not None
+                and trigger.us(now - self._t_start) >= trigger.us(cfg.startup_timeout_s)
+            )
+        ):
             base = EcuState.STARTUP
         else:
             self._left_startup = True
-            base = EcuState.RUNNING if healthy == 4 else EcuState.FAILSAFE if healthy == 0 else EcuState.DEGRADED
+            base = (
+                EcuState.RUNNING if healthy == 4 else EcuState.FAILSAFE if healthy == 0 else EcuState.DEGRADED
+            )
         raw = [self._fs_raw] * 4
         if base is EcuState.RUNNING or base is EcuState.DEGRADED:
             fault = False
@@ -311,6 +373,7 @@ class Ecu:
         out = [self._command_message(now)]
         if finite_now and self._status_due(now):
             out.append(self._status_message(now))
+            out.append(self._faults_message(now))
         return out
 
     def _status_due(self, now: float) -> bool:
@@ -326,15 +389,80 @@ class Ecu:
         return msg
 
     def _status_message(self, now: float):
-        st = EcuStatus(int(self._state), tuple(self._stale(c) for c in self._corners),
-                       tuple(c.invalid_since_status for c in self._corners), LAW_CODES.get(self.config.law, 0),
-                       self._fault_active or self._fault_latched, self._forced, self._rejected_total,
-                       self._overruns)
+        st = EcuStatus(
+            int(self._state),
+            tuple(self._stale(c) for c in self._corners),
+            tuple(c.invalid_since_status for c in self._corners),
+            LAW_CODES.get(self.config.law, 0),
+            self._fault_active or self._fault_latched,
+            self._forced,
+            self._rejected_total,
+            self._overruns,
+        )
         for c in self._corners:
             c.invalid_since_status = False
         msg = self.matrix.message_for(st, self._status_counter, now)
         self._status_counter = e2e.next_counter(self._status_counter)
         return msg
+
+    def _corner_fault(self, c: V.Corner) -> int:
+        """CornerFault value (DBC value table) of the fault that holds corner ``c``, 0 when none."""
+        if self._stale(c):
+            return self._fault_code["SensorLost"]
+        if c.active is None:
+            return self._fault_code["SensorInvalid"]
+        return self._fault_code["None"]
+
+    def _faults_message(self, now: float):
+        fl = EcuFaults(
+            self._bus_state,
+            tuple(self._corner_fault(c) for c in self._corners),  # type: ignore[arg-type]
+            False,
+            False,
+            self._missed_cycles,
+        )
+        msg = self.matrix.message_for(fl, self._faults_counter, now)
+        self._faults_counter = e2e.next_counter(self._faults_counter)
+        return msg
+
+    # --- what the shell tells the core --------------------------------------------------------
+    def note_bus_state(self, code: int) -> None:
+        """The shell's view of the bus (BusState value of the DBC), reported in ECU_Faults."""
+        self._bus_state = int(code)
+
+    def note_missed_cycles(self, n: int) -> None:
+        """Control cycles the shell did not run (a stall, a clock jump): counted, never replayed."""
+        if n > 0:
+            self._missed_cycles += int(n)
+
+    @property
+    def active_faults(self) -> frozenset[str]:
+        """The faults present now, as keys ``kind`` or ``kind:CORNER`` (``sensor_lost:FL``,
+        ``sensor_invalid:RR``, ``internal_fault``, ``bus_off``, ...): what the fault memory and
+        ECU_Faults are made from. Each key names one row of docs/safety.md."""
+        out: set[str] = set()
+        for c in self._corners:
+            name = CORNERS[c.index]
+            if self._stale(c):
+                out.add(f"sensor_lost:{name}")
+            elif c.active is None and self._left_startup:
+                out.add(f"sensor_invalid:{name}")
+        if self._fault_active:
+            out.add("internal_fault")
+        if self._forced:
+            out.add("tester_failsafe")
+        for label, key in _BUS_FAULT_KEYS.items():
+            if self._bus_state == self._bus_code.get(label):
+                out.add(key)
+        return frozenset(out)
+
+    @property
+    def missed_cycles(self) -> int:
+        return self._missed_cycles
+
+    @property
+    def bus_state(self) -> int:
+        return self._bus_state
 
     def shutdown(self, now: float) -> list:
         """The last frame before stopping: DMP_Command at the fail-safe current, FailSafe mode."""
@@ -375,16 +503,35 @@ class Ecu:
         for c in self._corners:
             times = [s.last_valid_time_s for s in c.sources.values() if s.last_valid_time_s is not None]
             a = c.active
-            out.append(V.CornerStatus(
-                c.index, c.input_kind, a.kind if a else None, a is not None, self._stale(c),
-                max(times) if times else None, V.frozen_counts(c.rejected), c.ignored,
-                tuple(V.source_status(s, n) for s in c.sources.values()),
-                a.body_mps if a else 0.0, a.wheel_mps if a else 0.0))
+            out.append(
+                V.CornerStatus(
+                    c.index,
+                    c.input_kind,
+                    a.kind if a else None,
+                    a is not None,
+                    self._stale(c),
+                    max(times) if times else None,
+                    V.frozen_counts(c.rejected),
+                    c.ignored,
+                    tuple(V.source_status(s, n) for s in c.sources.values()),
+                    a.body_mps if a else 0.0,
+                    a.wheel_mps if a else 0.0,
+                )
+            )
         return tuple(out)
 
     @property
     def counters(self) -> EcuCounters:
-        return EcuCounters(self._cycles, self._rejected_total, V.frozen_counts(self._rejected),
-                           MappingProxyType(dict(self._ignored)), self._overruns, self._internal_faults,
-                           self._handler_errors, self._tester_requests, self._saturated,
-                           self._last_cycle_time_s, self._max_cycle_time_s)
+        return EcuCounters(
+            self._cycles,
+            self._rejected_total,
+            V.frozen_counts(self._rejected),
+            MappingProxyType(dict(self._ignored)),
+            self._overruns,
+            self._internal_faults,
+            self._handler_errors,
+            self._tester_requests,
+            self._saturated,
+            self._last_cycle_time_s,
+            self._max_cycle_time_s,
+        )

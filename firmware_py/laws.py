@@ -12,8 +12,9 @@ The laws return the raw demand; :func:`limit_current` applies the actuator range
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import Any, Callable
+from typing import Any
 
 #: Largest coil current the CARRERA damper driver accepts (12 V supply).
 I_MAX_A = 0.5
@@ -46,7 +47,7 @@ class LawGains:
     # constant current
     constant_a: float = 0.0
 
-    def replace(self, **changes: Any) -> "LawGains":
+    def replace(self, **changes: Any) -> LawGains:
         known = {f.name for f in fields(self)}
         unknown = set(changes) - known
         if unknown:

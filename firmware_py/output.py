@@ -25,7 +25,7 @@ class OutputLimits:
     max_step_raw: int  # slew limit per cycle in LSBs; 0 = no limit
 
     @classmethod
-    def from_signal(cls, signal, slew_rate_a_per_s: float, control_rate_hz: float) -> "OutputLimits":
+    def from_signal(cls, signal, slew_rate_a_per_s: float, control_rate_hz: float) -> OutputLimits:
         lsb = float(signal.scale)
         hi = min(I_MAX_A, float(signal.maximum)) if signal.maximum is not None else I_MAX_A
         raw_max = int(hi / lsb + 1e-9)

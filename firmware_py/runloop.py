@@ -17,8 +17,9 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
-from typing import Callable, Iterable, Iterator, TextIO
+from typing import TextIO
 
 import can
 
@@ -63,11 +64,20 @@ class BusErrorReporter:
             self._burst[where] = 0
 
 
-def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
-             clock: Callable[[], float] = time.monotonic, perf: Callable[[], float] = time.perf_counter,
-             wall: Callable[[], float] = time.time, max_cycles: int | None = None,
-             log: Callable[[can.Message], None] | None = None, reporter: BusErrorReporter | None = None,
-             on_cycle: Callable[[float], None] | None = None, error_backoff_s: float = 0.01) -> RunStats:
+def run_loop(
+    ecu: Ecu,
+    bus: can.BusABC,
+    stop: threading.Event,
+    *,
+    clock: Callable[[], float] = time.monotonic,
+    perf: Callable[[], float] = time.perf_counter,
+    wall: Callable[[], float] = time.time,
+    max_cycles: int | None = None,
+    log: Callable[[can.Message], None] | None = None,
+    reporter: BusErrorReporter | None = None,
+    on_cycle: Callable[[float], None] | None = None,
+    error_backoff_s: float = 0.01,
+) -> RunStats:
     """Drive ``ecu`` on ``bus`` until ``stop`` is set (or ``max_cycles`` cycles have run).
 
     After each receive the order of events is :func:`feed`'s, the one :func:`replay` follows, so
@@ -78,6 +88,7 @@ def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
     rep = reporter or BusErrorReporter()
     cfg = ecu.config
     max_wait = cfg.period_s + cfg.backup_margin_s
+
     # times on a microsecond grid, the resolution of the logs: a log replays to the same cycles
     def now_us() -> float:
         return round(clock() * 1e6) / 1e6
@@ -94,8 +105,14 @@ def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
         rep.ok("send")
         stats.sent += 1
         if log is not None:
-            out = can.Message(timestamp=t + to_wall, arbitration_id=msg.arbitration_id, is_extended_id=False,
-                              data=msg.data, is_rx=False, channel=msg.channel)
+            out = can.Message(
+                timestamp=t + to_wall,
+                arbitration_id=msg.arbitration_id,
+                is_extended_id=False,
+                data=msg.data,
+                is_rx=False,
+                channel=msg.channel,
+            )
             log(out)
         return True
 
@@ -139,7 +156,9 @@ def run_loop(ecu: Ecu, bus: can.BusABC, stop: threading.Event, *,
     return stats
 
 
-def replay(ecu: Ecu, messages: Iterable[can.Message], *, max_timer_cycles: int = 10_000) -> Iterator[can.Message]:
+def replay(
+    ecu: Ecu, messages: Iterable[can.Message], *, max_timer_cycles: int = 10_000
+) -> Iterator[can.Message]:
     """The frames ``ecu`` would have sent for a recorded stream, time from the log's timestamps.
 
     Like the run loop: each frame is handled at its timestamp and a cycle runs when the core
@@ -153,10 +172,17 @@ def replay(ecu: Ecu, messages: Iterable[can.Message], *, max_timer_cycles: int =
             yield _shift(f, t0)
 
 
-def feed(ecu: Ecu, msg: can.Message | None, t: float, cycle: Callable[[float], bool], *,
-         on_frame: Callable[[can.Message], None] | None = None, max_timer_cycles: int | None = 10_000) -> bool:
+def feed(
+    ecu: Ecu,
+    msg: can.Message | None,
+    t: float,
+    cycle: Callable[[float], bool],
+    *,
+    on_frame: Callable[[can.Message], None] | None = None,
+    max_timer_cycles: int | None = 10_000,
+) -> bool:
     """The ECU shell's order of events at time ``t``, one implementation for the run loop,
-    :func:`replay` and the embedded closed loop (``sim_plant.sil``): first the back-up timer's
+    :func:`replay` and the embedded closed loop (``sim_plant.closedloop.sil``): first the back-up timer's
     overdue cycles, each at its deadline; then the frame (``msg``; None when the receive timed
     out), handed to ``on_frame`` and then to the core; then a cycle if the frame made one due
     (or before the very first cycle). ``cycle(t)`` runs one control cycle and returns True to

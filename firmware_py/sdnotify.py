@@ -54,7 +54,11 @@ class SystemdNotifier:
         """Call once per control cycle: pings the watchdog at half its interval."""
         if self.watchdog_interval_s is None:
             return
-        if self._next_ping_s is None or now >= self._next_ping_s or now < self._next_ping_s - 2 * self.watchdog_interval_s:
+        if (
+            self._next_ping_s is None
+            or now >= self._next_ping_s
+            or now < self._next_ping_s - 2 * self.watchdog_interval_s
+        ):
             self.notify("WATCHDOG=1")
             self._next_ping_s = now + self.watchdog_interval_s
 

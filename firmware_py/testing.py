@@ -1,8 +1,8 @@
 """Helpers to feed an ECU with well-formed frames (tests, benchmarks, tools). No numpy.
 
-    feed = SensorFeed()
-    for msg in feed.velocity_frames(body_mps=(0.1,) * 4, wheel_mps=(0.0,) * 4, t=0.0): ecu.handle(msg, 0.0)
-    feed.drive(ecu, cycles=20)   # steady frames on every corner, one tick per cycle
+feed = SensorFeed()
+for msg in feed.velocity_frames(body_mps=(0.1,) * 4, wheel_mps=(0.0,) * 4, t=0.0): ecu.handle(msg, 0.0)
+feed.drive(ecu, cycles=20)   # steady frames on every corner, one tick per cycle
 """
 
 from __future__ import annotations
@@ -33,8 +33,9 @@ class SensorFeed:
     def velocity_frames(self, body_mps=(0.0,) * 4, wheel_mps=(0.0,) * 4, t: float = 0.0, corners=range(4)):
         return [self.velocity(c, body_mps[c], wheel_mps[c], t) for c in corners]
 
-    def drive(self, ecu, cycles: int, t0: float = 0.0, body_mps=(0.0,) * 4, wheel_mps=(0.0,) * 4,
-              corners=range(4)) -> tuple[float, list]:
+    def drive(
+        self, ecu, cycles: int, t0: float = 0.0, body_mps=(0.0,) * 4, wheel_mps=(0.0,) * 4, corners=range(4)
+    ) -> tuple[float, list]:
         """``cycles`` control cycles with velocity frames on ``corners``; returns (next t, frames)."""
         out = []
         t = t0

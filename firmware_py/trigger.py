@@ -12,7 +12,7 @@ the clock's epoch: a monotonic clock live and a log's wall-clock stamps in a rep
 from __future__ import annotations
 
 import math
-from typing import Iterable
+from collections.abc import Iterable
 
 
 def us(dt: float):
@@ -27,8 +27,16 @@ def timer_due(last_cycle_s: float | None, now: float, period_s: float, margin_s:
     return last_cycle_s is not None and us(now - last_cycle_s) >= us(period_s + margin_s)
 
 
-def cycle_due(corner_sources: Iterable, last_cycle_s: float | None, now: float, *, period_s: float,
-              margin_s: float, stale_cycles: int, gather_window_s: float) -> bool:
+def cycle_due(
+    corner_sources: Iterable,
+    last_cycle_s: float | None,
+    now: float,
+    *,
+    period_s: float,
+    margin_s: float,
+    stale_cycles: int,
+    gather_window_s: float,
+) -> bool:
     """The trigger rule. ``corner_sources``: per corner, its sensor sources (``validity.Source``)."""
     if last_cycle_s is None or not now == now or us(now - last_cycle_s) < 0:
         return True  # before the first cycle, on a NaN time, or when time went backwards

@@ -14,9 +14,9 @@ A corner is *healthy* when one of its allowed sources is usable; the one it uses
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Mapping
 
 from can_dbc.codec import FrameStatus
 
@@ -32,12 +32,25 @@ REPEATED_COUNTER = "repeated_counter"
 SKIPPED_COUNTER = "skipped_counter"
 OUT_OF_RANGE = "out_of_range"
 SENSOR_NOT_OK = "sensor_not_ok"  # SensorStatus Initialising or Fault
-REJECT_REASONS = (UNKNOWN_ID, NOT_DATA, BAD_LENGTH, BAD_CRC, BAD_COUNTER, REPEATED_COUNTER,
-                  SKIPPED_COUNTER, OUT_OF_RANGE, SENSOR_NOT_OK)
+REJECT_REASONS = (
+    UNKNOWN_ID,
+    NOT_DATA,
+    BAD_LENGTH,
+    BAD_CRC,
+    BAD_COUNTER,
+    REPEATED_COUNTER,
+    SKIPPED_COUNTER,
+    OUT_OF_RANGE,
+    SENSOR_NOT_OK,
+)
 
 REASON_OF_STATUS = {
-    FrameStatus.UNKNOWN_ID: UNKNOWN_ID, FrameStatus.NOT_DATA: NOT_DATA, FrameStatus.BAD_LENGTH: BAD_LENGTH,
-    FrameStatus.BAD_CRC: BAD_CRC, FrameStatus.BAD_COUNTER: BAD_COUNTER, FrameStatus.OUT_OF_RANGE: OUT_OF_RANGE,
+    FrameStatus.UNKNOWN_ID: UNKNOWN_ID,
+    FrameStatus.NOT_DATA: NOT_DATA,
+    FrameStatus.BAD_LENGTH: BAD_LENGTH,
+    FrameStatus.BAD_CRC: BAD_CRC,
+    FrameStatus.BAD_COUNTER: BAD_COUNTER,
+    FrameStatus.OUT_OF_RANGE: OUT_OF_RANGE,
 }
 
 # Valid frames that the ECU does not use (counted, not rejected).
@@ -52,8 +65,19 @@ MISSED_CAP = 1 << 30
 class Source:
     """Mutable validity state of one sensor frame of one corner (internal to the ECU)."""
 
-    __slots__ = ("kind", "fresh", "missed_cycles", "good_run", "usable", "last_valid_time_s",
-                 "body_mps", "wheel_mps", "est_body", "est_wheel", "frames")
+    __slots__ = (
+        "kind",
+        "fresh",
+        "missed_cycles",
+        "good_run",
+        "usable",
+        "last_valid_time_s",
+        "body_mps",
+        "wheel_mps",
+        "est_body",
+        "est_wheel",
+        "frames",
+    )
 
     def __init__(self, kind: str, stale_cycles: int, estimator_args: tuple[float, float] | None) -> None:
         self.kind = kind
@@ -114,8 +138,15 @@ class CornerStatus:
 
 
 def source_status(s: Source, stale_cycles: int) -> SourceStatus:
-    return SourceStatus(s.kind, s.missed_cycles >= stale_cycles, s.usable, s.missed_cycles, s.good_run,
-                        s.last_valid_time_s, s.frames)
+    return SourceStatus(
+        s.kind,
+        s.missed_cycles >= stale_cycles,
+        s.usable,
+        s.missed_cycles,
+        s.good_run,
+        s.last_valid_time_s,
+        s.frames,
+    )
 
 
 def frozen_counts(counts: dict[str, int]) -> Mapping[str, int]:
@@ -125,8 +156,16 @@ def frozen_counts(counts: dict[str, int]) -> Mapping[str, int]:
 class Corner:
     """Mutable state of one corner (internal to the ECU): its sources by kind, the active one."""
 
-    __slots__ = ("index", "input_kind", "order", "sources", "active", "rejected", "invalid_since_status",
-                 "ignored")
+    __slots__ = (
+        "index",
+        "input_kind",
+        "order",
+        "sources",
+        "active",
+        "rejected",
+        "invalid_since_status",
+        "ignored",
+    )
 
     def __init__(self, index: int, input_kind: str, prefer: str, cfg) -> None:
         self.index = index

@@ -10,18 +10,41 @@ when the ``sim`` extra (numpy, scipy, numba, matplotlib) is not installed.
 
 import importlib
 
-__all__ = ["Plant", "Sensors", "Trace", "VehicleParams", "DamperParams", "DriverParams", "ParamSet",
-           "ParamError", "load_params", "roads", "simulate", "simulate_batch", "frequency_sweep"]
+__all__ = [
+    "Plant",
+    "Sensors",
+    "Trace",
+    "VehicleParams",
+    "DamperParams",
+    "DriverParams",
+    "ParamSet",
+    "ParamError",
+    "load_params",
+    "roads",
+    "simulate",
+    "simulate_batch",
+    "frequency_sweep",
+]
 
-_LAZY = {"simulate": "runner", "simulate_batch": "runner", "frequency_sweep": "sweep",
-         "Plant": "plant", "Sensors": "plant", "Trace": "trace", "VehicleParams": "params",
-         "DamperParams": "params", "DriverParams": "params", "ParamSet": "params", "ParamError": "params",
-         "load_params": "params"}
+_LAZY = {
+    "simulate": "offline.runner",
+    "simulate_batch": "offline.runner",
+    "frequency_sweep": "offline.sweep",
+    "Plant": "physics.plant",
+    "Sensors": "physics.plant",
+    "Trace": "physics.trace",
+    "VehicleParams": "physics.params",
+    "DamperParams": "physics.params",
+    "DriverParams": "physics.params",
+    "ParamSet": "physics.params",
+    "ParamError": "physics.params",
+    "load_params": "physics.params",
+}
 
 
 def __getattr__(name):
     if name == "roads":
-        return importlib.import_module(".roads", __name__)
+        return importlib.import_module(".physics.roads", __name__)
     if name in _LAZY:
         return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
     raise AttributeError(f"module 'sim_plant' has no attribute {name!r}")

@@ -1,11 +1,10 @@
 """Shared pieces of the closed-loop fault tests: the probe, the runner, reference laws, manglers.
 
 Every run is lockstep and seeded, so every figure is exact and replayable. A :class:`Probe` sits
-in the loop's ``bus_filter``: it applies the faults (a :class:`sim_plant.faults.FaultInjector`,
+in the loop's ``bus_filter``: it applies the faults (a :class:`sim_plant.closedloop.faults.FaultInjector`,
 plus a few hand-made frame manglers for what the injector has no spec for) and records every
 frame put on the bus, every DMP_Command the ECU sent and every one that reached the driver.
 """
-
 
 import math
 
@@ -15,13 +14,13 @@ from can_dbc import e2e
 from can_dbc.codec import CORNERS, FrameStatus, default_matrix
 from firmware_py import EcuConfig, EcuState
 from firmware_py.laws import LawGains
-from sim_plant import faults as F
-from sim_plant.cli_options import ControllerSpec
-from sim_plant.cli_sil import run_sil
-from sim_plant.metrics import rms
-from sim_plant.node import SensorModel
-from sim_plant.roads import Harmonic
-from sim_plant.runner import simulate
+from sim_plant.cli.options import ControllerSpec
+from sim_plant.cli.sil import run_sil
+from sim_plant.closedloop import faults as F
+from sim_plant.closedloop.node import SensorModel
+from sim_plant.offline.metrics import rms
+from sim_plant.offline.runner import simulate
+from sim_plant.physics.roads import Harmonic
 
 M = default_matrix()
 CMD_ID = M.frame_id("DMP_Command")
@@ -45,6 +44,7 @@ STALE_BOUND_S = CFG.stale_cycles * (PERIOD_S + CFG.backup_margin_s) + PERIOD_S
 
 
 # --- the probe --------------------------------------------------------------------------------
+
 
 class Probe:
     """Faults plus recording, with the ``filter``/``on_cycle`` hooks ``run_sil`` plugs in."""
@@ -71,8 +71,11 @@ class Probe:
                     self.delivered.append((t_s, d.value, d.counter))
         else:
             if self.mangle is not None:
-                out = [x for x in (self.mangle(m, t_s) if m.arbitration_id in VEL_IDS else m for m in out)
-                       if x is not None]
+                out = [
+                    x
+                    for x in (self.mangle(m, t_s) if m.arbitration_id in VEL_IDS else m for m in out)
+                    if x is not None
+                ]
             self.on_bus += [(t_s, m) for m in out]
         return out
 
@@ -90,11 +93,26 @@ class Probe:
         return [(t, m) for t, m in self.on_bus if m.arbitration_id == VEL_IDS[corner]]
 
 
-def run(faults=(), duration_s: float = 1.0, seed: int = 0, mangle=None, config: EcuConfig | None = None,
-        sensor: SensorModel = SensorModel(), record_rate_hz: float = RATE_HZ):
+def run(
+    faults=(),
+    duration_s: float = 1.0,
+    seed: int = 0,
+    mangle=None,
+    config: EcuConfig | None = None,
+    sensor: SensorModel = SensorModel(),
+    record_rate_hz: float = RATE_HZ,
+):
     probe = Probe(faults, seed, mangle)
-    res = run_sil(ROAD, SPEC, duration_s, RATE_HZ, injector=probe, ecu_config=config, sensor=sensor,
-                  record_rate_hz=record_rate_hz)
+    res = run_sil(
+        ROAD,
+        SPEC,
+        duration_s,
+        RATE_HZ,
+        injector=probe,
+        ecu_config=config,
+        sensor=sensor,
+        record_rate_hz=record_rate_hz,
+    )
     assert res.ecu.counters.handler_errors == 0
     return res, probe
 
@@ -178,22 +196,29 @@ def clean_rms() -> float:
 
 # --- hand-made manglers (faults the injector has no spec for) ----------------------------------
 
+
 def _for_corner(corner, start_s, fn):
     def mangle(m, t_s):
         return fn(m) if m.arbitration_id == VEL_IDS[corner] and t_s >= start_s - EPS else m
+
     return mangle
 
 
 def _truncate(m):
-    return can.Message(arbitration_id=m.arbitration_id, data=m.data[:-1], is_extended_id=False,
-                       timestamp=m.timestamp)
+    return can.Message(
+        arbitration_id=m.arbitration_id, data=m.data[:-1], is_extended_id=False, timestamp=m.timestamp
+    )
 
 
 def _with_status(status):
     def fn(m):
         data = bytearray(m.data)
         data[1] = (data[1] & 0x0F) | (status << 4)  # SensorStatus: high nibble of byte 1
-        e2e.protect(data, M.data_id(M.db.get_message_by_frame_id(m.arbitration_id).name), e2e.counter_of(data))
-        return can.Message(arbitration_id=m.arbitration_id, data=bytes(data), is_extended_id=False,
-                           timestamp=m.timestamp)
+        e2e.protect(
+            data, M.data_id(M.db.get_message_by_frame_id(m.arbitration_id).name), e2e.counter_of(data)
+        )
+        return can.Message(
+            arbitration_id=m.arbitration_id, data=bytes(data), is_extended_id=False, timestamp=m.timestamp
+        )
+
     return fn

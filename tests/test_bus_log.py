@@ -7,9 +7,9 @@ import pytest
 
 from firmware_py.cli import main as ecu_main
 from firmware_py.laws import LawGains
-from sim_plant.cli_options import ControllerSpec
-from sim_plant.cli_sil import run_sil
-from sim_plant.roads import Harmonic
+from sim_plant.cli.options import ControllerSpec
+from sim_plant.cli.sil import run_sil
+from sim_plant.physics.roads import Harmonic
 
 ROAD = Harmonic(0.02, 0.02, 1.5, 0.17)
 SKYHOOK = ControllerSpec("skyhook", LawGains())
@@ -66,4 +66,6 @@ def test_truncated_log_replays_what_it_holds_and_keeps_the_output(tmp_path, ext,
     assert rc in (0, 1) and (rc == 0 or (err.count("\n") == 1 and "cannot read log after" in err)), err
     kept = [m for m in _frames(out) if m.arbitration_id == CMD_ID]
     assert 0 < len(kept) < n_full
-    assert [_key(m) for m in kept] == [_key(m) for m in _frames(full) if m.arbitration_id == CMD_ID][:len(kept)]
+    assert [_key(m) for m in kept] == [_key(m) for m in _frames(full) if m.arbitration_id == CMD_ID][
+        : len(kept)
+    ]

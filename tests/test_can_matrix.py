@@ -5,8 +5,7 @@ from pathlib import Path
 import cantools
 import pytest
 
-from can_dbc import dbc_path, load_database
-from can_dbc import describe
+from can_dbc import dbc_path, describe, load_database
 from can_dbc.busload import BUSLOAD_LIMIT, compute, frame_bits_worst_case
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
@@ -19,7 +18,7 @@ def db():
 
 def test_dbc_loads_strict_in_cantools(db):
     strict = cantools.database.load_file(str(dbc_path()), strict=True)
-    assert len(strict.messages) == 13
+    assert len(strict.messages) == 14
 
 
 def test_dbc_loads_in_canmatrix_with_same_frames(db):
@@ -83,12 +82,15 @@ def test_ranges_suit_the_physics(db):
     for c in ("FL", "FR", "RL", "RR"):
         s = cmd.get_signal_by_name(f"CurrentSetpoint{c}_A")
         assert s.scale <= 0.001 and (s.minimum, s.maximum) == (0, 0.5)
-        assert (2 ** s.length - 1) * s.scale >= 0.5
+        assert (2**s.length - 1) * s.scale >= 0.5
 
 
 def test_value_tables(db):
     assert db.get_message_by_name("DMP_Command").get_signal_by_name("EcuMode").choices[3] == "FailSafe"
-    assert db.get_message_by_name("TST_Command").get_signal_by_name("TesterCommand").choices[2] == "ForceFailSafe"
+    assert (
+        db.get_message_by_name("TST_Command").get_signal_by_name("TesterCommand").choices[2]
+        == "ForceFailSafe"
+    )
 
 
 def test_frame_bits_hand_computed():
@@ -105,7 +107,9 @@ def test_busload_default_under_budget_and_hand_computed(db):
     load = compute(db)
     # per 2 ms cycle: DMP_Command 135 + four accelerometer frames (the heavier kind) 4 * 125
     per_cycle = 135 + 4 * frame_bits_worst_case(7)
-    slow = 135 * 100 + frame_bits_worst_case(4) * 10 + 135 * 10 + frame_bits_worst_case(4) * 10
+    # 8-byte frames at 100 Hz (DRV_Status) and 10 Hz (ECU_Status, ECU_Faults); 4-byte ones at
+    # 10 Hz (DRV_Faults, and TST_Command at its minimum spacing)
+    slow = 135 * 100 + frame_bits_worst_case(4) * 10 + 2 * 135 * 10 + frame_bits_worst_case(4) * 10
     assert load.bits_per_s == pytest.approx(per_cycle * 500 + slow)
     assert load.load <= BUSLOAD_LIMIT
     assert compute(db, control_rate_hz=1000).load > BUSLOAD_LIMIT  # 1 kHz needs 1 Mbit/s

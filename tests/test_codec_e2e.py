@@ -5,11 +5,21 @@ import math
 import can
 import pytest
 from crccheck.crc import Crc8SaeJ1850
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from can_dbc import e2e
-from can_dbc.codec import (CornerAccel, CornerVelocity, DamperCommand, DriverFaults, DriverStatus,
-                           EcuStatus, FrameStatus, Matrix, DiagnosticRequest)
+from can_dbc.codec import (
+    CornerAccel,
+    CornerVelocity,
+    DamperCommand,
+    DiagnosticRequest,
+    DriverFaults,
+    DriverStatus,
+    EcuStatus,
+    FrameStatus,
+    Matrix,
+)
 from can_dbc.e2e import CounterStatus, CounterTracker, check_counter
 
 
@@ -19,6 +29,7 @@ def m():
 
 
 # --- CRC ----------------------------------------------------------------------------------
+
 
 def test_crc8_j1850_published_check_value():
     assert e2e.crc8_j1850(b"123456789") == 0x4B
@@ -35,15 +46,21 @@ def test_frame_crc_matches_independent_crc_over_data_id_and_payload(payload):
 # --- round trips at the limits ---------------------------------------------------------------
 
 LIMIT_VALUES = [
-    CornerVelocity(0, 3.2767, -6.5536), CornerVelocity(3, -3.2768, 6.5534), CornerVelocity(1, 0.0, 0.0, 3),
-    CornerAccel(2, 52.4287, -1048.576), CornerAccel(1, -52.4288, 1048.574, 2),
-    DamperCommand((0.0, 0.5, 0.00025, 0.49975), 3, 0), DamperCommand((0.5, 0.5, 0.5, 0.5), 0, 15),
-    DriverStatus((0.0, 1.023, 0.5, 0.001), 25.5, 3), DriverStatus((0.0,) * 4, 0.0, 0),
+    CornerVelocity(0, 3.2767, -6.5536),
+    CornerVelocity(3, -3.2768, 6.5534),
+    CornerVelocity(1, 0.0, 0.0, 3),
+    CornerAccel(2, 52.4287, -1048.576),
+    CornerAccel(1, -52.4288, 1048.574, 2),
+    DamperCommand((0.0, 0.5, 0.00025, 0.49975), 3, 0),
+    DamperCommand((0.5, 0.5, 0.5, 0.5), 0, 15),
+    DriverStatus((0.0, 1.023, 0.5, 0.001), 25.5, 3),
+    DriverStatus((0.0,) * 4, 0.0, 0),
     DriverFaults((True, False, True, False), (False, True, False, True), (True, True, True, True), True),
     DriverFaults((False,) * 4, (False,) * 4, (False,) * 4, False),
     EcuStatus(3, (True, False, True, False), (False, True, False, True), 5, True, True, 65535, 65535),
     EcuStatus(0, (False,) * 4, (False,) * 4, 0, False, False, 0, 0),
-    DiagnosticRequest(3), DiagnosticRequest(0),
+    DiagnosticRequest(3),
+    DiagnosticRequest(0),
 ]
 
 
@@ -68,16 +85,28 @@ def test_round_trip_at_limits(m, value, counter):
 
 def test_every_message_has_a_round_trip_case(m):
     names = {m.decode(*m.encode(v, 0)).name for v in LIMIT_VALUES}
-    assert {n for n in names if not n.startswith("SNS_")} == {"DMP_Command", "DRV_Status", "DRV_Faults",
-                                                              "ECU_Status", "TST_Command"}
+    assert {n for n in names if not n.startswith("SNS_")} == {
+        "DMP_Command",
+        "DRV_Status",
+        "DRV_Faults",
+        "ECU_Status",
+        "TST_Command",
+    }
     for c in range(4):  # each corner's two frames
         assert m.decode(*m.encode(CornerVelocity(c, 0.1, 0.1), 0)).status is FrameStatus.OK
         assert m.decode(*m.encode(CornerAccel(c, 0.1, 0.1), 0)).status is FrameStatus.OK
 
 
-@pytest.mark.parametrize("value", [CornerVelocity(0, 3.28, 0.0), DamperCommand((0.51, 0, 0, 0), 1),
-                                   DamperCommand((-0.001, 0, 0, 0), 1), DamperCommand((math.nan, 0, 0, 0), 1),
-                                   CornerAccel(0, 0.0, 2000.0)])
+@pytest.mark.parametrize(
+    "value",
+    [
+        CornerVelocity(0, 3.28, 0.0),
+        DamperCommand((0.51, 0, 0, 0), 1),
+        DamperCommand((-0.001, 0, 0, 0), 1),
+        DamperCommand((math.nan, 0, 0, 0), 1),
+        CornerAccel(0, 0.0, 2000.0),
+    ],
+)
 def test_encode_refuses_out_of_range(m, value):
     with pytest.raises(ValueError, match="outside"):
         m.encode(value, 0)
@@ -92,6 +121,7 @@ def test_encoded_frame_decodes_in_plain_cantools(m):
 
 
 # --- E2E rejections ----------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("bit", range(64))
 def test_any_flipped_bit_is_rejected(m, bit):
@@ -132,8 +162,14 @@ def test_counter_continuity_repeated_and_skipped():
 
 def test_counter_tracker_resynchronises_after_a_skip_not_after_a_repeat():
     t = CounterTracker()
-    seq = [(0, CounterStatus.INITIAL), (1, CounterStatus.OK), (1, CounterStatus.REPEATED),
-           (2, CounterStatus.OK), (5, CounterStatus.SKIPPED), (6, CounterStatus.OK)]
+    seq = [
+        (0, CounterStatus.INITIAL),
+        (1, CounterStatus.OK),
+        (1, CounterStatus.REPEATED),
+        (2, CounterStatus.OK),
+        (5, CounterStatus.SKIPPED),
+        (6, CounterStatus.OK),
+    ]
     for counter, expect in seq:
         assert t.update(0x110, counter) is expect
     assert t.update(0x111, 9) is CounterStatus.INITIAL  # per frame ID
@@ -162,11 +198,24 @@ def test_out_of_range_raw_value_with_good_crc_is_rejected(m):
 
 
 @settings(max_examples=2000, derandomize=True, deadline=None)
-@given(frame_id=st.integers(0, 0x7FF), data=st.binary(min_size=0, max_size=8),
-       ext=st.booleans(), remote=st.booleans(), err=st.booleans())
+@given(
+    frame_id=st.integers(0, 0x7FF),
+    data=st.binary(min_size=0, max_size=8),
+    ext=st.booleans(),
+    remote=st.booleans(),
+    err=st.booleans(),
+)
 def test_decode_never_raises(m, frame_id, data, ext, remote, err):
-    d = m.decode_message(can.Message(arbitration_id=frame_id, data=data, is_extended_id=ext,
-                                     is_remote_frame=remote, is_error_frame=err, check=False))
+    d = m.decode_message(
+        can.Message(
+            arbitration_id=frame_id,
+            data=data,
+            is_extended_id=ext,
+            is_remote_frame=remote,
+            is_error_frame=err,
+            check=False,
+        )
+    )
     assert isinstance(d.status, FrameStatus)
     assert (d.value is None) == (d.status is not FrameStatus.OK)
 

@@ -21,10 +21,17 @@ CASES = {
     "signal_renamed": (GOOD.replace("CurrentSetpointRR_A", "CurrentRR_A"), "DMP_Command does not match"),
     "message_missing": (_without_message(GOOD, 0x130), "ECU_Status is missing"),
     "no_data_id": (GOOD.replace('BA_ "E2EDataId" BO_ 288 4384;', ""), "DRV_Status has no E2EDataId"),
-    "foreign_message": (GOOD.replace("BO_ 256 DMP_Command: 8 ECU", "BO_ 1 Other: 1 ECU\n SG_ X : 0|8@1+ (1,0) "
-                                     "[0|255] \"\" DRV\n\nBO_ 256 DMP_Command: 8 ECU"), "Other is not one of"),
-    "value_range_changed": (GOOD.replace("(0.00025,0) [0|0.5]", "(0.00025,0) [0|0.1]"),
-                            "is outside [0, 0.1]"),
+    "foreign_message": (
+        GOOD.replace(
+            "BO_ 256 DMP_Command: 8 ECU",
+            'BO_ 1 Other: 1 ECU\n SG_ X : 0|8@1+ (1,0) [0|255] "" DRV\n\nBO_ 256 DMP_Command: 8 ECU',
+        ),
+        "Other is not one of",
+    ),
+    "value_range_changed": (
+        GOOD.replace("(0.00025,0) [0|0.5]", "(0.00025,0) [0|0.1]"),
+        "is outside [0, 0.1]",
+    ),
     "scale_changed": (GOOD.replace("(0.00025,0) [0|0.5]", "(0.0003,0) [0|0.5]"), "does not round-trip"),
 }
 
@@ -54,8 +61,9 @@ def test_mr_ecu_takes_a_matching_dbc(tmp_path, capsys):
     path.write_text(GOOD)
     try:
         assert ecu_main(["--dbc", str(path), "busload"]) == 0
-        assert "66.8 %" in capsys.readouterr().out
+        assert "67.1 %" in capsys.readouterr().out
     finally:
-        from can_dbc.codec import Matrix as M, use_matrix
+        from can_dbc.codec import Matrix as M
+        from can_dbc.codec import use_matrix
 
         use_matrix(M())  # leave the process on the project's matrix

@@ -35,7 +35,10 @@ def test_example_config_is_valid_and_complete():
 
 
 def test_full_toml(tmp_path):
-    c = EcuConfig.from_toml(write(tmp_path, """
+    c = EcuConfig.from_toml(
+        write(
+            tmp_path,
+            """
 [control]
 law = "hybrid"
 rate_hz = 250
@@ -50,7 +53,9 @@ kind = "velocity"
 accel_highpass_hz = 0.2
 [inputs.corners]
 RR = "accel"
-"""))
+""",
+        )
+    )
     assert (c.law, c.control_rate_hz, c.gains.alpha, c.slew_rate_a_per_s) == ("hybrid", 250.0, 0.5, 50.0)
     assert (c.failsafe_current_a, c.stale_cycles, c.recovery_frames) == (0.3, 5, 3)
     assert c.input_kinds == ("velocity", "velocity", "velocity", "accel")
@@ -59,7 +64,10 @@ RR = "accel"
 
 BAD = [
     ("[control]\nkd = -1", "control.kd: must be >= 0, got -1"),
-    ("[control]\nlaw = 'pid'", "control.law: must be one of skyhook, onoff, karnopp, groundhook, hybrid, constant, got 'pid'"),
+    (
+        "[control]\nlaw = 'pid'",
+        "control.law: must be one of skyhook, onoff, karnopp, groundhook, hybrid, constant, got 'pid'",
+    ),
     ("[control]\nm = 0", "control.m: must be > 0, got 0"),
     ("[control]\nrate_hz = 0.5", "control.rate_hz: must be >= 1, got 0.5"),
     ("[control]\nrate_hz = 'fast'", "control.rate_hz: must be a number, got 'fast'"),
@@ -107,12 +115,23 @@ def test_to_toml_reads_back_as_the_same_configuration(tmp_path):
     from firmware_py.config import BusConfig
     from firmware_py.laws import LawGains
 
-    cfg = EcuConfig(law="hybrid", gains=LawGains(kd=2.5, alpha=0.4), control_rate_hz=250.0,
-                    backup_margin_s=0.001, gather_window_s=0.0015, slew_rate_a_per_s=10.0,
-                    failsafe_current_a=0.3, stale_cycles=7, recovery_frames=4, startup_timeout_s=1.5,
-                    input_kinds=("velocity", "accel", "auto", "auto"), auto_prefer="accel",
-                    accel_highpass_hz=0.2, max_counter_jump=3,
-                    bus=BusConfig(interface="socketcan", channel="can1", bitrate=500000))
+    cfg = EcuConfig(
+        law="hybrid",
+        gains=LawGains(kd=2.5, alpha=0.4),
+        control_rate_hz=250.0,
+        backup_margin_s=0.001,
+        gather_window_s=0.0015,
+        slew_rate_a_per_s=10.0,
+        failsafe_current_a=0.3,
+        stale_cycles=7,
+        recovery_frames=4,
+        startup_timeout_s=1.5,
+        input_kinds=("velocity", "accel", "auto", "auto"),
+        auto_prefer="accel",
+        accel_highpass_hz=0.2,
+        max_counter_jump=3,
+        bus=BusConfig(interface="socketcan", channel="can1", bitrate=500000),
+    )
     for c in (cfg, EcuConfig()):
         p = tmp_path / "c.toml"
         p.write_text(c.to_toml())

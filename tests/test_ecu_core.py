@@ -35,15 +35,36 @@ def raw_frame(name: str, payload: bytes, *, fix_crc: bool = True, **kw) -> can.M
 
 def test_enums_match_the_dbc():
     states = M.message("ECU_Status").get_signal_by_name("EcuState").choices
-    assert {int(k): str(v) for k, v in states.items()} == {0: "Startup", 1: "Running", 2: "Degraded", 3: "FailSafe"}
-    assert [s.value for s in (EcuState.STARTUP, EcuState.RUNNING, EcuState.DEGRADED, EcuState.FAILSAFE)] == [0, 1, 2, 3]
+    assert {int(k): str(v) for k, v in states.items()} == {
+        0: "Startup",
+        1: "Running",
+        2: "Degraded",
+        3: "FailSafe",
+    }
+    assert [s.value for s in (EcuState.STARTUP, EcuState.RUNNING, EcuState.DEGRADED, EcuState.FAILSAFE)] == [
+        0,
+        1,
+        2,
+        3,
+    ]
     laws = M.message("ECU_Status").get_signal_by_name("ControlLaw").choices
-    names = {0: "ModifiedSkyhook", 1: "OnOffSkyhook", 2: "Karnopp", 3: "Groundhook", 4: "Hybrid", 5: "Constant"}
+    names = {
+        0: "ModifiedSkyhook",
+        1: "OnOffSkyhook",
+        2: "Karnopp",
+        3: "Groundhook",
+        4: "Hybrid",
+        5: "Constant",
+    }
     assert {int(k): str(v) for k, v in laws.items()} == names
     assert [LAW_CODES[n] for n in LAW_NAMES] == list(range(6))
     tst = M.message("TST_Command").get_signal_by_name("TesterCommand").choices
-    assert {int(k): str(v) for k, v in tst.items()} == {0: "None", 1: "ResetCounters", 2: "ForceFailSafe",
-                                                         3: "ReleaseFailSafe"}
+    assert {int(k): str(v) for k, v in tst.items()} == {
+        0: "None",
+        1: "ResetCounters",
+        2: "ForceFailSafe",
+        3: "ReleaseFailSafe",
+    }
     assert [c.value for c in Cmd] == [0, 1, 2, 3]
 
 
@@ -79,22 +100,40 @@ def test_command_frame_per_tick_and_status_at_its_cycle_time():
     for f in frames:
         d = M.decode_message(f)
         assert d.value is not None
-        assert tracker.update(f.arbitration_id, d.counter) in (e2e.CounterStatus.OK, e2e.CounterStatus.INITIAL)
+        assert tracker.update(f.arbitration_id, d.counter) in (
+            e2e.CounterStatus.OK,
+            e2e.CounterStatus.INITIAL,
+        )
     st = M.decode_message(status[-1]).value
     assert st.state == EcuState.RUNNING and st.control_law == 0 and st.rejected_frames == 0
 
 
-@pytest.mark.parametrize("make,reason", [
-    (lambda f: raw_frame("SNS_FL_Velocity", bytes([f.data[0] ^ 1]) + bytes(f.data[1:]), fix_crc=False),
-     "bad_crc"),
-    (lambda f: can.Message(arbitration_id=f.arbitration_id, data=bytes(f.data[:5]), is_extended_id=False),
-     "bad_length"),
-    (lambda f: raw_frame("SNS_FL_Velocity", bytes(f.data[:1]) + bytes([0x0F]) + bytes(f.data[2:])),
-     "bad_counter"),
-    (lambda f: raw_frame("SNS_FL_Velocity", bytes(f.data[:1]) + bytes([(f.data[1] & 0x0F) | 0x50]) +
-                         bytes(f.data[2:])), "out_of_range"),  # SensorStatus 5 outside [0, 3]
-    (lambda f: f, "repeated_counter"),  # the same frame again
-])
+@pytest.mark.parametrize(
+    "make,reason",
+    [
+        (
+            lambda f: raw_frame("SNS_FL_Velocity", bytes([f.data[0] ^ 1]) + bytes(f.data[1:]), fix_crc=False),
+            "bad_crc",
+        ),
+        (
+            lambda f: can.Message(
+                arbitration_id=f.arbitration_id, data=bytes(f.data[:5]), is_extended_id=False
+            ),
+            "bad_length",
+        ),
+        (
+            lambda f: raw_frame("SNS_FL_Velocity", bytes(f.data[:1]) + bytes([0x0F]) + bytes(f.data[2:])),
+            "bad_counter",
+        ),
+        (
+            lambda f: raw_frame(
+                "SNS_FL_Velocity", bytes(f.data[:1]) + bytes([(f.data[1] & 0x0F) | 0x50]) + bytes(f.data[2:])
+            ),
+            "out_of_range",
+        ),  # SensorStatus 5 outside [0, 3]
+        (lambda f: f, "repeated_counter"),  # the same frame again
+    ],
+)
 def test_dropped_sensor_frames_are_counted_by_reason(make, reason):
     ecu, feed, t = running_ecu()
     good = feed.velocity(0, 0.2, 0.0, t)
@@ -129,13 +168,16 @@ def test_sensor_status_fault_and_initialising_are_dropped_saturated_is_used():
     assert ecu.corners[1].body_velocity_mps == pytest.approx(0.3)
 
 
-@pytest.mark.parametrize("msg,reason", [
-    (can.Message(arbitration_id=0x123, data=b"\x00" * 8, is_extended_id=False), "unknown_id"),
-    (can.Message(arbitration_id=0x110, data=b"\x00" * 6, is_extended_id=True), "unknown_id"),
-    (can.Message(arbitration_id=0x110, is_error_frame=True), "not_data"),
-    (can.Message(arbitration_id=0x110, is_remote_frame=True, dlc=6, is_extended_id=False), "not_data"),
-    (can.Message(arbitration_id=0x110, data=b"\x00" * 6, is_fd=True, is_extended_id=False), "not_data"),
-])
+@pytest.mark.parametrize(
+    "msg,reason",
+    [
+        (can.Message(arbitration_id=0x123, data=b"\x00" * 8, is_extended_id=False), "unknown_id"),
+        (can.Message(arbitration_id=0x110, data=b"\x00" * 6, is_extended_id=True), "unknown_id"),
+        (can.Message(arbitration_id=0x110, is_error_frame=True), "not_data"),
+        (can.Message(arbitration_id=0x110, is_remote_frame=True, dlc=6, is_extended_id=False), "not_data"),
+        (can.Message(arbitration_id=0x110, data=b"\x00" * 6, is_fd=True, is_extended_id=False), "not_data"),
+    ],
+)
 def test_foreign_frames_are_counted_and_ignored(msg, reason):
     ecu, _, t = running_ecu()
     ecu.handle(msg, t)
@@ -213,8 +255,11 @@ def test_law_failure_is_an_internal_fault_with_recovery():
     t, frames = feed.drive(ecu, 1, t)
     assert ecu.state is EcuState.RUNNING and ecu.setpoints_a == pytest.approx((0.4,) * 4)
     assert ecu.counters.internal_faults == 1
-    status = [M.decode_message(f).value for f in feed.drive(ecu, 50, t)[1]
-              if f.arbitration_id == M.frame_id("ECU_Status")]
+    status = [
+        M.decode_message(f).value
+        for f in feed.drive(ecu, 50, t)[1]
+        if f.arbitration_id == M.frame_id("ECU_Status")
+    ]
     assert status[-1].internal_fault  # latched until the tester resets the counters
 
 

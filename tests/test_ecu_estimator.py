@@ -88,6 +88,7 @@ def test_seed_gives_a_bumpless_start():
 
 # --- through the ECU ------------------------------------------------------------------------
 
+
 def drive_accel(ecu: Ecu, feed: SensorFeed, seconds: float, f_hz: float, bias=(0.0,) * 4, t0: float = 0.0):
     w = 2 * math.pi * f_hz
     body_amp, wheel_amp = 0.1, 0.05  # m/s
@@ -95,8 +96,12 @@ def drive_accel(ecu: Ecu, feed: SensorFeed, seconds: float, f_hz: float, bias=(0
     t = t0
     for _ in range(round(seconds / T)):
         for c in range(4):
-            ecu.handle(feed.accel(c, body_amp * w * math.cos(w * t) + bias[c],
-                                  wheel_amp * w * math.cos(w * t + 1.0), t), t)
+            ecu.handle(
+                feed.accel(
+                    c, body_amp * w * math.cos(w * t) + bias[c], wheel_amp * w * math.cos(w * t + 1.0), t
+                ),
+                t,
+            )
         ecu.tick(t)
         est_b.append(ecu.corners[0].body_velocity_mps)
         est_w.append(ecu.corners[0].wheel_velocity_mps)

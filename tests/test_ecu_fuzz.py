@@ -22,26 +22,58 @@ times = st.floats(allow_nan=True, allow_infinity=True, width=64) | st.floats(-1.
 
 arbitrary_frames = st.builds(
     lambda fid, ext, data, remote, error, fd: can.Message(
-        arbitration_id=fid, is_extended_id=ext, data=data, is_remote_frame=remote, is_error_frame=error,
-        is_fd=fd, dlc=len(data)),
+        arbitration_id=fid,
+        is_extended_id=ext,
+        data=data,
+        is_remote_frame=remote,
+        is_error_frame=error,
+        is_fd=fd,
+        dlc=len(data),
+    ),
     st.sampled_from(MATRIX_IDS) | st.integers(0, 0x1FFFFFFF),
-    st.booleans(), st.binary(min_size=0, max_size=8), st.booleans(), st.booleans(), st.booleans())
+    st.booleans(),
+    st.binary(min_size=0, max_size=8),
+    st.booleans(),
+    st.booleans(),
+    st.booleans(),
+)
 
 # well-formed frames with arbitrary in-range values and counters, so the control path is exercised
-velocity = st.builds(CornerVelocity, st.integers(0, 3), st.floats(-3.2768, 3.2767), st.floats(-6.5536, 6.5534),
-                     st.integers(0, 3))
-accel = st.builds(CornerAccel, st.integers(0, 3), st.floats(-52.4288, 52.4287), st.floats(-1048.576, 1048.574),
-                  st.integers(0, 3))
+velocity = st.builds(
+    CornerVelocity,
+    st.integers(0, 3),
+    st.floats(-3.2768, 3.2767),
+    st.floats(-6.5536, 6.5534),
+    st.integers(0, 3),
+)
+accel = st.builds(
+    CornerAccel,
+    st.integers(0, 3),
+    st.floats(-52.4288, 52.4287),
+    st.floats(-1048.576, 1048.574),
+    st.integers(0, 3),
+)
 tester = st.builds(DiagnosticRequest, st.integers(0, 3))
 valid_frames = st.builds(lambda v, k: M.message_for(v, k), velocity | accel | tester, st.integers(0, 14))
 
-actions = st.lists(st.tuples(st.sampled_from(("handle", "tick", "due")), arbitrary_frames | valid_frames, times),
-                   max_size=120)
-configs = st.builds(lambda law, slew, kinds, fs: EcuConfig(law=law, slew_rate_a_per_s=slew, input_kinds=kinds,
-                                                           failsafe_current_a=fs, recovery_frames=2,
-                                                           stale_cycles=3),
-                    st.sampled_from(LAW_NAMES), st.sampled_from((0.0, 5.0)),
-                    st.tuples(*[st.sampled_from(("velocity", "accel", "auto"))] * 4), st.floats(0.0, 0.5))
+actions = st.lists(
+    st.tuples(st.sampled_from(("handle", "tick", "due")), arbitrary_frames | valid_frames, times),
+    max_size=120,
+)
+configs = st.builds(
+    lambda law, slew, kinds, fs: EcuConfig(
+        law=law,
+        slew_rate_a_per_s=slew,
+        input_kinds=kinds,
+        failsafe_current_a=fs,
+        recovery_frames=2,
+        stale_cycles=3,
+    ),
+    st.sampled_from(LAW_NAMES),
+    st.sampled_from((0.0, 5.0)),
+    st.tuples(*[st.sampled_from(("velocity", "accel", "auto"))] * 4),
+    st.floats(0.0, 0.5),
+)
 
 
 def check_outputs(frames) -> None:
@@ -71,14 +103,28 @@ def test_no_input_makes_the_ecu_raise_or_exceed_the_range(cfg, acts):
 
 
 def corner_values(corner: int):
-    return (st.builds(CornerVelocity, st.just(corner), st.floats(-3.2768, 3.2767), st.floats(-6.5536, 6.5534),
-                      st.sampled_from((0, 0, 0, 2, 3)))
-            | st.builds(CornerAccel, st.just(corner), st.floats(-52.4288, 52.4287), st.floats(-1048.576, 1048.574),
-                        st.sampled_from((0, 0, 0, 2, 1))))
+    return st.builds(
+        CornerVelocity,
+        st.just(corner),
+        st.floats(-3.2768, 3.2767),
+        st.floats(-6.5536, 6.5534),
+        st.sampled_from((0, 0, 0, 2, 3)),
+    ) | st.builds(
+        CornerAccel,
+        st.just(corner),
+        st.floats(-52.4288, 52.4287),
+        st.floats(-1048.576, 1048.574),
+        st.sampled_from((0, 0, 0, 2, 1)),
+    )
 
 
-cycles = st.lists(st.tuples(st.tuples(*[corner_values(c) for c in range(4)]), st.lists(arbitrary_frames, max_size=1),
-                            times), min_size=1, max_size=150)
+cycles = st.lists(
+    st.tuples(
+        st.tuples(*[corner_values(c) for c in range(4)]), st.lists(arbitrary_frames, max_size=1), times
+    ),
+    min_size=1,
+    max_size=150,
+)
 
 
 @FUZZ

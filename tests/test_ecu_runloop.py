@@ -134,17 +134,28 @@ class FlakyBus(can.BusABC):
 def test_bus_errors_reported_once_per_burst_and_recovered():
     feed = SensorFeed()
     frames = [feed.velocity(c, 0.2, 0.0) for _ in range(40) for c in range(4)]
-    bus = FlakyBus(frames, recv_fail={3, 4, 5, 6, 50, 51}, send_fail={2, 3})
+    bus = FlakyBus(frames, recv_fail={3, 4, 5, 6, 50, 51}, send_fail={3, 4})
     err = io.StringIO()
     ecu = Ecu(EcuConfig())
-    stats = run_loop(ecu, bus, threading.Event(), clock=FakeClock(), max_cycles=30,
-                     reporter=BusErrorReporter(err), error_backoff_s=0.0)
+    stats = run_loop(
+        ecu,
+        bus,
+        threading.Event(),
+        clock=FakeClock(),
+        max_cycles=30,
+        reporter=BusErrorReporter(err),
+        error_backoff_s=0.0,
+    )
     lines = err.getvalue().splitlines()
     assert stats.bus_errors == 8
     assert [ln.split(":")[1].strip() for ln in lines] == [
-        "bus error on receive", "bus receive working again after 4 error(s)",
-        "bus error on send", "bus send working again after 2 error(s)",
-        "bus error on receive", "bus receive working again after 2 error(s)"]
+        "bus error on receive",
+        "bus receive working again after 4 error(s)",
+        "bus error on send",
+        "bus send working again after 2 error(s)",
+        "bus error on receive",
+        "bus receive working again after 2 error(s)",
+    ]
     cmds = [M.decode_message(f).value for f in bus.sent if f.arbitration_id == CMD_ID]
     assert cmds[-2].mode == EcuState.RUNNING and cmds[-1].mode == EcuState.FAILSAFE
     bus.shutdown()
@@ -176,8 +187,22 @@ def test_backup_timer_runs_cycles_without_sensor_frames(buses):
 
 def test_cli_run_on_a_virtual_bus_logs_every_frame(tmp_path, capsys):
     log = tmp_path / "run.asc"
-    assert main(["run", "--interface", "virtual", "--channel", f"cli-{uuid.uuid4().hex[:8]}",
-                 "--max-cycles", "5", "--log", str(log)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--interface",
+                "virtual",
+                "--channel",
+                f"cli-{uuid.uuid4().hex[:8]}",
+                "--max-cycles",
+                "5",
+                "--log",
+                str(log),
+            ]
+        )
+        == 0
+    )
     frames = list(can.LogReader(str(log)))
     ids = [f.arbitration_id for f in frames]
     assert ids.count(CMD_ID) == 6 and ids.count(STATUS_ID) == 1 and not any(f.is_rx for f in frames)
@@ -185,8 +210,20 @@ def test_cli_run_on_a_virtual_bus_logs_every_frame(tmp_path, capsys):
 
 
 def test_sigterm_in_a_subprocess_exits_0_after_the_failsafe_frame():
-    proc = subprocess.Popen([sys.executable, "-m", "firmware_py.cli", "run", "--interface", "virtual",
-                             "--channel", "sigterm-test"], stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "firmware_py.cli",
+            "run",
+            "--interface",
+            "virtual",
+            "--channel",
+            "sigterm-test",
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         ready, _, _ = select.select([proc.stderr], [], [], 30.0)
         assert ready, "mr-ecu run did not start"

@@ -32,6 +32,7 @@ def sent(ecu: Ecu, frames) -> tuple[float, ...]:
 
 # --- staleness: n-1, n, n+1 cycles without a valid frame ------------------------------------
 
+
 @pytest.mark.parametrize("silent,stale", [(N_STALE - 1, False), (N_STALE, True), (N_STALE + 1, True)])
 def test_one_corner_stale_timeout(silent, stale):
     ecu, feed, t = make()
@@ -59,6 +60,7 @@ def test_stale_cycles_is_configurable(stale_cycles):
 
 
 # --- recovery: a run of recovery_frames consecutive good frames ------------------------------
+
 
 def stale_corner0(**cfg):
     ecu, feed, t = make(**cfg)
@@ -111,12 +113,25 @@ def test_startup_timeout_without_any_corner_is_failsafe():
 
 # --- the output stage: clamp, quantisation, slew, fail-safe current ---------------------------
 
-@pytest.mark.parametrize("demand,expected", [
-    (0.5 - LSB, 0.5 - LSB), (0.5, 0.5), (0.5 + LSB, 0.5), (0.5 + LSB / 2, 0.5), (1e300, 0.5),
-    (0.0, 0.0), (-LSB, 0.0), (-1e300, 0.0), (0.49 * LSB, 0.0), (0.51 * LSB, LSB),
-    (0.123456, round(0.123456 / LSB) * LSB),
-    (1.4999 * LSB, LSB), (1.5001 * LSB, 2 * LSB),
-])
+
+@pytest.mark.parametrize(
+    "demand,expected",
+    [
+        (0.5 - LSB, 0.5 - LSB),
+        (0.5, 0.5),
+        (0.5 + LSB, 0.5),
+        (0.5 + LSB / 2, 0.5),
+        (1e300, 0.5),
+        (0.0, 0.0),
+        (-LSB, 0.0),
+        (-1e300, 0.0),
+        (0.49 * LSB, 0.0),
+        (0.51 * LSB, LSB),
+        (0.123456, round(0.123456 / LSB) * LSB),
+        (1.4999 * LSB, LSB),
+        (1.5001 * LSB, 2 * LSB),
+    ],
+)
 def test_clamp_and_quantisation(demand, expected):
     ecu, feed, t = make(law=lambda vb, vw: demand)
     _, frames = feed.drive(ecu, 1, t)
@@ -128,15 +143,17 @@ def test_clamp_and_quantisation(demand, expected):
 def test_quantisation_step_comes_from_the_dbc():
     sig = M.signal("DMP_Command", "CurrentSetpointFL_A")
     assert Ecu().limits.lsb_a == sig.scale == LSB
-    assert Ecu().limits.raw_max == round(min(0.5, sig.maximum) / LSB) <= 2 ** sig.length - 1
+    assert Ecu().limits.raw_max == round(min(0.5, sig.maximum) / LSB) <= 2**sig.length - 1
 
 
 SLEW = 10.0  # A/s: 0.02 A per 2 ms cycle (a whole number of LSBs: 160 of 0.125 mA, 80 of 0.25 mA)
 STEP = 0.02
 
 
-@pytest.mark.parametrize("delta,expected", [(STEP - LSB, STEP - LSB), (STEP, STEP), (STEP + LSB, STEP),
-                                            (-STEP - LSB, -STEP), (-STEP, -STEP)])
+@pytest.mark.parametrize(
+    "delta,expected",
+    [(STEP - LSB, STEP - LSB), (STEP, STEP), (STEP + LSB, STEP), (-STEP - LSB, -STEP), (-STEP, -STEP)],
+)
 def test_slew_limit_per_cycle(delta, expected):
     box = {"i": 0.25}
     ecu, feed, t = make(law=lambda vb, vw: box["i"], slew_rate_a_per_s=SLEW)
@@ -163,8 +180,10 @@ def test_slew_ramp_and_failsafe_is_immediate():
     assert ecu.setpoints_a == (0.0,) * 4  # no ramp into the fail-safe state
 
 
-@pytest.mark.parametrize("failsafe,expected", [(0.0, 0.0), (0.1, 0.1), (0.25, 0.25), (0.5, 0.5),
-                                               (0.1001249, 0.1), (0.1001251, 0.10025)])
+@pytest.mark.parametrize(
+    "failsafe,expected",
+    [(0.0, 0.0), (0.1, 0.1), (0.25, 0.25), (0.5, 0.5), (0.1001249, 0.1), (0.1001251, 0.10025)],
+)
 def test_failsafe_current(failsafe, expected):
     ecu = Ecu(EcuConfig(failsafe_current_a=failsafe))
     feed = SensorFeed()
@@ -176,6 +195,7 @@ def test_failsafe_current(failsafe, expected):
 
 
 # --- state machine transitions ----------------------------------------------------------------
+
 
 def test_state_machine_walk():
     ecu = Ecu(EcuConfig())

@@ -98,7 +98,9 @@ def test_counter_resynchronises_after_a_silence_but_not_while_frozen():
     assert ecu.corners[0].rejected == {"repeated_counter": 12}
 
 
-@pytest.mark.parametrize("jump,ok", [(0, False), (1, True), (14, True), (15, False), (True, False), (2.0, False)])
+@pytest.mark.parametrize(
+    "jump,ok", [(0, False), (1, True), (14, True), (15, False), (True, False), (2.0, False)]
+)
 def test_max_counter_jump_bounds(jump, ok):
     if ok:
         assert EcuConfig(max_counter_jump=jump).max_counter_jump == jump

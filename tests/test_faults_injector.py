@@ -9,9 +9,22 @@ import pytest
 
 from can_dbc import e2e
 from can_dbc.codec import CornerAccel, CornerVelocity, DamperCommand, FrameStatus, default_matrix
-from sim_plant.faults import (Babbler, CommandLost, CorruptCrc, Delay, DropBurst, DropRandom, ErrorFrames,
-                              FaultInjector, FreezeCounter, Reorder, SensorSilent, SkipCounter, StuckSensor,
-                              parse_fault)
+from sim_plant.closedloop.faults import (
+    Babbler,
+    CommandLost,
+    CorruptCrc,
+    Delay,
+    DropBurst,
+    DropRandom,
+    ErrorFrames,
+    FaultInjector,
+    FreezeCounter,
+    Reorder,
+    SensorSilent,
+    SkipCounter,
+    StuckSensor,
+    parse_fault,
+)
 
 M = default_matrix()
 PERIOD_S = 0.002
@@ -22,8 +35,12 @@ CMD = M.frame_id("DMP_Command")
 def sensor_frames(k: int) -> list[can.Message]:
     """Cycle k's four corner velocity frames (values vary with k, counter k mod 15)."""
     t = k * PERIOD_S
-    return [M.message_for(CornerVelocity(c, 0.01 * math.sin(0.1 * k + c), -0.02 * math.cos(0.07 * k)),
-                          k, timestamp=t) for c in range(4)]
+    return [
+        M.message_for(
+            CornerVelocity(c, 0.01 * math.sin(0.1 * k + c), -0.02 * math.cos(0.07 * k)), k, timestamp=t
+        )
+        for c in range(4)
+    ]
 
 
 def command(k: int) -> can.Message:
@@ -136,7 +153,7 @@ def test_frozen_counter_passes_crc_but_fails_counter_check():
     inj = FaultInjector([FreezeCounter(corner=2, start_s=0.01)])
     tracker = e2e.CounterTracker()
     seen = {}
-    for k, frames in enumerate(run_tx(inj, 30)):
+    for _k, frames in enumerate(run_tx(inj, 30)):
         for m in frames:
             d = M.decode_message(m)
             assert d.status is FrameStatus.OK
@@ -173,8 +190,12 @@ def test_stuck_sensor_decodes_ok_with_the_stuck_value():
         assert d[1].value.body_velocity_mps != pytest.approx(0.2, abs=1e-3)
     assert inj.counters.stuck == 50
     ref = sensor_frames(10)[0]
-    assert M.decode_message(run_tx(FaultInjector([StuckSensor(corner=0, body=0.2)]), 11)[10][0]).value \
-        .wheel_velocity_mps == M.decode_message(ref).value.wheel_velocity_mps  # wheel stays live
+    assert (
+        M.decode_message(
+            run_tx(FaultInjector([StuckSensor(corner=0, body=0.2)]), 11)[10][0]
+        ).value.wheel_velocity_mps
+        == M.decode_message(ref).value.wheel_velocity_mps
+    )  # wheel stays live
 
 
 def test_stuck_sensor_without_value_holds_first_values_and_counter_runs():
@@ -244,8 +265,9 @@ def test_error_frames_injected_and_rejected_by_codec():
 
 
 def test_faults_compose_in_order():
-    inj = FaultInjector([SensorSilent(corner=0), DropRandom(1.0, frames="SNS_RR_Velocity"),
-                         Delay(delay_s=0.002, corner=1)])
+    inj = FaultInjector(
+        [SensorSilent(corner=0), DropRandom(1.0, frames="SNS_RR_Velocity"), Delay(delay_s=0.002, corner=1)]
+    )
     out0 = inj.filter(sensor_frames(0), 0.0)
     out1 = inj.filter(sensor_frames(1), 0.002)
     assert [m.arbitration_id for m in out0] == [SNS[2]]
@@ -265,43 +287,52 @@ def test_unknown_frame_name_is_rejected():
         FaultInjector([DropRandom(0.5, frames=("SNS_XX_Velocity",))])
 
 
-@pytest.mark.parametrize("text, expected", [
-    ("drop:rate=0.1", DropRandom(0.1)),
-    ("burst:every=1.0,length=0.05", DropBurst(every_s=1.0, length_s=0.05)),
-    ("burst:every=0.5,count=3", DropBurst(every_s=0.5, count=3)),
-    ("stuck:corner=0,body=0.2", StuckSensor(corner=0, body=0.2)),
-    ("silent:corner=1,start=2.0", SensorSilent(corner=1, start_s=2.0)),
-    ("babble:rate=20,id=0", Babbler(rate_per_cycle=20, frame_id=0)),
-    ("babble:rate=1,id=0x7ff,dlc=2", Babbler(rate_per_cycle=1, frame_id=0x7FF, dlc=2)),
-    ("crc:rate=0.05", CorruptCrc(rate=0.05)),
-    ("delay:s=0.004", Delay(delay_s=0.004)),
-    ("freeze:corner=2,start=1", FreezeCounter(corner=2, start_s=1.0)),
-    ("cmdlost:rate=0.2", CommandLost(rate=0.2)),
-    ("skip:jump=3,frames=SNS_FL_Velocity+DMP_Command,end=4", SkipCounter(jump=3, frames=("SNS_FL_Velocity", "DMP_Command"), end_s=4.0)),
-    ("reorder:p=0.1,dir=rx,seed=4", Reorder(probability=0.1, direction="rx", seed=4)),
-    ("errors:rate=0.5", ErrorFrames(rate_per_cycle=0.5)),
-    (" Drop : rate = 0.1 ", DropRandom(0.1)),
-])
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("drop:rate=0.1", DropRandom(0.1)),
+        ("burst:every=1.0,length=0.05", DropBurst(every_s=1.0, length_s=0.05)),
+        ("burst:every=0.5,count=3", DropBurst(every_s=0.5, count=3)),
+        ("stuck:corner=0,body=0.2", StuckSensor(corner=0, body=0.2)),
+        ("silent:corner=1,start=2.0", SensorSilent(corner=1, start_s=2.0)),
+        ("babble:rate=20,id=0", Babbler(rate_per_cycle=20, frame_id=0)),
+        ("babble:rate=1,id=0x7ff,dlc=2", Babbler(rate_per_cycle=1, frame_id=0x7FF, dlc=2)),
+        ("crc:rate=0.05", CorruptCrc(rate=0.05)),
+        ("delay:s=0.004", Delay(delay_s=0.004)),
+        ("freeze:corner=2,start=1", FreezeCounter(corner=2, start_s=1.0)),
+        ("cmdlost:rate=0.2", CommandLost(rate=0.2)),
+        (
+            "skip:jump=3,frames=SNS_FL_Velocity+DMP_Command,end=4",
+            SkipCounter(jump=3, frames=("SNS_FL_Velocity", "DMP_Command"), end_s=4.0),
+        ),
+        ("reorder:p=0.1,dir=rx,seed=4", Reorder(probability=0.1, direction="rx", seed=4)),
+        ("errors:rate=0.5", ErrorFrames(rate_per_cycle=0.5)),
+        (" Drop : rate = 0.1 ", DropRandom(0.1)),
+    ],
+)
 def test_parser_accepts_documented_forms(text, expected):
     assert parse_fault(text) == expected
 
 
-@pytest.mark.parametrize("text, problem", [
-    ("nope:rate=1", "unknown kind"),
-    ("drop:rate=1.5", r"rate must be in \[0, 1\]"),
-    ("drop:rat=0.1", "unknown key 'rat'"),
-    ("drop:rate", "not key=value"),
-    ("drop:rate=abc", "not a valid value"),
-    ("drop:rate=0.1,rate=0.2", "given twice"),
-    ("stuck:body=0.2", "needs a corner"),
-    ("silent:corner=4", "corner must be 0..3"),
-    ("burst:every=1.0", "exactly one of"),
-    ("delay:s=-1", "delay_s must be >= 0"),
-    ("babble:rate=1,id=0x800", "11-bit"),
-    ("drop:rate=0.1,start=2,end=1", "must be after start_s"),
-    ("drop:rate=0.1,dir=up", "direction must be"),
-    ("drop:rate=nan", "not a finite number"),
-])
+@pytest.mark.parametrize(
+    "text, problem",
+    [
+        ("nope:rate=1", "unknown kind"),
+        ("drop:rate=1.5", r"rate must be in \[0, 1\]"),
+        ("drop:rat=0.1", "unknown key 'rat'"),
+        ("drop:rate", "not key=value"),
+        ("drop:rate=abc", "not a valid value"),
+        ("drop:rate=0.1,rate=0.2", "given twice"),
+        ("stuck:body=0.2", "needs a corner"),
+        ("silent:corner=4", "corner must be 0..3"),
+        ("burst:every=1.0", "exactly one of"),
+        ("delay:s=-1", "delay_s must be >= 0"),
+        ("babble:rate=1,id=0x800", "11-bit"),
+        ("drop:rate=0.1,start=2,end=1", "must be after start_s"),
+        ("drop:rate=0.1,dir=up", "direction must be"),
+        ("drop:rate=nan", "not a finite number"),
+    ],
+)
 def test_parser_rejects_bad_text_with_one_line(text, problem):
     with pytest.raises(ValueError, match=problem) as exc:
         parse_fault(text)
@@ -338,20 +369,33 @@ class _ConstantEcu:
 
 
 def test_injector_in_the_closed_loop_hooks():
-    from sim_plant import sil
-    from sim_plant.node import PlantNode
-    from sim_plant.plant import Plant
-    from sim_plant.roads import Harmonic
+    from sim_plant.closedloop import sil
+    from sim_plant.closedloop.node import PlantNode
+    from sim_plant.physics.plant import Plant
+    from sim_plant.physics.roads import Harmonic
 
-    inj = FaultInjector([CommandLost(rate=0.2), SensorSilent(corner=1, start_s=0.2),
-                         Babbler(rate_per_cycle=2, frame_id=0), ErrorFrames(rate_per_cycle=0.5)], seed=1)
+    inj = FaultInjector(
+        [
+            CommandLost(rate=0.2),
+            SensorSilent(corner=1, start_s=0.2),
+            Babbler(rate_per_cycle=2, frame_id=0),
+            ErrorFrames(rate_per_cycle=0.5),
+        ],
+        seed=1,
+    )
     node = PlantNode(Plant(Harmonic()))
     ecu = _ConstantEcu()
     plant_bus = can.Bus(interface="virtual", channel="faults-sil", receive_own_messages=False)
     ecu_bus = can.Bus(interface="virtual", channel="faults-sil", receive_own_messages=False)
     try:
-        stats = sil.run(node, plant_bus, 0.4, ecu=sil.EmbeddedEcu(ecu, ecu_bus),
-                        bus_filter=inj.filter, on_cycle=inj.on_cycle)
+        stats = sil.run(
+            node,
+            plant_bus,
+            0.4,
+            ecu=sil.EmbeddedEcu(ecu, ecu_bus),
+            bus_filter=inj.filter,
+            on_cycle=inj.on_cycle,
+        )
     finally:
         plant_bus.shutdown()
         ecu_bus.shutdown()

@@ -4,27 +4,44 @@ The probe, the runner and the reference laws are in ``faultloop_support``. Figur
 docs/reliability.md are printed (``pytest -s``).
 """
 
-
-
 import numpy as np
 import pytest
+from faultloop_support import (
+    CFG,
+    EPS,
+    FS_A,
+    LSB_A,
+    PERIOD_S,
+    RMS_END_S,
+    STALE_BOUND_S,
+    VEL_NAMES,
+    M,
+    _for_corner,
+    _truncate,
+    _with_status,
+    assert_follows_law,
+    clean_rms,
+    command_values,
+    passive_rms,
+    rms_after_settling,
+    run,
+    setpoints_in_range,
+)
 
 from firmware_py import EcuState
-from sim_plant import faults as F
-from faultloop_support import (CFG, EPS, FS_A, LSB_A, M, PERIOD_S, RMS_END_S, STALE_BOUND_S,
-                               VEL_NAMES, _for_corner, _truncate, _with_status, assert_follows_law,
-                               clean_rms, command_values, passive_rms, rms_after_settling, run,
-                               setpoints_in_range)
-
-
+from sim_plant.closedloop import faults as F
 
 # --- invalid frames: dropped, counted by reason, never used ------------------------------------
 
+
 def test_unknown_ids_error_frames_and_foreign_frames_are_counted_and_change_nothing():
     clean, p0 = run((), 1.0)
-    junk = [F.Babbler(rate_per_cycle=3, frame_id=0x000), F.Babbler(rate_per_cycle=1, frame_id=0x7FF),
-            F.Babbler(rate_per_cycle=1, frame_id=M.frame_id("DRV_Status")),  # random payload: bad E2E
-            F.ErrorFrames(rate_per_cycle=1)]
+    junk = [
+        F.Babbler(rate_per_cycle=3, frame_id=0x000),
+        F.Babbler(rate_per_cycle=1, frame_id=0x7FF),
+        F.Babbler(rate_per_cycle=1, frame_id=M.frame_id("DRV_Status")),  # random payload: bad E2E
+        F.ErrorFrames(rate_per_cycle=1),
+    ]
     res, p1 = run(junk, 1.0)
     n = res.stats.cycles
     rej = res.ecu.counters.rejected
@@ -61,8 +78,10 @@ def test_invalid_frames_of_a_corner_are_dropped_by_reason_and_never_used(reason)
     t_last_good = 0.4 - PERIOD_S * (reason != "repeated_counter")
     cmds = probe.commands()
     t_stale = next(t for t, _, mode in cmds if t > 0.4 and mode == EcuState.DEGRADED)
-    print(f"\n{reason}: {expected} FL frames dropped; FL at the fail-safe current "
-          f"{1e3 * (t_stale - t_last_good):.1f} ms after its last good frame")
+    print(
+        f"\n{reason}: {expected} FL frames dropped; FL at the fail-safe current "
+        f"{1e3 * (t_stale - t_last_good):.1f} ms after its last good frame"
+    )
     assert t_stale - t_last_good <= STALE_BOUND_S + EPS
     for t, cur, mode in cmds:
         if t >= t_stale - EPS:
@@ -91,6 +110,7 @@ def test_every_fl_frame_corrupted_from_the_start_holds_fl_at_the_failsafe_curren
 
 # --- a stale corner: detection time, the others keep control, recovery -------------------------
 
+
 def _first(cmds, t_from, pred):
     return next(t for t, cur, mode in cmds if t >= t_from - EPS and pred(cur, mode))
 
@@ -105,9 +125,11 @@ def test_silent_corner_reaches_failsafe_within_the_timeout_and_recovers(stale_cy
     t_last = max(t for t, _ in fr if t < t0)
     t_fs = _first(cmds, t0, lambda cur, mode: mode == EcuState.DEGRADED)
     detect_s = t_fs - t_last
-    print(f"\nstale_cycles={stale_cycles}: FR fail-safe {detect_s * 1e3:.1f} ms after its last frame "
-          f"({(t_fs - t0) * 1e3:.1f} ms after the first missing one); {stale_cycles} cycles of "
-          f"{1e3 * PERIOD_S:g} ms would be {1e3 * stale_cycles * PERIOD_S:g} ms")
+    print(
+        f"\nstale_cycles={stale_cycles}: FR fail-safe {detect_s * 1e3:.1f} ms after its last frame "
+        f"({(t_fs - t0) * 1e3:.1f} ms after the first missing one); {stale_cycles} cycles of "
+        f"{1e3 * PERIOD_S:g} ms would be {1e3 * stale_cycles * PERIOD_S:g} ms"
+    )
     bound = stale_cycles * (PERIOD_S + cfg.backup_margin_s) + PERIOD_S
     assert stale_cycles * PERIOD_S - EPS <= detect_s <= bound + EPS
     for t, cur, mode in cmds:
@@ -136,18 +158,22 @@ def test_an_ecu_that_hears_nothing_still_commands_the_failsafe_current():
 
 # --- random frame loss: MR against passive ------------------------------------------------------
 
+
 def test_ten_percent_sensor_frame_loss_still_beats_passive():
     res, _ = run([F.DropRandom(rate=0.1, frames=VEL_NAMES)], RMS_END_S, seed=1)
     lossy, clean, passive = rms_after_settling(res.trace), clean_rms(), passive_rms()
     rej = res.ecu.counters.rejected
-    print(f"\n10 % loss: rms a_g MR {lossy:.4f} (no loss {clean:.4f}), passive {passive:.4f} m/s^2; "
-          f"ECU rejected {dict(rej)}")
+    print(
+        f"\n10 % loss: rms a_g MR {lossy:.4f} (no loss {clean:.4f}), passive {passive:.4f} m/s^2; "
+        f"ECU rejected {dict(rej)}"
+    )
     assert lossy < passive
     # a lost frame makes the next one skip the counter: it is dropped too (counted)
     assert set(rej) == {"skipped_counter"} and rej["skipped_counter"] > 0
 
 
 # --- a babbling node ---------------------------------------------------------------------------
+
 
 def test_babbler_flood_keeps_every_cycle_and_the_range():
     clean, p0 = run((), 1.0)

@@ -18,8 +18,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from can_dbc import e2e
-from can_dbc.codec import (CORNERS, CornerAccel, CornerVelocity, DamperCommand, DiagnosticRequest, DriverFaults,
-                           DriverStatus, EcuStatus, FrameStatus, default_matrix)
+from can_dbc.codec import (
+    CORNERS,
+    CornerAccel,
+    CornerVelocity,
+    DamperCommand,
+    DiagnosticRequest,
+    DriverFaults,
+    DriverStatus,
+    EcuStatus,
+    FrameStatus,
+    default_matrix,
+)
 from firmware_py import Ecu, EcuConfig, EcuState
 from firmware_py.laws import LAW_NAMES, LawGains
 
@@ -45,46 +55,81 @@ def extreme(msg: str, sig: str):
 
 
 status = st.integers(0, 3)
-velocity_value = st.builds(lambda c, b, w, s: CornerVelocity(c, b, w, s), st.integers(0, 3),
-                           extreme("SNS_FL_Velocity", "BodyVelocity_mps"),
-                           extreme("SNS_FL_Velocity", "WheelVelocity_mps"), status)
-accel_value = st.builds(lambda c, b, w, s: CornerAccel(c, b, w, s), st.integers(0, 3),
-                        extreme("SNS_FL_Accel", "BodyAccel_mps2"), extreme("SNS_FL_Accel", "WheelAccel_mps2"),
-                        status)
+velocity_value = st.builds(
+    lambda c, b, w, s: CornerVelocity(c, b, w, s),
+    st.integers(0, 3),
+    extreme("SNS_FL_Velocity", "BodyVelocity_mps"),
+    extreme("SNS_FL_Velocity", "WheelVelocity_mps"),
+    status,
+)
+accel_value = st.builds(
+    lambda c, b, w, s: CornerAccel(c, b, w, s),
+    st.integers(0, 3),
+    extreme("SNS_FL_Accel", "BodyAccel_mps2"),
+    extreme("SNS_FL_Accel", "WheelAccel_mps2"),
+    status,
+)
 current = st.floats(0.0, 0.5)
 typed_values = st.one_of(
-    velocity_value, accel_value,
-    st.builds(DamperCommand, st.tuples(current, current, current, current), st.integers(0, 3), st.integers(0, 15)),
+    velocity_value,
+    accel_value,
+    st.builds(
+        DamperCommand, st.tuples(current, current, current, current), st.integers(0, 3), st.integers(0, 15)
+    ),
     st.builds(DriverStatus, st.tuples(*[st.floats(0.0, 1.023)] * 4), st.floats(0.0, 25.5), st.integers(0, 3)),
     st.builds(DriverFaults, *[st.tuples(*[st.booleans()] * 4)] * 3, st.booleans()),
-    st.builds(EcuStatus, st.integers(0, 3), st.tuples(*[st.booleans()] * 4), st.tuples(*[st.booleans()] * 4),
-              st.integers(0, len(LAW_NAMES) - 1), st.booleans(), st.booleans(), st.integers(0, 65535),
-              st.integers(0, 65535)),
-    st.builds(DiagnosticRequest, st.integers(0, 3)))
+    st.builds(
+        EcuStatus,
+        st.integers(0, 3),
+        st.tuples(*[st.booleans()] * 4),
+        st.tuples(*[st.booleans()] * 4),
+        st.integers(0, len(LAW_NAMES) - 1),
+        st.booleans(),
+        st.booleans(),
+        st.integers(0, 65535),
+        st.integers(0, 65535),
+    ),
+    st.builds(DiagnosticRequest, st.integers(0, 3)),
+)
 
 arbitrary_frame = st.builds(
-    lambda fid, ext, data, remote, error, fd: can.Message(arbitration_id=fid, is_extended_id=ext, data=data,
-                                                          is_remote_frame=remote, is_error_frame=error, is_fd=fd),
-    st.sampled_from(MATRIX_IDS) | st.integers(0, 0x1FFFFFFF), st.booleans(),
-    st.binary(max_size=8) | st.binary(min_size=9, max_size=64), st.booleans(), st.booleans(), st.booleans())
+    lambda fid, ext, data, remote, error, fd: can.Message(
+        arbitration_id=fid,
+        is_extended_id=ext,
+        data=data,
+        is_remote_frame=remote,
+        is_error_frame=error,
+        is_fd=fd,
+    ),
+    st.sampled_from(MATRIX_IDS) | st.integers(0, 0x1FFFFFFF),
+    st.booleans(),
+    st.binary(max_size=8) | st.binary(min_size=9, max_size=64),
+    st.booleans(),
+    st.booleans(),
+    st.booleans(),
+)
 
 
 # a matrix frame of the right length with random contents and a correct CRC: the decoder's
 # range checks and the OK path get exercised, not only the CRC check
 protected_frame = st.builds(
-    lambda fid, raw, ctr: _protected(fid, raw, ctr), st.sampled_from(MATRIX_IDS), st.binary(min_size=8, max_size=8),
-    st.integers(0, 15))
+    lambda fid, raw, ctr: _protected(fid, raw, ctr),
+    st.sampled_from(MATRIX_IDS),
+    st.binary(min_size=8, max_size=8),
+    st.integers(0, 15),
+)
 
 
 def _protected(fid: int, raw: bytes, counter: int) -> can.Message:
     msg = M.db.get_message_by_frame_id(fid)
-    data = bytearray(raw[:msg.length])
+    data = bytearray(raw[: msg.length])
     data[1] = (data[1] & 0xF0) | counter
     data[0] = e2e.frame_crc(M.data_id(msg.name), data)
     return can.Message(arbitration_id=fid, data=bytes(data), is_extended_id=False)
 
 
 # --- the codec ---------------------------------------------------------------------------------
+
 
 def _fully_packed(fid: int) -> bool:
     msg = M.db.get_message_by_frame_id(fid)
@@ -100,7 +145,10 @@ def test_decode_is_total_and_an_ok_frame_re_encodes_to_itself(msg):
         assert d.value is None
         return
     assert not (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame or msg.is_fd)
-    assert 0 <= d.counter < e2e.COUNTER_MODULO and d.name == M.db.get_message_by_frame_id(msg.arbitration_id).name
+    assert (
+        0 <= d.counter < e2e.COUNTER_MODULO
+        and d.name == M.db.get_message_by_frame_id(msg.arbitration_id).name
+    )
     fid, data = M.encode(d.value, d.counter)  # what the codec accepts it can send again
     assert fid == msg.arbitration_id and M.decode(fid, data).value == d.value
     if _fully_packed(fid):
@@ -131,6 +179,7 @@ def test_valid_frames_at_the_limits_round_trip_and_any_error_in_one_byte_is_caug
 
 
 # --- the ECU with well-formed traffic, extreme values, junk and odd timing ------------------------
+
 
 class Traffic:
     """Valid sensor frames with consecutive alive counters per frame ID (like a healthy sensor)."""
@@ -164,17 +213,29 @@ def corrupted_copy(msg: can.Message, how: int, counter_now: int) -> can.Message:
         e2e.protect(data, M.data_id(name), counter_now)
     else:
         ext = True
-    return can.Message(arbitration_id=msg.arbitration_id, data=bytes(data), is_extended_id=ext,
-                       timestamp=msg.timestamp)
+    return can.Message(
+        arbitration_id=msg.arbitration_id, data=bytes(data), is_extended_id=ext, timestamp=msg.timestamp
+    )
 
 
 configs = st.builds(
-    lambda law, slew, kinds, fs, stale, rec: EcuConfig(law=law, slew_rate_a_per_s=slew, input_kinds=kinds,
-                                                       failsafe_current_a=fs, stale_cycles=stale,
-                                                       recovery_frames=rec, startup_timeout_s=0.05),
-    st.sampled_from(LAW_NAMES), st.sampled_from((0.0, 5.0, 100.0)),
-    st.tuples(*[st.sampled_from(("velocity", "accel", "auto"))] * 4), st.floats(0.0, 0.5),
-    st.integers(1, 12), st.integers(1, 12))
+    lambda law, slew, kinds, fs, stale, rec: EcuConfig(
+        law=law,
+        slew_rate_a_per_s=slew,
+        input_kinds=kinds,
+        failsafe_current_a=fs,
+        stale_cycles=stale,
+        recovery_frames=rec,
+        startup_timeout_s=0.05,
+    ),
+    st.sampled_from(LAW_NAMES),
+    st.sampled_from((0.0, 5.0, 100.0)),
+    st.tuples(*[st.sampled_from(("velocity", "accel", "auto"))] * 4),
+    st.floats(0.0, 0.5),
+    st.integers(1, 12),
+    st.integers(1, 12),
+)
+
 
 @dataclass(frozen=True)
 class Mix:
@@ -190,12 +251,23 @@ class Mix:
     jitter_s: float  # per cycle: uniform jitter of the period
 
 
-mixes = st.builds(Mix, st.floats(0.6, 1.0), st.floats(0.0, 0.2), st.floats(0.0, 0.5), st.floats(0.0, 0.2),
-                  st.floats(0.0, 0.3), st.floats(0.0, 0.7), st.floats(0.0, 0.05), st.floats(0.0, PERIOD_S))
+mixes = st.builds(
+    Mix,
+    st.floats(0.6, 1.0),
+    st.floats(0.0, 0.2),
+    st.floats(0.0, 0.5),
+    st.floats(0.0, 0.2),
+    st.floats(0.0, 0.3),
+    st.floats(0.0, 0.7),
+    st.floats(0.0, 0.05),
+    st.floats(0.0, PERIOD_S),
+)
 sensor_kinds = st.tuples(*[st.sampled_from(("velocity", "accel"))] * 4)
 ODD_TIMES = (math.nan, math.inf, -math.inf, 1e300, -1e300, 0.0, -1.0)
-SIGNALS = {"velocity": (("SNS_FL_Velocity", "BodyVelocity_mps", 0.3), ("SNS_FL_Velocity", "WheelVelocity_mps", 1.0)),
-           "accel": (("SNS_FL_Accel", "BodyAccel_mps2", 5.0), ("SNS_FL_Accel", "WheelAccel_mps2", 50.0))}
+SIGNALS = {
+    "velocity": (("SNS_FL_Velocity", "BodyVelocity_mps", 0.3), ("SNS_FL_Velocity", "WheelVelocity_mps", 1.0)),
+    "accel": (("SNS_FL_Accel", "BodyAccel_mps2", 5.0), ("SNS_FL_Accel", "WheelAccel_mps2", 50.0)),
+}
 
 
 def _value(rng, msg, sig, sigma, extreme_p):
@@ -216,12 +288,15 @@ def stream(rng, mix: Mix, kinds, n_cycles: int):
         for c in range(4):
             own = kinds[c]
             other = "accel" if own == "velocity" else "velocity"
-            for kind in ((own,) if rng.random() < mix.send_p else ()) + \
-                        ((other,) if rng.random() < mix.other_kind_p else ()):
+            for kind in ((own,) if rng.random() < mix.send_p else ()) + (
+                (other,) if rng.random() < mix.other_kind_p else ()
+            ):
                 (m, sb, gb), (_, sw, gw) = SIGNALS[kind]
                 st_ = rng.choice((1, 2, 3)) if rng.random() < mix.bad_status_p else 0
                 cls = CornerVelocity if kind == "velocity" else CornerAccel
-                value = cls(c, _value(rng, m, sb, gb, mix.extreme_p), _value(rng, m, sw, gw, mix.extreme_p), st_)
+                value = cls(
+                    c, _value(rng, m, sb, gb, mix.extreme_p), _value(rng, m, sw, gw, mix.extreme_p), st_
+                )
                 msg = traffic.frame(value, now)
                 frames.append(msg)
                 if rng.random() < mix.copy_p:
@@ -273,6 +348,7 @@ def test_well_formed_traffic_with_extremes_junk_and_odd_time(cfg, kinds, mix, se
 
 # --- invalid frames are never used; frames that are not inputs change nothing -----------------------
 
+
 def _skyhook_raw(vb: float, vw: float) -> int:
     g = LawGains()
     i = g.kd * abs(vb) ** g.m if vb * (vb - vw) > 0 else 0.0
@@ -283,8 +359,17 @@ small_v = st.floats(-0.3, 0.3)
 
 
 @settings(FUZZ, max_examples=150)
-@given(st.lists(st.tuples(st.tuples(*[st.tuples(small_v, small_v)] * 4), st.lists(st.integers(0, 4), max_size=4),
-                          st.lists(st.booleans(), min_size=4, max_size=4)), min_size=15, max_size=120))
+@given(
+    st.lists(
+        st.tuples(
+            st.tuples(*[st.tuples(small_v, small_v)] * 4),
+            st.lists(st.integers(0, 4), max_size=4),
+            st.lists(st.booleans(), min_size=4, max_size=4),
+        ),
+        min_size=15,
+        max_size=120,
+    )
+)
 def test_frames_that_fail_e2e_are_never_used(steps):
     """Genuine frames every cycle (unless skipped), invalid copies of them with other contents:
     each corner's setpoint is the fail-safe current or the law of its last genuine frame."""
@@ -302,8 +387,9 @@ def test_frames_that_fail_e2e_are_never_used(steps):
             vb, vw = values[c]
             msg = traffic.frame(CornerVelocity(c, vb, vw), t)
             ecu.handle(msg, t)
-            last_law[c] = _skyhook_raw(M.decode_message(msg).value.body_velocity_mps,
-                                       M.decode_message(msg).value.wheel_velocity_mps)
+            last_law[c] = _skyhook_raw(
+                M.decode_message(msg).value.body_velocity_mps, M.decode_message(msg).value.wheel_velocity_mps
+            )
             for how in copies:
                 ecu.handle(corrupted_copy(msg, how, e2e.counter_of(msg.data)), t)
         ctr = check_tick(ecu.tick(t), ctr)
@@ -313,22 +399,43 @@ def test_frames_that_fail_e2e_are_never_used(steps):
 
 
 non_inputs = st.one_of(
-    st.builds(lambda fid, data: can.Message(arbitration_id=fid, data=data, is_extended_id=False),
-              st.integers(0, 0x7FF).filter(lambda i: i not in SENSOR_IDS and i != TST_ID), st.binary(max_size=8)),
-    st.builds(lambda fid, data: can.Message(arbitration_id=fid, data=data, is_extended_id=True),
-              st.integers(0, 0x1FFFFFFF), st.binary(max_size=8)),
-    st.builds(lambda fid: can.Message(arbitration_id=fid, is_error_frame=True, data=b""), st.integers(0, 0x7FF)),
-    st.builds(lambda fid, n: can.Message(arbitration_id=fid, is_remote_frame=True, dlc=n, is_extended_id=False),
-              st.sampled_from(MATRIX_IDS), st.integers(0, 8)),
-    st.builds(lambda v, k: M.message_for(v, k), typed_values.filter(
-        lambda v: not isinstance(v, (CornerVelocity, CornerAccel, DiagnosticRequest))), st.integers(0, 14)))
+    st.builds(
+        lambda fid, data: can.Message(arbitration_id=fid, data=data, is_extended_id=False),
+        st.integers(0, 0x7FF).filter(lambda i: i not in SENSOR_IDS and i != TST_ID),
+        st.binary(max_size=8),
+    ),
+    st.builds(
+        lambda fid, data: can.Message(arbitration_id=fid, data=data, is_extended_id=True),
+        st.integers(0, 0x1FFFFFFF),
+        st.binary(max_size=8),
+    ),
+    st.builds(
+        lambda fid: can.Message(arbitration_id=fid, is_error_frame=True, data=b""), st.integers(0, 0x7FF)
+    ),
+    st.builds(
+        lambda fid, n: can.Message(arbitration_id=fid, is_remote_frame=True, dlc=n, is_extended_id=False),
+        st.sampled_from(MATRIX_IDS),
+        st.integers(0, 8),
+    ),
+    st.builds(
+        lambda v, k: M.message_for(v, k),
+        typed_values.filter(lambda v: not isinstance(v, (CornerVelocity, CornerAccel, DiagnosticRequest))),
+        st.integers(0, 14),
+    ),
+)
 
 
 @settings(FUZZ, max_examples=150)
-@given(st.lists(st.tuples(st.tuples(*[st.tuples(small_v, small_v)] * 4), st.lists(non_inputs, max_size=4)),
-                min_size=1, max_size=80))
+@given(
+    st.lists(
+        st.tuples(st.tuples(*[st.tuples(small_v, small_v)] * 4), st.lists(non_inputs, max_size=4)),
+        min_size=1,
+        max_size=80,
+    )
+)
 def test_frames_that_are_not_inputs_change_nothing(steps):
     """The same sensor traffic with and without foreign frames: identical DMP_Command frames."""
+
     def run(with_junk: bool):
         ecu, traffic, out = Ecu(EcuConfig(recovery_frames=3)), Traffic(), []
         for k, (values, junk) in enumerate(steps):

@@ -21,8 +21,9 @@ CMD_ID = M.frame_id("DMP_Command")
 
 
 def run_cli(*argv: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "firmware_py.cli", *argv], capture_output=True, text=True,
-                          timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "firmware_py.cli", *argv], capture_output=True, text=True, timeout=60
+    )
 
 
 def test_version_and_help():
@@ -32,8 +33,9 @@ def test_version_and_help():
     assert r.returncode == 0 and all(c in r.stdout for c in ("run", "check-config", "replay", "busload"))
 
 
-@pytest.mark.parametrize("argv", [["--bogus"], ["busload", "--bogus"], ["frobnicate"], ["replay"], [],
-                                  ["busload", "--rate", "x"]])
+@pytest.mark.parametrize(
+    "argv", [["--bogus"], ["busload", "--bogus"], ["frobnicate"], ["replay"], [], ["busload", "--rate", "x"]]
+)
 def test_misuse_is_one_line_exit_2(argv):
     r = run_cli(*argv)
     assert r.returncode == 2
@@ -47,11 +49,14 @@ def test_check_config_good(capsys):
     assert "ok" in out and "skyhook" in out
 
 
-@pytest.mark.parametrize("text,message", [
-    ("[control]\nkd = -1\n", "control.kd: must be >= 0, got -1"),
-    ("[control]\nrate_hz = 1000\n", "control.rate_hz: worst-case bus load 130.4 %"),
-    ("[[[\n", "invalid TOML"),
-])
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        ("[control]\nkd = -1\n", "control.kd: must be >= 0, got -1"),
+        ("[control]\nrate_hz = 1000\n", "control.rate_hz: worst-case bus load 130.6 %"),
+        ("[[[\n", "invalid TOML"),
+    ],
+)
 def test_check_config_bad(tmp_path, capsys, text, message):
     p = tmp_path / "bad.toml"
     p.write_text(text)
@@ -68,9 +73,9 @@ def test_check_config_missing_file_subprocess(tmp_path):
 def test_busload(capsys):
     assert main(["busload"]) == 0
     out = capsys.readouterr().out
-    assert "66.8 %" in out and "DMP_Command" in out
+    assert "67.1 %" in out and "DMP_Command" in out
     assert main(["busload", "--rate", "1000"]) == 1
-    assert "130.4 %" in capsys.readouterr().out
+    assert "130.6 %" in capsys.readouterr().out
     assert main(["busload", "--rate", "1000", "--bitrate", "1000000"]) == 0
 
 
@@ -81,8 +86,9 @@ def write_log(path: Path, cycles: int = 40, t0: float = 1000.0) -> None:
         t = t0 + k * 0.002
         for c in range(4):
             writer.on_message_received(feed.velocity(c, 0.2, 0.0, t + 0.0001 * c))
-    writer.on_message_received(can.Message(timestamp=t0 + cycles * 0.002, arbitration_id=0x7AB, data=b"\x01",
-                                           is_extended_id=False))
+    writer.on_message_received(
+        can.Message(timestamp=t0 + cycles * 0.002, arbitration_id=0x7AB, data=b"\x01", is_extended_id=False)
+    )
     writer.stop()
 
 
@@ -108,6 +114,7 @@ def test_replay_to_another_format_with_status(tmp_path, capsys):
     assert main(["replay", str(log), "--out", str(out), "--with-status"]) == 0
     ids = [f.arbitration_id for f in can.LogReader(str(out))]
     assert ids.count(CMD_ID) == 100 and ids.count(M.frame_id("ECU_Status")) == 2
+    assert ids.count(M.frame_id("ECU_Faults")) == 2
 
 
 def test_replay_runs_the_backup_timer_in_a_gap(tmp_path, capsys):
@@ -125,8 +132,9 @@ def test_replay_runs_the_backup_timer_in_a_gap(tmp_path, capsys):
     assert len(cmds) == 1 + int(0.1 / 0.0025) + 1
 
 
-@pytest.mark.parametrize("content,message", [(b"not a candump line\n", "cannot read log"),
-                                             (b"\x00\x01garbage", "cannot read log")])
+@pytest.mark.parametrize(
+    "content,message", [(b"not a candump line\n", "cannot read log"), (b"\x00\x01garbage", "cannot read log")]
+)
 def test_replay_unreadable_log(tmp_path, capsys, content, message):
     suffix = ".log" if b"candump" in content else ".blf"
     p = tmp_path / f"bad{suffix}"

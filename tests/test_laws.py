@@ -60,7 +60,9 @@ def test_karnopp_reference_covers_both_clamps():
     assert karnopp_ref(0.2, 0.1) > I_MAX_A and karnopp_ref(0.05, -0.2) < 0.0
 
 
-@pytest.mark.parametrize("x,expected", [(-1.0, 0.0), (0.0, 0.0), (0.3, 0.3), (0.5, 0.5), (0.7, 0.5), (1e6, 0.5)])
+@pytest.mark.parametrize(
+    "x,expected", [(-1.0, 0.0), (0.0, 0.0), (0.3, 0.3), (0.5, 0.5), (0.7, 0.5), (1e6, 0.5)]
+)
 def test_limit_current(x, expected):
     assert limit_current(x) == expected
 

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from sim_plant.metrics import dlc, peak, psd, rms, settling_time, summary, t_ag, wk_response, wk_rms
-from sim_plant.trace import Trace
+from sim_plant.offline.metrics import dlc, peak, psd, rms, settling_time, summary, t_ag, wk_response, wk_rms
+from sim_plant.physics.trace import Trace
 
 FS = 1000.0
 T = np.arange(0, 20.0, 1 / FS)
@@ -49,9 +49,31 @@ def test_settling_time_of_a_decaying_oscillation():
 
 
 # ISO 2631-1:1997 Table 3, Wk weighting factors x1000 at the one-third octave nominal frequencies
-WK_TABLE = {0.5: 418, 0.63: 459, 0.8: 477, 1.0: 482, 1.25: 484, 1.6: 494, 2.0: 531, 2.5: 631, 3.15: 804,
-            4.0: 967, 5.0: 1039, 6.3: 1054, 8.0: 1036, 10.0: 988, 12.5: 902, 16.0: 768, 20.0: 636,
-            25.0: 513, 31.5: 405, 40.0: 314, 50.0: 246, 63.0: 186, 80.0: 132}
+WK_TABLE = {
+    0.5: 418,
+    0.63: 459,
+    0.8: 477,
+    1.0: 482,
+    1.25: 484,
+    1.6: 494,
+    2.0: 531,
+    2.5: 631,
+    3.15: 804,
+    4.0: 967,
+    5.0: 1039,
+    6.3: 1054,
+    8.0: 1036,
+    10.0: 988,
+    12.5: 902,
+    16.0: 768,
+    20.0: 636,
+    25.0: 513,
+    31.5: 405,
+    40.0: 314,
+    50.0: 246,
+    63.0: 186,
+    80.0: 132,
+}
 
 
 def test_wk_matches_tabulated_values():
@@ -68,8 +90,13 @@ def test_wk_rms_of_a_sine():
 
 
 def test_summary_of_a_trace():
-    cols = {"t": T, "a_g": np.sin(2 * math.pi * T), "a_r1": 2 * np.sin(2 * math.pi * T),
-            "F_t1": np.full(T.size, 436.89), "F_t3": np.full(T.size, 373.31)}
+    cols = {
+        "t": T,
+        "a_g": np.sin(2 * math.pi * T),
+        "a_r1": 2 * np.sin(2 * math.pi * T),
+        "F_t1": np.full(T.size, 436.89),
+        "F_t3": np.full(T.size, 373.31),
+    }
     s = summary(Trace(cols), 5.0, 15.0)
     assert s["start_s"] == pytest.approx(5.0)
     assert s["end_s"] == pytest.approx(15.0)

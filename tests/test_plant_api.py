@@ -9,8 +9,16 @@ import numpy as np
 import pytest
 
 from firmware_py.laws import LAW_NAMES, LawGains, make_law
-from sim_plant import DamperParams, DriverParams, Plant, VehicleParams, frequency_sweep, simulate, simulate_batch
-from sim_plant.roads import Harmonic, Pulse, iso8608
+from sim_plant import (
+    DamperParams,
+    DriverParams,
+    Plant,
+    VehicleParams,
+    frequency_sweep,
+    simulate,
+    simulate_batch,
+)
+from sim_plant.physics.roads import Harmonic, Pulse, iso8608
 
 ROAD = Harmonic(0.02, 0.01, 1.5, 0.17)
 
@@ -102,7 +110,7 @@ def test_random_road_run_is_deterministic():
     a = simulate(road, make_law("skyhook"), 2.0)
     b = simulate(road, make_law("skyhook"), 2.0)
     np.testing.assert_array_equal(a.a_g, b.a_g)
-    assert 0.05 < np.sqrt(np.mean(a.a_g ** 2)) < 5.0
+    assert 0.05 < np.sqrt(np.mean(a.a_g**2)) < 5.0
 
 
 def test_frequency_sweep_matches_matrix_model():
@@ -125,8 +133,10 @@ def test_frequency_sweep_matches_matrix_model():
 
 
 def test_params_flow_into_the_model():
-    slow = simulate(ROAD, None, 2.0, suspension="passive", vehicle=replace(VehicleParams(), mass_body_kg=3000.0))
+    slow = simulate(
+        ROAD, None, 2.0, suspension="passive", vehicle=replace(VehicleParams(), mass_body_kg=3000.0)
+    )
     base = simulate(ROAD, None, 2.0, suspension="passive")
-    assert np.sqrt(np.mean(slow.a_g ** 2)) < np.sqrt(np.mean(base.a_g ** 2))
+    assert np.sqrt(np.mean(slow.a_g**2)) < np.sqrt(np.mean(base.a_g**2))
     lag = simulate(ROAD, make_law("onoff"), 0.5, driver=DriverParams(time_constant_s=0.01))
     assert np.max(np.abs(np.diff(lag.i_1))) < 0.5 * (1 - math.exp(-0.1)) + 1e-9

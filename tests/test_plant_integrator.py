@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from sim_plant.integrator import integrate_hold
-from sim_plant.model import N_OUT, N_STATE, OUT_INDEX, derivative, outputs, pack_params, static_state
-from sim_plant.params import DamperParams, DriverParams, VehicleParams
-from sim_plant.plant import Plant
-from sim_plant.roads import Harmonic, flat
+from sim_plant.physics.integrator import integrate_hold
+from sim_plant.physics.model import N_OUT, N_STATE, OUT_INDEX, derivative, outputs, pack_params, static_state
+from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
+from sim_plant.physics.plant import Plant
+from sim_plant.physics.roads import Harmonic, flat
 
 V, D, DR = VehicleParams(), DamperParams(), DriverParams()
 ROAD = Harmonic(0.02, 0.02, 1.5, 0.17)
@@ -39,8 +39,9 @@ def reference(suspension, cmd):
         derivative(x, cmd, ROAD.displacement(np.array([t]))[0], p, dx, aux)
         return dx
 
-    sol = solve_ivp(rhs, (0.0, T_END), static_state(V, D, suspension), method="DOP853",
-                    rtol=1e-11, atol=1e-13, t_eval=TS)
+    sol = solve_ivp(
+        rhs, (0.0, T_END), static_state(V, D, suspension), method="DOP853", rtol=1e-11, atol=1e-13, t_eval=TS
+    )
     assert sol.success
     return a_g_series(sol.y.T, cmd, p)
 

@@ -9,17 +9,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sim_plant.model import N_STATE, derivative, pack_params, static_state
-from sim_plant.params import DamperParams, DriverParams, VehicleParams
-from sim_plant.roads import Harmonic, flat
-from sim_plant.runner import simulate
+from sim_plant.offline.runner import simulate
+from sim_plant.physics.model import N_STATE, derivative, pack_params, static_state
+from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
+from sim_plant.physics.roads import Harmonic, flat
 
 V, D, DR = VehicleParams(), DamperParams(), DriverParams()
 
 
 # ---- an independent transcription of model.md ---------------------------------------------
 def reference_rhs(x, current, xr, suspension):
-    """model.md, written out directly (numpy, no shared code with sim_plant.model)."""
+    """model.md, written out directly (numpy, no shared code with sim_plant.physics.model)."""
     a, b, ll, lr = 1.25, 1.51, 0.74, 0.74
     M, Ith, Iph = 1480.0, 2440.0, 380.0
     mu = np.array([40.5, 40.5, 45.4, 45.4])
@@ -31,15 +31,32 @@ def reference_rhs(x, current, xr, suspension):
     vg, wth, wph = x[7:10]
     vu = x[10:14]
     y, z = x[14:18], x[18:22]
-    xs = np.array([xg - a * th + ll * ph, xg - a * th - lr * ph, xg + b * th + ll * ph, xg + b * th - lr * ph])
-    vs = np.array([vg - a * wth + ll * wph, vg - a * wth - lr * wph, vg + b * wth + ll * wph, vg + b * wth - lr * wph])
+    xs = np.array(
+        [xg - a * th + ll * ph, xg - a * th - lr * ph, xg + b * th + ll * ph, xg + b * th - lr * ph]
+    )
+    vs = np.array(
+        [vg - a * wth + ll * wph, vg - a * wth - lr * wph, vg + b * wth + ll * wph, vg + b * wth - lr * wph]
+    )
     xx, vv = xs - xu, vs - vu
     dy = np.zeros(4)
     dz = np.zeros(4)
     fmr = np.zeros(4)
     if suspension == "mr":
-        gam, bet, alp, c0, c1, k0, k1, k2, n, A, x0, a2, I0 = (8816.9, 233849.1, 20373.7, 1368.7, 6222.7,
-                                                                184.1, 1528.1, 10.092, 2, 20.6, -0.004, 7.526, 0.069)
+        gam, bet, alp, c0, c1, k0, k1, k2, n, A, x0, a2, I0 = (
+            8816.9,
+            233849.1,
+            20373.7,
+            1368.7,
+            6222.7,
+            184.1,
+            1528.1,
+            10.092,
+            2,
+            20.6,
+            -0.004,
+            7.526,
+            0.069,
+        )
         dy = (alp * z + c0 * vv + k0 * (xx - y)) / (c0 + c1)
         u = vv - dy
         dz = -gam * np.abs(u) * z * np.abs(z) ** (n - 1) - bet * u * np.abs(z) ** n + A * u
@@ -62,8 +79,12 @@ def test_derivative_matches_model_md(suspension):
     rng = np.random.default_rng(3)
     p = pack_params(V, D, DR, suspension)
     for _ in range(50):
-        x = rng.normal(size=N_STATE) * np.r_[[0.02, 0.01, 0.01], [0.01] * 4, [0.3, 0.2, 0.2], [0.5] * 4,
-                                             [0.01] * 4, [0.01] * 4, [0.0] * 4]
+        x = (
+            rng.normal(size=N_STATE)
+            * np.r_[
+                [0.02, 0.01, 0.01], [0.01] * 4, [0.3, 0.2, 0.2], [0.5] * 4, [0.01] * 4, [0.01] * 4, [0.0] * 4
+            ]
+        )
         cur = rng.uniform(0, 0.5, 4)
         xr = rng.normal(size=4) * 0.01
         dx, aux = np.empty(N_STATE), np.empty(8)

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import pytest
 
-from sim_plant.params import DamperParams, DriverParams, ParamError, VehicleParams, load_params
+from sim_plant.physics.params import DamperParams, DriverParams, ParamError, VehicleParams, load_params
 
 
 def test_defaults_and_static_loads():
@@ -20,15 +20,18 @@ def test_defaults_and_static_loads():
     assert DriverParams().time_constant_s == 0.0
 
 
-@pytest.mark.parametrize("make,field", [
-    (lambda: replace(VehicleParams(), mass_body_kg=-1.0), "mass_body_kg"),
-    (lambda: replace(VehicleParams(), a_m=float("nan")), "a_m"),
-    (lambda: replace(DamperParams(), c1_nspm=0.0), "c1_nspm"),
-    (lambda: replace(DamperParams(), n=0.5), "n"),
-    (lambda: replace(DriverParams(), time_constant_s=-0.1), "time_constant_s"),
-    (lambda: replace(DriverParams(), saturate="yes"), "saturate"),
-    (lambda: replace(VehicleParams(), k_tyre_npm="192k"), "k_tyre_npm"),
-])
+@pytest.mark.parametrize(
+    "make,field",
+    [
+        (lambda: replace(VehicleParams(), mass_body_kg=-1.0), "mass_body_kg"),
+        (lambda: replace(VehicleParams(), a_m=float("nan")), "a_m"),
+        (lambda: replace(DamperParams(), c1_nspm=0.0), "c1_nspm"),
+        (lambda: replace(DamperParams(), n=0.5), "n"),
+        (lambda: replace(DriverParams(), time_constant_s=-0.1), "time_constant_s"),
+        (lambda: replace(DriverParams(), saturate="yes"), "saturate"),
+        (lambda: replace(VehicleParams(), k_tyre_npm="192k"), "k_tyre_npm"),
+    ],
+)
 def test_bad_values_name_the_field(make, field):
     with pytest.raises(ParamError, match=field):
         make()
@@ -36,22 +39,27 @@ def test_bad_values_name_the_field(make, field):
 
 def test_load_params_toml(tmp_path):
     path = tmp_path / "car.toml"
-    path.write_text("[vehicle]\nmass_body_kg = 1600\nc_susp_nspm = 0\n[damper]\nk2 = 9.5\n"
-                    "[driver]\ntime_constant_s = 0.004\nsaturate = true\n")
+    path.write_text(
+        "[vehicle]\nmass_body_kg = 1600\nc_susp_nspm = 0\n[damper]\nk2 = 9.5\n"
+        "[driver]\ntime_constant_s = 0.004\nsaturate = true\n"
+    )
     ps = load_params(str(path))
     assert ps.vehicle.mass_body_kg == 1600.0 and ps.vehicle.c_susp_nspm == 0.0
     assert ps.damper.k2 == 9.5 and ps.damper.gamma == DamperParams().gamma
     assert ps.driver.time_constant_s == 0.004 and ps.driver.saturate is True
 
 
-@pytest.mark.parametrize("text,needle", [
-    ("[wheels]\nx = 1\n", "section [wheels]"),
-    ("[vehicle]\nmass = 1\n", "VehicleParams.mass: unknown field"),
-    ("[damper]\nbeta = \"big\"\n", "DamperParams.beta: expected a number"),
-    ("[vehicle]\nb_m = 0\n", "VehicleParams.b_m: must be > 0"),
-    ("[driver]\nsaturate = 1\n", "DriverParams.saturate: expected true/false"),
-    ("[vehicle\n", "not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "text,needle",
+    [
+        ("[wheels]\nx = 1\n", "section [wheels]"),
+        ("[vehicle]\nmass = 1\n", "VehicleParams.mass: unknown field"),
+        ('[damper]\nbeta = "big"\n', "DamperParams.beta: expected a number"),
+        ("[vehicle]\nb_m = 0\n", "VehicleParams.b_m: must be > 0"),
+        ("[driver]\nsaturate = 1\n", "DriverParams.saturate: expected true/false"),
+        ("[vehicle\n", "not valid TOML"),
+    ],
+)
 def test_load_params_errors(tmp_path, text, needle):
     path = tmp_path / "bad.toml"
     path.write_text(text)

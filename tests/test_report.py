@@ -14,11 +14,11 @@ import shlex
 import numpy as np
 import pytest
 
-from sim_plant import metrics
-from sim_plant.cli import main
-from sim_plant.params import VehicleParams
-from sim_plant.report_md import TITLES
-from sim_plant.trace import Trace
+from sim_plant.cli.main import main
+from sim_plant.offline import metrics
+from sim_plant.physics.params import VehicleParams
+from sim_plant.physics.trace import Trace
+from sim_plant.report.markdown import TITLES
 
 CASES = ("harmonic", "asymmetric", "sweep", "pulse", "random")
 STATIC_FL_N = VehicleParams().static_tyre_load_n()[0]
@@ -55,8 +55,12 @@ def _tables(md: str) -> dict[str, dict[str, tuple[float, float, float]]]:
             case = by_title.get(line[3:].strip())
             if case:
                 out[case] = {}
-        elif case and line.startswith("| ") and not line.startswith("| quantity") \
-                and not line.startswith("| the paper"):
+        elif (
+            case
+            and line.startswith("| ")
+            and not line.startswith("| quantity")
+            and not line.startswith("| the paper")
+        ):
             cells = [c.strip() for c in line.strip().strip("|").split("|")]
             if len(cells) == 4:
                 try:
@@ -140,7 +144,9 @@ def test_pulse_table_equals_metrics_of_csv(report):
         label = f"settling time {n}, 5 % of peak (s)"
         _close(t[label][0], metrics.settling_time(p.t, p[n], 0.05, onset), label)
         _close(t[label][1], metrics.settling_time(m.t, m[n], 0.05, onset), label)
-    assert metrics.settling_time(m.t, m.a_g, 0.05, onset) < m.t[-1] - onset  # the transient ends inside the run
+    assert (
+        metrics.settling_time(m.t, m.a_g, 0.05, onset) < m.t[-1] - onset
+    )  # the transient ends inside the run
 
 
 def test_random_table_and_psd_equal_metrics_of_csv(report):
@@ -203,7 +209,7 @@ def test_printed_commands_reproduce_the_runs(report, tmp_path):
         assert argv[0] == "mr-sim"
         i = argv.index("--out")
         target = tmp_path / "again.csv"
-        rc, err = _run(argv[1:i + 1] + [str(target)])
+        rc, err = _run(argv[1 : i + 1] + [str(target)])
         assert rc == 0, err
         again, stored = Trace.from_csv(str(target)), Trace.from_csv(str(out / argv[i + 1]))
         for name in stored.names:  # lockstep closed loop: the same numbers
@@ -219,9 +225,14 @@ def test_parallel_sweep_equals_serial(report, tmp_path):
     assert not (tmp_path / "harmonic.png").exists()
 
 
-@pytest.mark.parametrize("extra,needle", [(["--only", "bogus"], "unknown case bogus"),
-                                          (["--only", "sweep,nope"], "unknown case nope"),
-                                          (["--jobs", "0"], "--jobs")])
+@pytest.mark.parametrize(
+    "extra,needle",
+    [
+        (["--only", "bogus"], "unknown case bogus"),
+        (["--only", "sweep,nope"], "unknown case nope"),
+        (["--jobs", "0"], "--jobs"),
+    ],
+)
 def test_misuse_is_one_line_exit_2(tmp_path, extra, needle):
     rc, err = _run(["report", "--out", str(tmp_path / "r")] + extra)
     assert rc == 2

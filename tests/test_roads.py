@@ -8,8 +8,18 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from sim_plant.roads import (Harmonic, Pulse, Sweep, default_delay_s, iso8608, iso8608_gd0, iso8608_psd,
-                             load_profile_csv, sweep_amplitude_m, sweep_point)
+from sim_plant.physics.roads import (
+    Harmonic,
+    Pulse,
+    Sweep,
+    default_delay_s,
+    iso8608,
+    iso8608_gd0,
+    iso8608_psd,
+    load_profile_csv,
+    sweep_amplitude_m,
+    sweep_point,
+)
 
 T = np.linspace(-0.1, 3.0, 31001)
 
@@ -20,8 +30,11 @@ def fd(road, order):
     return np.gradient(lower, T, axis=0)
 
 
-@pytest.mark.parametrize("road", [Harmonic(0.02, 0.005, 1.5, 0.17), Pulse(), Sweep(0.5, 25.0, 3.0),
-                                  iso8608("C", 50 / 3.6, seed=2)], ids=["harmonic", "pulse", "sweep", "iso"])
+@pytest.mark.parametrize(
+    "road",
+    [Harmonic(0.02, 0.005, 1.5, 0.17), Pulse(), Sweep(0.5, 25.0, 3.0), iso8608("C", 50 / 3.6, seed=2)],
+    ids=["harmonic", "pulse", "sweep", "iso"],
+)
 def test_velocity_and_acceleration_are_derivatives(road):
     x = road.displacement(T)
     assert x.shape == (T.size, 4)
@@ -44,7 +57,11 @@ def test_velocity_and_acceleration_are_derivatives(road):
 
 
 def test_rear_is_front_delayed():
-    for road in (Harmonic(0.02, 0.01, 1.3, 0.2), Pulse(rear_delay_s=0.2), iso8608("B", 15.0, seed=4, rear_delay_s=0.2)):
+    for road in (
+        Harmonic(0.02, 0.01, 1.3, 0.2),
+        Pulse(rear_delay_s=0.2),
+        iso8608("B", 15.0, seed=4, rear_delay_s=0.2),
+    ):
         t = np.linspace(0.0, 2.0, 2001)
         front = road.displacement(t)
         rear = road.displacement(t + 0.2)
@@ -79,7 +96,7 @@ def test_sweep_amplitude_law():
 def test_iso8608_classes():
     assert iso8608_gd0("A") == pytest.approx(16e-6)
     assert iso8608_gd0("c") == pytest.approx(256e-6)
-    assert iso8608_gd0("H") == pytest.approx(16e-6 * 4 ** 7)
+    assert iso8608_gd0("H") == pytest.approx(16e-6 * 4**7)
     with pytest.raises(ValueError, match="class"):
         iso8608_gd0("Z")
 
@@ -124,7 +141,7 @@ def test_profile_csv(tmp_path):
     with open(path, "w") as fh:
         fh.write("distance_m,left_m,right_m\n")
         for row in zip(d, left, right):
-            fh.write("%.6f,%.9f,%.9f\n" % row)
+            fh.write("{:.6f},{:.9f},{:.9f}\n".format(*row))
     road = load_profile_csv(str(path), speed_mps=10.0)
     assert road.rear_delay_s == pytest.approx(0.276)
     t = np.array([0.25, 0.5])
@@ -137,13 +154,16 @@ def test_profile_csv(tmp_path):
         road.displacement(np.array([11.0]))
 
 
-@pytest.mark.parametrize("content,msg", [
-    ("", "header"),
-    ("x,y,z\n0,0,0\n", "header"),
-    ("distance_m,left_m,right_m\n0,0,0\n1,a,0\n2,0,0\n", "non-numeric"),
-    ("distance_m,left_m,right_m\n0,0,0\n1,0,0\n3,0,0\n", "equal steps"),
-    ("distance_m,left_m,right_m\n0,0,0\n", "at least 3"),
-])
+@pytest.mark.parametrize(
+    "content,msg",
+    [
+        ("", "header"),
+        ("x,y,z\n0,0,0\n", "header"),
+        ("distance_m,left_m,right_m\n0,0,0\n1,a,0\n2,0,0\n", "non-numeric"),
+        ("distance_m,left_m,right_m\n0,0,0\n1,0,0\n3,0,0\n", "equal steps"),
+        ("distance_m,left_m,right_m\n0,0,0\n", "at least 3"),
+    ],
+)
 def test_profile_csv_errors(tmp_path, content, msg):
     path = tmp_path / "bad.csv"
     path.write_text(content)
@@ -161,7 +181,7 @@ def test_bad_road_parameters():
 def test_pulse_onset_shifts_the_whole_pulse():
     import numpy as np
 
-    from sim_plant.roads import Pulse
+    from sim_plant.physics.roads import Pulse
 
     t = np.linspace(0.0, 1.0, 501)
     late, now = Pulse(start_s=0.5), Pulse()

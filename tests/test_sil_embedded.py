@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 from firmware_py.laws import LawGains
-from sim_plant.cli import main
-from sim_plant.cli_options import ControllerSpec
-from sim_plant.cli_sil import run_sil
-from sim_plant.metrics import rms
-from sim_plant.node import SensorModel
-from sim_plant.roads import Harmonic
-from sim_plant.runner import simulate
+from sim_plant.cli.main import main
+from sim_plant.cli.options import ControllerSpec
+from sim_plant.cli.sil import run_sil
+from sim_plant.closedloop.node import SensorModel
+from sim_plant.offline.metrics import rms
+from sim_plant.offline.runner import simulate
+from sim_plant.physics.roads import Harmonic
 
 ROAD = Harmonic(0.02, 0.02, 1.5, 0.17)
 SKYHOOK = ControllerSpec("skyhook", LawGains())
@@ -37,17 +37,22 @@ def test_accelerometer_corners_close_the_loop_and_beat_passive():
 
 
 def test_mixed_sensor_kinds_per_corner():
-    res = run_sil(ROAD, SKYHOOK, 2.0, 500.0, sensor=SensorModel(kinds=("velocity", "accel", "velocity", "accel")))
+    res = run_sil(
+        ROAD, SKYHOOK, 2.0, 500.0, sensor=SensorModel(kinds=("velocity", "accel", "velocity", "accel"))
+    )
     assert res.ecu.state.name == "RUNNING"
     assert [c.active_kind for c in res.ecu.corners] == ["velocity", "accel", "velocity", "accel"]
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["sil", "--pace", "realtime", "--duration", "1"], "--pace realtime needs"),
-    (["sil", "--control", "passive", "--duration", "1"], "needs no ECU"),
-    (["sil", "--bus", "virtual", "--ecu", "spawn", "--duration", "1"], "only --ecu embedded"),
-    (["sil", "--sensor-kind", "velocity,accel", "--duration", "1"], "one kind or four"),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["sil", "--pace", "realtime", "--duration", "1"], "--pace realtime needs"),
+        (["sil", "--control", "passive", "--duration", "1"], "needs no ECU"),
+        (["sil", "--bus", "virtual", "--ecu", "spawn", "--duration", "1"], "only --ecu embedded"),
+        (["sil", "--sensor-kind", "velocity,accel", "--duration", "1"], "one kind or four"),
+    ],
+)
 def test_sil_misuse_is_one_line_and_exit_2(argv, words, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err

@@ -22,11 +22,11 @@ from can_dbc.codec import CornerVelocity, DamperCommand, FrameStatus, default_ma
 from can_dbc.e2e import CounterStatus, CounterTracker
 from firmware_py import EcuConfig
 from firmware_py.laws import LawGains, make_law
-from sim_plant.cli_options import ControllerSpec
-from sim_plant.cli_sil import ecu_config_for, lockstep_ecu_config, run_sil, spawn_ecu
-from sim_plant.metrics import rms
-from sim_plant.roads import Harmonic
-from sim_plant.runner import simulate
+from sim_plant.cli.options import ControllerSpec
+from sim_plant.cli.sil import ecu_config_for, lockstep_ecu_config, run_sil, spawn_ecu
+from sim_plant.offline.metrics import rms
+from sim_plant.offline.runner import simulate
+from sim_plant.physics.roads import Harmonic
 
 pytestmark = pytest.mark.vcan
 
@@ -42,8 +42,9 @@ TIMEOUT_S = 30.0
 def _candump_path() -> str:
     path = shutil.which("candump")
     if path is None:
-        pytest.fail("candump (Debian package can-utils) is not installed") if os.environ.get("MR_VCAN") \
-            else pytest.skip("candump is not installed")
+        pytest.fail("candump (Debian package can-utils) is not installed") if os.environ.get(
+            "MR_VCAN"
+        ) else pytest.skip("candump is not installed")
     return path
 
 
@@ -53,7 +54,9 @@ class Capture:
     def __init__(self, channel: str, path) -> None:
         self.channel, self.path = channel, path
         self.out = open(path, "wb")
-        self.proc = subprocess.Popen([_candump_path(), "-L", "-r", str(1 << 23), channel], stdout=self.out, stderr=subprocess.PIPE)
+        self.proc = subprocess.Popen(
+            [_candump_path(), "-L", "-r", str(1 << 23), channel], stdout=self.out, stderr=subprocess.PIPE
+        )
         self.bus = can.Bus(interface="socketcan", channel=channel)
 
     def _wait_for(self, can_id: int, send: can.Message | None) -> None:
@@ -92,8 +95,13 @@ def test_capture_decodes_passes_e2e_and_commands_follow_the_law(vcan_channel, tm
     assert res.stats.cycles == 1000 and res.stats.missed_commands == 0
 
     # 1. the capture decodes with cantools' own command line against the project's DBC
-    out = subprocess.run([sys.executable, "-m", "cantools", "decode", "--single-line", str(dbc_path())],
-                         stdin=open(tmp_path / "capture.log"), capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "-m", "cantools", "decode", "--single-line", str(dbc_path())],
+        stdin=open(tmp_path / "capture.log"),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.count("DMP_Command(") >= 1000 and out.stdout.count("SNS_FL_Velocity(") == 1000
 
@@ -124,7 +132,12 @@ def test_capture_decodes_passes_e2e_and_commands_follow_the_law(vcan_channel, tm
                 got = d.value.currents_a[c]
                 this, prev = by_counter[c].get(echo), by_counter[c].get((echo - 1) % 15)
                 ok_this = this is not None and abs(got - this) <= LSB_A / 2 + 1e-9
-                assert ok_this or (prev is not None and abs(got - prev) <= LSB_A / 2 + 1e-9), (c, got, this, prev)
+                assert ok_this or (prev is not None and abs(got - prev) <= LSB_A / 2 + 1e-9), (
+                    c,
+                    got,
+                    this,
+                    prev,
+                )
                 same_burst &= ok_this
             n_checked += 1
             n_same_burst += same_burst
@@ -155,8 +168,17 @@ def test_killed_ecu_driver_falls_to_zero_and_restart_resumes_control(vcan_channe
             procs.append(spawn_ecu(cfg, "socketcan", vcan_channel, log_path=str(tmp_path / "ecu2.log")))
 
     try:
-        res = run_sil(ROAD, SKYHOOK, 3.0, RATE_HZ, bus="socketcan", channel=vcan_channel, ecu_mode="external",
-                      lockstep_timeout_s=0.01, on_cycle=on_cycle)
+        res = run_sil(
+            ROAD,
+            SKYHOOK,
+            3.0,
+            RATE_HZ,
+            bus="socketcan",
+            channel=vcan_channel,
+            ecu_mode="external",
+            lockstep_timeout_s=0.01,
+            on_cycle=on_cycle,
+        )
     finally:
         for p in procs:
             if p.poll() is None:
@@ -178,8 +200,11 @@ def test_killed_ecu_driver_falls_to_zero_and_restart_resumes_control(vcan_channe
     # after the restart the driver takes commands again and the new ECU is back in control: its
     # log holds a long stretch of Running commands with the law's currents
     m = default_matrix()
-    modes = [m.decode_message(f).value.mode for f in _read_log(tmp_path / "ecu2.log")
-             if f.arbitration_id == 0x100 and not f.is_rx][:-1]  # the last is its goodbye (FailSafe)
+    modes = [
+        m.decode_message(f).value.mode
+        for f in _read_log(tmp_path / "ecu2.log")
+        if f.arbitration_id == 0x100 and not f.is_rx
+    ][:-1]  # the last is its goodbye (FailSafe)
     assert modes.count(1) >= 300, {mode: modes.count(mode) for mode in set(modes)}
     assert node.driver.counters.accepted > 0 and cur[t > t_restart].max() > 0.0
 
@@ -197,8 +222,17 @@ def test_logs_at_full_rate_hold_every_frame_and_replay_to_the_same_commands(vcan
     sent and received, the two agree frame for frame, and the ECU's log replays through
     `mr-ecu replay` to the very commands it sent."""
     plant_log, ecu_log = tmp_path / "plant.log", tmp_path / "ecu.log"
-    res = run_sil(ROAD, SKYHOOK, 2.0, RATE_HZ, bus="socketcan", channel=vcan_channel, ecu_mode="spawn",
-                  log_path=str(plant_log), ecu_log_path=str(ecu_log))
+    res = run_sil(
+        ROAD,
+        SKYHOOK,
+        2.0,
+        RATE_HZ,
+        bus="socketcan",
+        channel=vcan_channel,
+        ecu_mode="spawn",
+        log_path=str(plant_log),
+        ecu_log_path=str(ecu_log),
+    )
     key = lambda m: (m.arbitration_id, bytes(m.data))  # noqa: E731
     plant, ecu = _read_log(plant_log), _read_log(ecu_log)
     plant_tx = [key(m) for m in plant if not m.is_rx]
@@ -210,15 +244,17 @@ def test_logs_at_full_rate_hold_every_frame_and_replay_to_the_same_commands(vcan
     # what one node sent is what the other logged as received, in order (the ECU also logged its
     # frames sent before the plant started and its final fail-safe frame after it stopped)
     assert ecu_rx == plant_tx
-    assert plant_rx == ecu_tx[len(ecu_tx) - len(plant_rx) - 1:-1] or set(plant_rx) <= set(ecu_tx)
+    assert plant_rx == ecu_tx[len(ecu_tx) - len(plant_rx) - 1 : -1] or set(plant_rx) <= set(ecu_tx)
 
     from firmware_py.cli import main as ecu_main
 
     out = tmp_path / "replayed.log"
     cfg = tmp_path / "ecu.toml"
-    cfg.write_text(lockstep_ecu_config(ecu_config_for(SKYHOOK, RATE_HZ, EcuConfig())).to_toml())  # as run_sil ran it
+    cfg.write_text(
+        lockstep_ecu_config(ecu_config_for(SKYHOOK, RATE_HZ, EcuConfig())).to_toml()
+    )  # as run_sil ran it
     assert ecu_main(["replay", str(ecu_log), "--out", str(out), "--config", str(cfg)]) == 0
     cmds = lambda frames: [key(m) for m in frames if m.arbitration_id == 0x100 and not m.is_rx]  # noqa: E731
     live, replayed = cmds(ecu)[:-1], cmds(_read_log(out))  # the live run's last one is the fail-safe goodbye
     assert len(replayed) >= len(live) - 1
-    assert replayed[:len(live)] == live[:len(replayed)]
+    assert replayed[: len(live)] == live[: len(replayed)]

@@ -8,11 +8,15 @@ import sys
 import numpy as np
 import pytest
 
-from sim_plant.cli import main
-from sim_plant.trace import Trace
+from sim_plant.cli.main import main
+from sim_plant.physics.trace import Trace
 
-REQUIRED = (["t", "a_g", "a_theta", "a_phi"] + [f"a_u{k}" for k in range(1, 5)] + [f"F_t{k}" for k in range(1, 5)]
-            + [f"i_{k}" for k in range(1, 5)])
+REQUIRED = (
+    ["t", "a_g", "a_theta", "a_phi"]
+    + [f"a_u{k}" for k in range(1, 5)]
+    + [f"F_t{k}" for k in range(1, 5)]
+    + [f"i_{k}" for k in range(1, 5)]
+)
 
 
 def run_cli(args, capsys):
@@ -23,9 +27,34 @@ def run_cli(args, capsys):
 
 def test_run_harmonic_writes_csv(tmp_path, capsys):
     out = tmp_path / "run.csv"
-    rc, text, err = run_cli(["run", "--road", "harmonic", "--amp-left", "0.02", "--amp-right", "0.02", "--freq", "1.5",
-                             "--delay", "0.17", "--control", "skyhook", "--kd", "3", "--m", "2", "--rate", "1000",
-                             "--duration", "2", "--out", str(out)], capsys)
+    rc, text, err = run_cli(
+        [
+            "run",
+            "--road",
+            "harmonic",
+            "--amp-left",
+            "0.02",
+            "--amp-right",
+            "0.02",
+            "--freq",
+            "1.5",
+            "--delay",
+            "0.17",
+            "--control",
+            "skyhook",
+            "--kd",
+            "3",
+            "--m",
+            "2",
+            "--rate",
+            "1000",
+            "--duration",
+            "2",
+            "--out",
+            str(out),
+        ],
+        capsys,
+    )
     assert rc == 0, err
     assert "rms a_g" in text
     tr = Trace.from_csv(str(out))
@@ -36,14 +65,28 @@ def test_run_harmonic_writes_csv(tmp_path, capsys):
     assert np.max(tr.i_1) > 0
 
 
-@pytest.mark.parametrize("args", [
-    ["--road", "pulse", "--amp-left", "0.02", "--amp-right", "0.01", "--delay", "0.17", "--control", "passive"],
-    ["--road", "sweep", "--f-start", "0.5", "--f-end", "5", "--control", "onoff"],
-    ["--road", "iso8608", "--class", "C", "--speed", "50", "--seed", "1", "--control", "hybrid"],
-    ["--road", "harmonic", "--control", "constant", "--current", "0.3"],
-    ["--road", "harmonic", "--control", "karnopp", "--rate", "500"],
-    ["--road", "harmonic", "--control", "groundhook"],
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        [
+            "--road",
+            "pulse",
+            "--amp-left",
+            "0.02",
+            "--amp-right",
+            "0.01",
+            "--delay",
+            "0.17",
+            "--control",
+            "passive",
+        ],
+        ["--road", "sweep", "--f-start", "0.5", "--f-end", "5", "--control", "onoff"],
+        ["--road", "iso8608", "--class", "C", "--speed", "50", "--seed", "1", "--control", "hybrid"],
+        ["--road", "harmonic", "--control", "constant", "--current", "0.3"],
+        ["--road", "harmonic", "--control", "karnopp", "--rate", "500"],
+        ["--road", "harmonic", "--control", "groundhook"],
+    ],
+)
 def test_run_roads_and_controls(args, capsys):
     rc, text, err = run_cli(["run", "--duration", "1"] + args, capsys)
     assert rc == 0, err
@@ -52,11 +95,27 @@ def test_run_roads_and_controls(args, capsys):
 def test_run_profile_and_metrics(tmp_path, capsys):
     prof = tmp_path / "road.csv"
     d = np.arange(0, 200.0, 0.05)
-    rows = ["distance_m,left_m,right_m"] + [f"{x:.3f},{0.01 * np.sin(x):.6f},{0.005 * np.sin(x):.6f}" for x in d]
+    rows = ["distance_m,left_m,right_m"] + [
+        f"{x:.3f},{0.01 * np.sin(x):.6f},{0.005 * np.sin(x):.6f}" for x in d
+    ]
     prof.write_text("\n".join(rows) + "\n")
     out = tmp_path / "p.csv"
-    rc, _, err = run_cli(["run", "--road", "profile", "--file", str(prof), "--speed", "50", "--duration", "3",
-                          "--out", str(out)], capsys)
+    rc, _, err = run_cli(
+        [
+            "run",
+            "--road",
+            "profile",
+            "--file",
+            str(prof),
+            "--speed",
+            "50",
+            "--duration",
+            "3",
+            "--out",
+            str(out),
+        ],
+        capsys,
+    )
     assert rc == 0, err
     rc, text, err = run_cli(["metrics", str(out), "--start", "1", "--end", "3"], capsys)
     assert rc == 0, err
@@ -78,14 +137,17 @@ def test_params_file(tmp_path, capsys):
     assert rc == 2 and "c0_nspm" in err and "> 0" in err
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["run", "--road", "profile"], "--file"),
-    (["run", "--road", "profile", "--file", "/nonexistent.csv"], "cannot read"),
-    (["run", "--control", "constant"], "--current"),
-    (["run", "--road", "iso8608", "--class", "Q"], "class"),
-    (["run", "--rate", "300", "--dt", "0.001"], "whole number"),
-    (["metrics", "/nonexistent.csv"], "cannot read"),
-])
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["run", "--road", "profile"], "--file"),
+        (["run", "--road", "profile", "--file", "/nonexistent.csv"], "cannot read"),
+        (["run", "--control", "constant"], "--current"),
+        (["run", "--road", "iso8608", "--class", "Q"], "class"),
+        (["run", "--rate", "300", "--dt", "0.001"], "whole number"),
+        (["metrics", "/nonexistent.csv"], "cannot read"),
+    ],
+)
 def test_errors_are_one_line(args, needle, capsys):
     rc, _, err = run_cli(args, capsys)
     assert rc == 2
@@ -111,16 +173,21 @@ def test_argparse_misuse_exits_nonzero(capsys):
 
 def test_sweep_subcommand(tmp_path, capsys):
     out = tmp_path / "s.csv"
-    rc, text, err = run_cli(["sweep", "--n", "4", "--f-start", "1", "--f-end", "4", "--settle", "3",
-                             "--out", str(out)], capsys)
+    rc, text, err = run_cli(
+        ["sweep", "--n", "4", "--f-start", "1", "--f-end", "4", "--settle", "3", "--out", str(out)], capsys
+    )
     assert rc == 0, err
     assert "T_ag peak passive" in text
     assert len(Trace.from_csv(str(out))) == 4
 
 
 def test_entry_point_error_has_no_traceback(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "sim_plant.cli", "metrics", str(tmp_path / "none.csv")],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sim_plant.cli.main", "metrics", str(tmp_path / "none.csv")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
 
@@ -129,18 +196,22 @@ def test_mr_sim_without_the_sim_extra_says_what_to_install():
     import subprocess
     import sys
 
-    code = ("import sys; sys.modules['numpy'] = None\n"
-            "from sim_plant.cli import main\n"
-            "sys.exit(main(['run', '--duration', '1']))\n")
+    code = (
+        "import sys; sys.modules['numpy'] = None\n"
+        "from sim_plant.cli.main import main\n"
+        "sys.exit(main(['run', '--duration', '1']))\n"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
-    assert r.stderr.count("\n") == 1 and "pip install 'mr-suspension[sim]'" in r.stderr and "numpy" in r.stderr
+    assert (
+        r.stderr.count("\n") == 1 and "pip install 'mr-suspension[sim]'" in r.stderr and "numpy" in r.stderr
+    )
 
 
 def test_usage_errors_are_one_line(capsys):
     import pytest as _pytest
 
-    from sim_plant.cli import main as sim_main
+    from sim_plant.cli.main import main as sim_main
 
     for argv in (["run", "--bogus"], [], ["sil", "--rate", "-1"], ["report"]):
         with _pytest.raises(SystemExit) as exc:

@@ -58,7 +58,12 @@ def recv_exactly(bus: can.BusABC, count: int) -> list[can.Message]:
 
 def same_frame(a: can.Message, b: can.Message) -> bool:
     return (a.arbitration_id, a.is_extended_id, a.is_remote_frame, a.dlc, bytes(a.data)) == (
-        b.arbitration_id, b.is_extended_id, b.is_remote_frame, b.dlc, bytes(b.data))
+        b.arbitration_id,
+        b.is_extended_id,
+        b.is_remote_frame,
+        b.dlc,
+        bytes(b.data),
+    )
 
 
 FRAMES = [
@@ -81,11 +86,13 @@ def test_python_can_round_trip_between_two_buses(bus_pair):
 
 def test_frame_sent_by_cansend_is_received(vcan_channel, bus_pair):
     _, rx = bus_pair
-    subprocess.run([can_utils("cansend"), vcan_channel, "1F334455#1122334455667788"],
-                   check=True, timeout=TIMEOUT_S)
+    subprocess.run(
+        [can_utils("cansend"), vcan_channel, "1F334455#1122334455667788"], check=True, timeout=TIMEOUT_S
+    )
     (msg,) = recv_exactly(rx, 1)
-    expected = can.Message(arbitration_id=0x1F334455, is_extended_id=True,
-                           data=bytes.fromhex("1122334455667788"))
+    expected = can.Message(
+        arbitration_id=0x1F334455, is_extended_id=True, data=bytes.fromhex("1122334455667788")
+    )
     assert same_frame(msg, expected), msg
 
 
@@ -117,8 +124,9 @@ def has_id(can_id: int):
 
 def test_candump_captures_frames_sent_by_python_can(vcan_channel, bus_pair, tmp_path):
     tx, _ = bus_pair
-    dump = subprocess.Popen([can_utils("candump"), "-L", vcan_channel],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    dump = subprocess.Popen(
+        [can_utils("candump"), "-L", vcan_channel], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
     try:
         reader = LineReader(dump.stdout.fileno())
         deadline = time.monotonic() + TIMEOUT_S

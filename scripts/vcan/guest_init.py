@@ -42,8 +42,10 @@ def _check(ret: int, what: str) -> None:
 
 def mount(source: str, target: str, fstype: str, data: str = "") -> None:
     os.makedirs(target, exist_ok=True)
-    _check(LIBC.mount(source.encode(), target.encode(), fstype.encode(), 0,
-                      data.encode() or None), f"mount {fstype} on {target}")
+    _check(
+        LIBC.mount(source.encode(), target.encode(), fstype.encode(), 0, data.encode() or None),
+        f"mount {fstype} on {target}",
+    )
 
 
 def insmod(path: str) -> None:
@@ -63,16 +65,22 @@ def setup_system(modules: list[str], channel: str) -> None:
         mount("devtmpfs", "/dev", "devtmpfs")
     mount("tmpfs", "/dev/shm", "tmpfs", "mode=1777")
     mount("devpts", "/dev/pts", "devpts", "mode=620,ptmxmode=666")
-    for name, target in (("fd", "/proc/self/fd"), ("stdin", "/proc/self/fd/0"),
-                         ("stdout", "/proc/self/fd/1"), ("stderr", "/proc/self/fd/2")):
+    for name, target in (
+        ("fd", "/proc/self/fd"),
+        ("stdin", "/proc/self/fd/0"),
+        ("stdout", "/proc/self/fd/1"),
+        ("stderr", "/proc/self/fd/2"),
+    ):
         if not os.path.lexists(f"/dev/{name}"):
             os.symlink(target, f"/dev/{name}")
     for path in modules:
         insmod(path)
     env = {"PATH": PATH_DEFAULT}
-    for cmd in (["ip", "link", "set", "up", "lo"],
-                ["ip", "link", "add", "dev", channel, "type", "vcan"],
-                ["ip", "link", "set", "up", channel]):
+    for cmd in (
+        ["ip", "link", "set", "up", "lo"],
+        ["ip", "link", "add", "dev", channel, "type", "vcan"],
+        ["ip", "link", "set", "up", channel],
+    ):
         subprocess.run(cmd, check=True, env=env)
 
 
@@ -89,7 +97,7 @@ def _pump(src: int, dst: int) -> None:
     while chunk := os.read(src, 65536):
         view = memoryview(chunk)
         while view:
-            view = view[os.write(dst, view):]
+            view = view[os.write(dst, view) :]
 
 
 def run_command(run_dir: str) -> int:
@@ -113,9 +121,16 @@ def run_command(run_dir: str) -> int:
     for t in pumps:
         t.start()
     try:
-        proc = subprocess.Popen(argv, env=env, cwd=cwd, stdin=subprocess.DEVNULL,
-                                stdout=child_fds[0], stderr=child_fds[1],
-                                restore_signals=True, start_new_session=True)
+        proc = subprocess.Popen(
+            argv,
+            env=env,
+            cwd=cwd,
+            stdin=subprocess.DEVNULL,
+            stdout=child_fds[0],
+            stderr=child_fds[1],
+            restore_signals=True,
+            start_new_session=True,
+        )
     except OSError as exc:
         os.write(outs[1], f"with-vcan: cannot run {argv[0].decode(errors='replace')}: {exc}\n".encode())
         return 127

@@ -69,10 +69,14 @@ def main() -> None:
     host = json.loads(subprocess.run(me, check=True, capture_output=True, text=True).stdout)
     guest_out = subprocess.run([WITH_VCAN, *me], check=True, capture_output=True, text=True, env=env)
     guest = json.loads(guest_out.stdout)
-    for key, label in (("loop_s", f"pure-Python loop, {LOOP_N:,} iterations"),
-                       ("import_s", "python -c 'import numpy, cantools'")):
-        print(f"{label:42s} host {host[key]:6.3f} s  guest {guest[key]:6.3f} s"
-              f"  ratio {guest[key] / host[key]:5.2f}")
+    for key, label in (
+        ("loop_s", f"pure-Python loop, {LOOP_N:,} iterations"),
+        ("import_s", "python -c 'import numpy, cantools'"),
+    ):
+        print(
+            f"{label:42s} host {host[key]:6.3f} s  guest {guest[key]:6.3f} s"
+            f"  ratio {guest[key] / host[key]:5.2f}"
+        )
 
 
 if __name__ == "__main__":

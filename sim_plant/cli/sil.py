@@ -22,11 +22,16 @@ from dataclasses import dataclass
 
 import can
 
-from . import sil
-from .cli_options import add_road_and_control_args, controller_spec_from_args, params_from_args, road_from_args
-from .node import COMMAND_TIMEOUT_S, DamperDriver, PlantNode, SensorModel
-from .plant import Plant
-from .runner import step_grid
+from sim_plant.cli.options import (
+    add_road_and_control_args,
+    controller_spec_from_args,
+    params_from_args,
+    road_from_args,
+)
+from sim_plant.closedloop import sil
+from sim_plant.closedloop.node import COMMAND_TIMEOUT_S, DamperDriver, PlantNode, SensorModel
+from sim_plant.offline.runner import step_grid
+from sim_plant.physics.plant import Plant
 
 BUSES = ("virtual", "socketcan")
 ECU_MODES = ("embedded", "spawn", "external")
@@ -34,7 +39,7 @@ ECU_MODES = ("embedded", "spawn", "external")
 
 @dataclass
 class SilResult:
-    trace: object  # sim_plant.trace.Trace
+    trace: object  # sim_plant.physics.trace.Trace
     stats: sil.SilStats
     ecu: object | None  # the embedded firmware_py.Ecu (None when the ECU ran elsewhere)
     node: PlantNode
@@ -62,17 +67,30 @@ def lockstep_ecu_config(cfg):
     the plant, and a pause of the plant (a descheduled process, a slow guest) must not look like
     silent sensors, so staleness takes LOCKSTEP_STALE_CYCLES timer cycles. Only the bench's timing
     changes: the law, limits and validity checks are the configured ones."""
-    return cfg.replace(backup_margin_s=cfg.period_s, stale_cycles=max(cfg.stale_cycles, LOCKSTEP_STALE_CYCLES))
+    return cfg.replace(
+        backup_margin_s=cfg.period_s, stale_cycles=max(cfg.stale_cycles, LOCKSTEP_STALE_CYCLES)
+    )
 
 
-def spawn_ecu(cfg, interface: str, channel: str, log_path: str | None = None,
-              extra_env: dict | None = None) -> subprocess.Popen:
+def spawn_ecu(
+    cfg, interface: str, channel: str, log_path: str | None = None, extra_env: dict | None = None
+) -> subprocess.Popen:
     """Start ``mr-ecu run`` in its own process on the given bus."""
     fd, path = tempfile.mkstemp(prefix="mr-ecu-", suffix=".toml")
     with os.fdopen(fd, "w") as f:
         f.write(cfg.to_toml())
-    cmd = [sys.executable, "-m", "firmware_py.cli", "run", "--config", path, "--interface", interface,
-           "--channel", channel]
+    cmd = [
+        sys.executable,
+        "-m",
+        "firmware_py.cli",
+        "run",
+        "--config",
+        path,
+        "--interface",
+        interface,
+        "--channel",
+        channel,
+    ]
     if log_path:
         cmd += ["--log", log_path]
     env = dict(os.environ, **(extra_env or {}))
@@ -93,14 +111,30 @@ def wait_for_ecu(bus: can.BusABC, timeout_s: float = 20.0, clock=time.monotonic)
     return False
 
 
-def run_sil(road, spec, duration_s: float, rate_hz: float = 500.0, *, params=None, bus: str = "virtual",
-            channel: str | None = None, ecu_mode: str | None = None, pace: str = "lockstep",
-            log_path: str | None = None, ecu_config=None, sensor: SensorModel = SensorModel(),
-            command_timeout_s: float = COMMAND_TIMEOUT_S, dt_s: float | None = None,
-            record_rate_hz: float | None = 1000.0, injector=None, lockstep_timeout_s: float = 0.5,
-            ecu_log_path: str | None = None, on_cycle=None) -> SilResult:
+def run_sil(
+    road,
+    spec,
+    duration_s: float,
+    rate_hz: float = 500.0,
+    *,
+    params=None,
+    bus: str = "virtual",
+    channel: str | None = None,
+    ecu_mode: str | None = None,
+    pace: str = "lockstep",
+    log_path: str | None = None,
+    ecu_config=None,
+    sensor: SensorModel = SensorModel(),
+    command_timeout_s: float = COMMAND_TIMEOUT_S,
+    dt_s: float | None = None,
+    record_rate_hz: float | None = 1000.0,
+    injector=None,
+    lockstep_timeout_s: float = 0.5,
+    ecu_log_path: str | None = None,
+    on_cycle=None,
+) -> SilResult:
     """Closed loop of the car and the firmware over a python-can bus; see the module doc."""
-    from .params import DamperParams, DriverParams, ParamSet, VehicleParams
+    from sim_plant.physics.params import DamperParams, DriverParams, ParamSet, VehicleParams
 
     params = params or ParamSet(VehicleParams(), DamperParams(), DriverParams())
     if bus not in BUSES:
@@ -127,11 +161,21 @@ def run_sil(road, spec, duration_s: float, rate_hz: float = 500.0, *, params=Non
         from firmware_py import Ecu
 
         chan = channel or f"mr-sil-{uuid.uuid4().hex}"
-        with can.Bus(interface="virtual", channel=chan) as plant_bus, \
-                can.Bus(interface="virtual", channel=chan) as ecu_bus:
+        with (
+            can.Bus(interface="virtual", channel=chan) as plant_bus,
+            can.Bus(interface="virtual", channel=chan) as ecu_bus,
+        ):
             ecu = Ecu(cfg)
-            stats = sil.run(node, plant_bus, duration_s, rate_hz=rate_hz, pace="lockstep",
-                            ecu=sil.EmbeddedEcu(ecu, ecu_bus), log_path=log_path, **hooks)
+            stats = sil.run(
+                node,
+                plant_bus,
+                duration_s,
+                rate_hz=rate_hz,
+                pace="lockstep",
+                ecu=sil.EmbeddedEcu(ecu, ecu_bus),
+                log_path=log_path,
+                **hooks,
+            )
         return SilResult(plant.trace(), stats, ecu, node)
 
     channel = channel or "vcan0"
@@ -144,8 +188,16 @@ def run_sil(road, spec, duration_s: float, rate_hz: float = 500.0, *, params=Non
                 proc = spawn_ecu(cfg, "socketcan", channel, ecu_log_path)
             if not wait_for_ecu(plant_bus):
                 raise OSError(f"no ECU answered on {channel}")
-            stats = sil.run(node, plant_bus, duration_s, rate_hz=rate_hz, pace=pace, log_path=log_path,
-                            lockstep_timeout_s=lockstep_timeout_s, **hooks)
+            stats = sil.run(
+                node,
+                plant_bus,
+                duration_s,
+                rate_hz=rate_hz,
+                pace=pace,
+                log_path=log_path,
+                lockstep_timeout_s=lockstep_timeout_s,
+                **hooks,
+            )
         finally:
             if proc is not None:
                 proc.terminate()
@@ -158,22 +210,34 @@ def run_sil(road, spec, duration_s: float, rate_hz: float = 500.0, *, params=Non
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("sil", help="closed loop: the car and the firmware over CAN",
-                              description="Closed loop of the simulated car and the real firmware over CAN.",
-                              allow_abbrev=False)
+    p = subparsers.add_parser(
+        "sil",
+        help="closed loop: the car and the firmware over CAN",
+        description="Closed loop of the simulated car and the real firmware over CAN.",
+        allow_abbrev=False,
+    )
     add_road_and_control_args(p)
     p.set_defaults(rate=500.0)
     b = p.add_argument_group("bus")
     b.add_argument("--bus", choices=BUSES, default="virtual", help="python-can interface (default virtual)")
     b.add_argument("--channel", help="bus channel (socketcan default vcan0)")
-    b.add_argument("--ecu", dest="ecu_mode", choices=ECU_MODES,
-                   help="embedded (virtual), spawn `mr-ecu run` (socketcan default), or external")
+    b.add_argument(
+        "--ecu",
+        dest="ecu_mode",
+        choices=ECU_MODES,
+        help="embedded (virtual), spawn `mr-ecu run` (socketcan default), or external",
+    )
     b.add_argument("--pace", choices=sil.PACINGS, default="lockstep", help="lockstep (default) or realtime")
     b.add_argument("--log", help="log every frame (python-can format by extension: .log .asc .blf)")
     b.add_argument("--ecu-config", help="base ECU configuration (TOML); --control options override the law")
-    b.add_argument("--sensor-kind", default="velocity",
-                   help="velocity | accel, for all corners or per corner as FL,FR,RL,RR (e.g. velocity,accel,...)")
-    b.add_argument("--fault", action="append", default=[], help="inject a fault (repeatable), e.g. drop:rate=0.1")
+    b.add_argument(
+        "--sensor-kind",
+        default="velocity",
+        help="velocity | accel, for all corners or per corner as FL,FR,RL,RR (e.g. velocity,accel,...)",
+    )
+    b.add_argument(
+        "--fault", action="append", default=[], help="inject a fault (repeatable), e.g. drop:rate=0.1"
+    )
     n = p.add_argument_group("sensor imperfections (seeded by --seed)")
     n.add_argument("--velocity-noise", type=float, default=0.0, help="velocity sensors: white noise std, m/s")
     n.add_argument("--velocity-bias", type=float, default=0.0, help="velocity sensors: bias, m/s")
@@ -192,13 +256,18 @@ def _sensor_model(args) -> SensorModel:
     for name in ("velocity_noise", "accel_noise"):
         if not getattr(args, name) >= 0:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
-    return SensorModel(kinds=tuple(kinds), velocity_noise_mps=args.velocity_noise,
-                       velocity_bias_mps=args.velocity_bias, accel_noise_mps2=args.accel_noise,
-                       accel_bias_mps2=args.accel_bias, seed=args.seed)
+    return SensorModel(
+        kinds=tuple(kinds),
+        velocity_noise_mps=args.velocity_noise,
+        velocity_bias_mps=args.velocity_bias,
+        accel_noise_mps2=args.accel_noise,
+        accel_bias_mps2=args.accel_bias,
+        seed=args.seed,
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    from .metrics import summary
+    from sim_plant.offline.metrics import summary
 
     params = params_from_args(args)
     road = road_from_args(args, params)
@@ -210,21 +279,38 @@ def run(args: argparse.Namespace) -> int:
         base = EcuConfig.from_toml(args.ecu_config)
     injector = None
     if args.fault:
-        from .faults import FaultInjector, parse_faults
+        from sim_plant.closedloop.faults import FaultInjector, parse_faults
 
         injector = FaultInjector(parse_faults(args.fault), seed=args.seed)
-    res = run_sil(road, spec, args.duration, args.rate, params=params, bus=args.bus, channel=args.channel,
-                  ecu_mode=args.ecu_mode, pace=args.pace, log_path=args.log, ecu_config=base,
-                  sensor=_sensor_model(args), dt_s=args.dt, record_rate_hz=args.record_rate,
-                  injector=injector)
+    res = run_sil(
+        road,
+        spec,
+        args.duration,
+        args.rate,
+        params=params,
+        bus=args.bus,
+        channel=args.channel,
+        ecu_mode=args.ecu_mode,
+        pace=args.pace,
+        log_path=args.log,
+        ecu_config=base,
+        sensor=_sensor_model(args),
+        dt_s=args.dt,
+        record_rate_hz=args.record_rate,
+        injector=injector,
+    )
     if args.out:
         res.trace.to_csv(args.out)
     st = res.stats
     s = summary(res.trace, vehicle=params.vehicle)
-    print(f"{args.road} road, {spec.name} over {args.bus} ({args.pace}), {args.duration:g} s at {args.rate:g} Hz "
-          f"in {st.wall_s:.2f} s wall ({st.cycles * (1 / args.rate) / max(st.wall_s, 1e-9):.1f}x real time)")
-    print(f"  cycles {st.cycles}  commands {st.commands}  missed {st.missed_commands}  "
-          f"frames sent {st.frames_sent}  received {st.frames_received}")
+    print(
+        f"{args.road} road, {spec.name} over {args.bus} ({args.pace}), {args.duration:g} s at {args.rate:g} Hz "
+        f"in {st.wall_s:.2f} s wall ({st.cycles * (1 / args.rate) / max(st.wall_s, 1e-9):.1f}x real time)"
+    )
+    print(
+        f"  cycles {st.cycles}  commands {st.commands}  missed {st.missed_commands}  "
+        f"frames sent {st.frames_sent}  received {st.frames_received}"
+    )
     print(f"  rms a_g {s['rms_a_g']:.4f} m/s^2   peak a_g {s['peak_a_g']:.4f} m/s^2")
     if injector is not None:
         print(f"  faults: {injector.counters.summary()}")

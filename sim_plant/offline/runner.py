@@ -7,7 +7,7 @@ road and/or parameter set per run) in one call. ``controller`` is a callable
 Controllers made by ``firmware_py.laws.make_law`` take a fused fast path: the law function of
 firmware_py.laws itself (the same source, compiled by numba with a namedtuple standing in for
 LawGains) is evaluated inside the integration kernel. Any other callable takes the generic
-path through :class:`~sim_plant.plant.Plant`; both give the same numbers (tested).
+path through :class:`~sim_plant.physics.plant.Plant`; both give the same numbers (tested).
 """
 
 from __future__ import annotations
@@ -20,12 +20,20 @@ import numba
 import numpy as np
 
 from firmware_py import laws as _laws
-
-from .integrator import DEFAULT_DT_S, rk4_step
-from .model import N_OUT, N_STATE, OUT_INDEX, OUTPUT_COLUMNS, corner_velocities, outputs, pack_params, static_state
-from .params import DamperParams, DriverParams, VehicleParams
-from .plant import Plant, road_columns, steps_in
-from .trace import Trace
+from sim_plant.physics.integrator import DEFAULT_DT_S, rk4_step
+from sim_plant.physics.model import (
+    N_OUT,
+    N_STATE,
+    OUT_INDEX,
+    OUTPUT_COLUMNS,
+    corner_velocities,
+    outputs,
+    pack_params,
+    static_state,
+)
+from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
+from sim_plant.physics.plant import Plant, road_columns, steps_in
+from sim_plant.physics.trace import Trace
 
 #: numba stand-in for firmware_py.laws.LawGains (same field names, floats)
 LawGainsTuple = collections.namedtuple("LawGainsTuple", [f.name for f in fields(_laws.LawGains)])
@@ -44,7 +52,9 @@ def _compile_laws():
         compiled[name] = numba.njit(cache=True)(clone)
         ns[fn.__name__] = compiled[name]
     lim = _laws.limit_current
-    ns["limit_current"] = numba.njit(cache=True)(types.FunctionType(lim.__code__, ns, lim.__name__, lim.__defaults__))
+    ns["limit_current"] = numba.njit(cache=True)(
+        types.FunctionType(lim.__code__, ns, lim.__name__, lim.__defaults__)
+    )
     return compiled, ns["limit_current"]
 
 
@@ -82,12 +92,12 @@ def _run_law(x, step0, h, subs, n_ctrl, law_id, g, i_max, xr, p, rec_every, cols
     vw = np.empty(4)
     n_rec = 0
     j = 0
-    for c in range(n_ctrl):
+    for _c in range(n_ctrl):
         if law_id >= 0:
             corner_velocities(x, p, vb, vw)
             for k in range(4):
                 cmd[k] = _LIMIT_JIT(_law(law_id, vb[k], vw[k], g), i_max)
-        for s in range(subs):
+        for _s in range(subs):
             rk4_step(x, cmd, xr[2 * j], xr[2 * j + 1], xr[2 * j + 2], p, h, work)
             j += 1
             if (step0 + j) % rec_every == 0:
@@ -103,8 +113,9 @@ def _run_law(x, step0, h, subs, n_ctrl, law_id, g, i_max, xr, p, rec_every, cols
 @numba.njit(cache=True, parallel=True)
 def _run_law_batch(X, step0, h, subs, n_ctrl, law_id, g, i_max, XR, P, rec_every, cols, OUT, CMD, status):
     for b in numba.prange(X.shape[0]):
-        status[b] = _run_law(X[b], step0, h, subs, n_ctrl, law_id, g, i_max, XR[b], P[b],
-                             rec_every, cols, OUT[b], CMD[b])
+        status[b] = _run_law(
+            X[b], step0, h, subs, n_ctrl, law_id, g, i_max, XR[b], P[b], rec_every, cols, OUT[b], CMD[b]
+        )
 
 
 def gains_tuple(gains) -> LawGainsTuple:
@@ -140,14 +151,33 @@ def step_grid(duration_s, rate_hz, dt_s, record_rate_hz):
     return dt_s, subs, max(rec_every, 1), n_ctrl
 
 
-def simulate(road, controller, duration_s: float, rate_hz: float = 1000.0, suspension: str = "mr",
-             vehicle: VehicleParams | None = None, damper: DamperParams | None = None,
-             driver: DriverParams | None = None, dt_s: float | None = None,
-             record_rate_hz: float | None = 1000.0, generic: bool = False) -> Trace:
+def simulate(
+    road,
+    controller,
+    duration_s: float,
+    rate_hz: float = 1000.0,
+    suspension: str = "mr",
+    vehicle: VehicleParams | None = None,
+    damper: DamperParams | None = None,
+    driver: DriverParams | None = None,
+    dt_s: float | None = None,
+    record_rate_hz: float | None = 1000.0,
+    generic: bool = False,
+) -> Trace:
     """One run; ``generic=True`` forces the Python-callable path even for a known law."""
     if law_of(controller) is not None and not generic:
-        return simulate_batch([road], controller, duration_s, rate_hz, suspension, [vehicle], [damper],
-                              [driver], dt_s, record_rate_hz)[0]
+        return simulate_batch(
+            [road],
+            controller,
+            duration_s,
+            rate_hz,
+            suspension,
+            [vehicle],
+            [damper],
+            [driver],
+            dt_s,
+            record_rate_hz,
+        )[0]
     dt_s, subs, rec_every, n_ctrl = step_grid(duration_s, rate_hz, dt_s, record_rate_hz)
     plant = Plant(road, suspension, vehicle, damper, driver, dt_s, rec_every * dt_s)
     period = subs * dt_s
@@ -171,9 +201,19 @@ def _per_run(values, n, default):
     return [default if v is None else v for v in values]
 
 
-def simulate_batch(roads, controller, duration_s: float, rate_hz: float = 1000.0, suspension: str = "mr",
-                   vehicles=None, dampers=None, drivers=None, dt_s: float | None = None,
-                   record_rate_hz: float | None = 1000.0, columns=None) -> list[Trace]:
+def simulate_batch(
+    roads,
+    controller,
+    duration_s: float,
+    rate_hz: float = 1000.0,
+    suspension: str = "mr",
+    vehicles=None,
+    dampers=None,
+    drivers=None,
+    dt_s: float | None = None,
+    record_rate_hz: float | None = 1000.0,
+    columns=None,
+) -> list[Trace]:
     """Many runs of the same duration and controller in one call (parallel over runs).
 
     ``roads``: a list (one per run); ``vehicles``/``dampers``/``drivers``: None, one, or one per
@@ -213,13 +253,30 @@ def simulate_batch(roads, controller, duration_s: float, rate_hz: float = 1000.0
         OUT = np.empty((nb, n_rec, len(cols)))
         if law is not None:
             law_id, gains = law
-            _run_law_batch(X, step0, dt_s, subs, nc, law_id, gains_tuple(gains), _laws.I_MAX_A, XR, P,
-                           rec_every, cols, OUT, CMD, status)
+            _run_law_batch(
+                X,
+                step0,
+                dt_s,
+                subs,
+                nc,
+                law_id,
+                gains_tuple(gains),
+                _laws.I_MAX_A,
+                XR,
+                P,
+                rec_every,
+                cols,
+                OUT,
+                CMD,
+                status,
+            )
         else:
             _generic_chunk(controller, X, step0, dt_s, subs, nc, XR, P, rec_every, cols, OUT, CMD, status)
         if np.any(status < 0):
-            raise FloatingPointError(f"integration diverged in [{step0 * dt_s:.3f}, "
-                                     f"{(step0 + nc * subs) * dt_s:.3f}] s; reduce dt_s")
+            raise FloatingPointError(
+                f"integration diverged in [{step0 * dt_s:.3f}, "
+                f"{(step0 + nc * subs) * dt_s:.3f}] s; reduce dt_s"
+            )
         parts.append(OUT)
         k0 = step0 // rec_every + 1
         times.append((k0 + np.arange(n_rec)) * rec_every * dt_s)
@@ -250,8 +307,22 @@ def _generic_chunk(controller, X, step0, h, subs, nc, XR, P, rec_every, cols, OU
         s0 = step0 + c * subs
         j0 = 2 * c * subs
         for b in range(nb):
-            got = _run_law(X[b], s0, h, subs, 1, NO_LAW, gains_tuple(_laws.LawGains()), 0.0,
-                           XR[b, j0:j0 + 2 * subs + 1], P[b], rec_every, cols, OUT[b, n_rec[b]:], CMD[b])
+            got = _run_law(
+                X[b],
+                s0,
+                h,
+                subs,
+                1,
+                NO_LAW,
+                gains_tuple(_laws.LawGains()),
+                0.0,
+                XR[b, j0 : j0 + 2 * subs + 1],
+                P[b],
+                rec_every,
+                cols,
+                OUT[b, n_rec[b] :],
+                CMD[b],
+            )
             if got < 0:
                 status[b] = -1
                 return

@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import re
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import can
 
-from .node import NO_ECHO
+from sim_plant.closedloop.node import NO_ECHO
 
 PACINGS = ("lockstep", "realtime")
 _IFACE = re.compile(r"[a-z]+[0-9]{1,3}")  # network interface names such as can0, vcan0
@@ -82,9 +82,16 @@ class _Recorder:
             # a channel like "vcan0" goes into the log; an in-process virtual channel's generated
             # name does not (BLF would read a number out of it and overflow its channel field)
             channel = msg.channel if isinstance(msg.channel, str) and _IFACE.fullmatch(msg.channel) else None
-            m = can.Message(timestamp=t_s, arbitration_id=msg.arbitration_id, data=msg.data,
-                            is_extended_id=msg.is_extended_id, is_rx=rx, channel=channel,
-                            is_error_frame=msg.is_error_frame, is_remote_frame=msg.is_remote_frame)
+            m = can.Message(
+                timestamp=t_s,
+                arbitration_id=msg.arbitration_id,
+                data=msg.data,
+                is_extended_id=msg.is_extended_id,
+                is_rx=rx,
+                channel=channel,
+                is_error_frame=msg.is_error_frame,
+                is_remote_frame=msg.is_remote_frame,
+            )
             self.logger(m)
 
     def close(self) -> None:
@@ -92,14 +99,24 @@ class _Recorder:
             self.logger.stop()
 
 
-def run(node, bus: can.BusABC, duration_s: float, *, rate_hz: float = 500.0, pace: str = "lockstep",
-        ecu: EmbeddedEcu | None = None, lockstep_timeout_s: float = 0.5, log_path: str | None = None,
-        on_cycle: Callable[[int], None] | None = None, bus_filter: Callable | None = None,
-        clock: Callable[[], float] = time.perf_counter) -> SilStats:
+def run(
+    node,
+    bus: can.BusABC,
+    duration_s: float,
+    *,
+    rate_hz: float = 500.0,
+    pace: str = "lockstep",
+    ecu: EmbeddedEcu | None = None,
+    lockstep_timeout_s: float = 0.5,
+    log_path: str | None = None,
+    on_cycle: Callable[[int], None] | None = None,
+    bus_filter: Callable | None = None,
+    clock: Callable[[], float] = time.perf_counter,
+) -> SilStats:
     """Run the closed loop for ``duration_s`` of simulated time; the plant records the trace.
 
     ``bus_filter(msgs, t_s, rx) -> msgs`` lets a fault injector drop, delay, corrupt or add frames
-    on their way (see :mod:`sim_plant.faults`). ``on_cycle(k)`` is called at the start of each cycle.
+    on their way (see :mod:`sim_plant.closedloop.faults`). ``on_cycle(k)`` is called at the start of each cycle.
     """
     if pace not in PACINGS:
         raise ValueError(f"pace must be one of {', '.join(PACINGS)}, got {pace!r}")

@@ -1,7 +1,7 @@
 """Recorded simulation samples: named columns of numpy arrays, and their CSV form.
 
 CSV: one header line of column names, then one row per sample, SI units (m, rad, m/s, m/s^2,
-rad/s^2, N, A). Columns are ``t`` then sim_plant.model.OUTPUT_COLUMNS, then the road's
+rad/s^2, N, A). Columns are ``t`` then sim_plant.physics.model.OUTPUT_COLUMNS, then the road's
 velocity and acceleration under each wheel, ``v_r1..4`` and ``a_r1..4``.
 """
 
@@ -48,7 +48,7 @@ class Trace:
     def names(self) -> list[str]:
         return list(self.columns)
 
-    def window(self, start_s: float | None = None, end_s: float | None = None) -> "Trace":
+    def window(self, start_s: float | None = None, end_s: float | None = None) -> Trace:
         """Samples with start_s <= t <= end_s."""
         t = self["t"]
         keep = np.ones(len(t), dtype=bool)
@@ -70,7 +70,7 @@ class Trace:
             raise ValueError(f"cannot write {path}: {exc.strerror}") from None
 
     @classmethod
-    def from_csv(cls, path: str) -> "Trace":
+    def from_csv(cls, path: str) -> Trace:
         """Read a CSV written by :meth:`to_csv` (or any CSV with a header and numbers)."""
         try:
             with open(path, newline="") as fh:

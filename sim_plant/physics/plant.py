@@ -15,10 +15,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .integrator import DEFAULT_DT_S, integrate_hold
-from .model import N_OUT, OUTPUT_COLUMNS, outputs, pack_params, static_state
-from .params import DamperParams, DriverParams, VehicleParams
-from .trace import Trace
+from sim_plant.physics.integrator import DEFAULT_DT_S, integrate_hold
+from sim_plant.physics.model import N_OUT, OUTPUT_COLUMNS, outputs, pack_params, static_state
+from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
+from sim_plant.physics.trace import Trace
 
 ALL_COLS = np.arange(N_OUT, dtype=np.int64)
 _I = {name: k for k, name in enumerate(OUTPUT_COLUMNS)}
@@ -56,9 +56,16 @@ def road_columns(road, t: np.ndarray) -> dict[str, np.ndarray]:
 class Plant:
     """One simulated car advanced in fixed RK4 steps of ``dt_s`` under held commands."""
 
-    def __init__(self, road, suspension: str = "mr", vehicle: VehicleParams | None = None,
-                 damper: DamperParams | None = None, driver: DriverParams | None = None,
-                 dt_s: float = DEFAULT_DT_S, record_dt_s: float | None = 1e-3):
+    def __init__(
+        self,
+        road,
+        suspension: str = "mr",
+        vehicle: VehicleParams | None = None,
+        damper: DamperParams | None = None,
+        driver: DriverParams | None = None,
+        dt_s: float = DEFAULT_DT_S,
+        record_dt_s: float | None = 1e-3,
+    ):
         self.road = road
         self.suspension = suspension
         self.vehicle = vehicle or VehicleParams()
@@ -71,7 +78,9 @@ class Plant:
         self._x = static_state(self.vehicle, self.damper, suspension)
         self._cmd = np.zeros(4)
         self._step = 0
-        self._rec_every = 0 if record_dt_s is None else max(1, steps_in(record_dt_s, self.dt_s, "record_dt_s"))
+        self._rec_every = (
+            0 if record_dt_s is None else max(1, steps_in(record_dt_s, self.dt_s, "record_dt_s"))
+        )
         self._rec_t: list[np.ndarray] = []
         self._rec: list[np.ndarray] = []
         if self._rec_every:
@@ -83,7 +92,7 @@ class Plant:
 
     @property
     def state(self) -> np.ndarray:
-        """A copy of the state vector (layout in sim_plant.model)."""
+        """A copy of the state vector (layout in sim_plant.physics.model)."""
         return self._x.copy()
 
     def _outputs_now(self) -> np.ndarray:
@@ -99,8 +108,12 @@ class Plant:
     def sensors(self) -> Sensors:
         """Corner sensor values at t_s (accelerations with the last command held)."""
         out = self._outputs_now()
-        return Sensors(out[_VS:_VS + 4].copy(), out[_VU:_VU + 4].copy(),
-                       out[_AS:_AS + 4].copy(), out[_AU:_AU + 4].copy())
+        return Sensors(
+            out[_VS : _VS + 4].copy(),
+            out[_VU : _VU + 4].copy(),
+            out[_AS : _AS + 4].copy(),
+            out[_AU : _AU + 4].copy(),
+        )
 
     def advance(self, current_cmd_a, duration_s: float) -> None:
         """Hold the four commanded currents for duration_s (a whole number of steps)."""

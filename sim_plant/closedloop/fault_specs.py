@@ -1,4 +1,4 @@
-"""Fault specs for :mod:`sim_plant.faults`: small frozen dataclasses, and their CLI form.
+"""Fault specs for :mod:`sim_plant.closedloop.faults`: small frozen dataclasses, and their CLI form.
 
 Every spec takes the keyword-only target fields of :class:`FaultSpec`: an active window
 ``[start_s, end_s)``, DBC frame names, a corner index (its sensor frames) and a direction.
@@ -29,13 +29,18 @@ def _unit(x) -> bool:
 _RULES = {
     "corner": (lambda x: x is None or x in range(4), "0..3"),
     "direction": (lambda x: x in DIRECTIONS, f"one of {DIRECTIONS}"),
-    "rate": (_unit, "in [0, 1]"), "probability": (_unit, "in [0, 1]"),
-    "every_s": (lambda x: x > 0, "> 0"), "length_s": (lambda x: x >= 0, ">= 0"),
+    "rate": (_unit, "in [0, 1]"),
+    "probability": (_unit, "in [0, 1]"),
+    "every_s": (lambda x: x > 0, "> 0"),
+    "length_s": (lambda x: x >= 0, ">= 0"),
     "count": (lambda x: x >= 0 and x == int(x), "a whole number >= 0"),
-    "delay_s": (lambda x: x >= 0, ">= 0"), "rate_per_cycle": (lambda x: x >= 0, ">= 0"),
-    "byte": (lambda x: x in range(8), "0..7"), "bit": (lambda x: x is None or x in range(8), "0..7"),
+    "delay_s": (lambda x: x >= 0, ">= 0"),
+    "rate_per_cycle": (lambda x: x >= 0, ">= 0"),
+    "byte": (lambda x: x in range(8), "0..7"),
+    "bit": (lambda x: x is None or x in range(8), "0..7"),
     "jump": (lambda x: x in range(1, e2e.COUNTER_MODULO - 1), f"1..{e2e.COUNTER_MODULO - 2}"),
-    "frame_id": (lambda x: x in range(0x800), "an 11-bit ID 0..0x7FF"), "dlc": (lambda x: x in range(9), "0..8"),
+    "frame_id": (lambda x: x in range(0x800), "an 11-bit ID 0..0x7FF"),
+    "dlc": (lambda x: x in range(9), "0..8"),
 }
 
 
@@ -51,7 +56,9 @@ class FaultSpec:
     seed: int = 0  # mixed with the injector's seed and the fault's position
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "frames", (self.frames,) if isinstance(self.frames, str) else tuple(self.frames))
+        object.__setattr__(
+            self, "frames", (self.frames,) if isinstance(self.frames, str) else tuple(self.frames)
+        )
         _check(self.end_s > self.start_s, f"end_s ({self.end_s}) must be after start_s ({self.start_s})")
         for f in fields(self):
             test, wording = _RULES.get(f.name, (None, ""))
@@ -73,36 +80,44 @@ class FaultSpec:
 @dataclass(frozen=True)
 class DropRandom(FaultSpec):
     """Each targeted frame is lost with probability ``rate``."""
+
     rate: float = 0.0
 
 
 @dataclass(frozen=True)
 class DropBurst(FaultSpec):
     """Every ``every_s`` from ``start_s``, all targeted frames for ``length_s``, or the first ``count``, are lost."""
+
     every_s: float = 1.0
     length_s: float = 0.0
     count: int = 0
 
     def _validate(self):
-        _check((self.length_s > 0) != (self.count > 0), "DropBurst: give exactly one of length_s > 0 or count > 0")
+        _check(
+            (self.length_s > 0) != (self.count > 0),
+            "DropBurst: give exactly one of length_s > 0 or count > 0",
+        )
         _check(self.length_s <= self.every_s, f"DropBurst: length_s ({self.length_s}) must be <= every_s")
 
 
 @dataclass(frozen=True)
 class Delay(FaultSpec):
     """Targeted frames are held back ``delay_s`` and released, unchanged and in order, on a later call."""
+
     delay_s: float = 0.0
 
 
 @dataclass(frozen=True)
 class Reorder(FaultSpec):
     """With ``probability`` a targeted frame is held and sent after the next frame (adjacent swap)."""
+
     probability: float = 0.0
 
 
 @dataclass(frozen=True)
 class CorruptCrc(FaultSpec):
     """With ``rate`` one bit of byte ``byte`` is flipped (bit ``bit``, or a random one): E2E fails."""
+
     rate: float = 0.0
     byte: int = 0
     bit: int | None = None
@@ -117,6 +132,7 @@ class FreezeCounter(FaultSpec):
 class SkipCounter(FaultSpec):
     """With ``rate`` the alive counter jumps ``jump`` extra steps (and stays shifted until the
     window ends, then jumps back to the sender's own count); the CRC is recomputed."""
+
     jump: int = 1
     rate: float = 1.0
 
@@ -128,6 +144,7 @@ class StuckSensor(FaultSpec):
     Values are in the unit of the corner's frame (m/s for velocity sensors, m/s^2 for
     accelerometers). A value left ``None`` stays live; with both ``None`` both stay at their
     values of the first frame the fault saw."""
+
     body: float | None = None
     wheel: float | None = None
 
@@ -146,6 +163,7 @@ class SensorSilent(FaultSpec):
 @dataclass(frozen=True)
 class CommandLost(FaultSpec):
     """DMP_Command is lost with probability ``rate`` on its way to the damper driver (rx)."""
+
     rate: float = 0.0
 
     def _validate(self):
@@ -158,6 +176,7 @@ class Babbler(FaultSpec):
     """``rate_per_cycle`` extra frames (ID ``frame_id``, random payload of ``dlc`` bytes) per cycle, on tx.
 
     A fractional rate is spread evenly: 0.25 is one frame every fourth cycle."""
+
     rate_per_cycle: float = 1.0
     frame_id: int = 0x000
     dlc: int = 8
@@ -169,6 +188,7 @@ class Babbler(FaultSpec):
 @dataclass(frozen=True)
 class ErrorFrames(FaultSpec):
     """``rate_per_cycle`` error frames per cycle, on tx (fractional rates spread evenly)."""
+
     rate_per_cycle: float = 1.0
 
     def _validate(self):
@@ -177,8 +197,14 @@ class ErrorFrames(FaultSpec):
 
 # -- the CLI form: "kind:key=value,key=value" -------------------------------------------------------
 
-_COMMON = {"start": "start_s", "end": "end_s", "frames": "frames", "corner": "corner", "dir": "direction",
-           "seed": "seed"}
+_COMMON = {
+    "start": "start_s",
+    "end": "end_s",
+    "frames": "frames",
+    "corner": "corner",
+    "dir": "direction",
+    "seed": "seed",
+}
 _KINDS = {
     "drop": (DropRandom, {"rate": "rate"}),
     "burst": (DropBurst, {"every": "every_s", "length": "length_s", "count": "count"}),
@@ -228,8 +254,10 @@ def parse_fault(text: str) -> FaultSpec:
         key = key.strip().lower()
         _check(bool(eq) and val.strip() != "", f"fault {text!r}: {item!r} is not key=value")
         field = keys.get(key) or _COMMON.get(key)
-        _check(field is not None, f"fault {text!r}: unknown key {key!r} for {kind} "
-                                  f"(keys: {', '.join(list(keys) + list(_COMMON))})")
+        _check(
+            field is not None,
+            f"fault {text!r}: unknown key {key!r} for {kind} (keys: {', '.join(list(keys) + list(_COMMON))})",
+        )
         _check(field not in kw, f"fault {text!r}: key {key!r} given twice")
         kw[field] = _value(field, val.strip(), f"fault {text!r}, {key}")
     try:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .params import VehicleParams
+from sim_plant.physics.params import VehicleParams
 
 WHEELBASE_M = VehicleParams().wheelbase_m
 ISO8608_CLASSES = "ABCDEFGH"
@@ -45,8 +45,12 @@ class _SideRoad:
     def _eval(self, t, order):
         t = np.asarray(t, dtype=float)
         tr = t - self.rear_delay_s
-        return _stack(self._side(t, 0, order), self._side(t, 1, order),
-                      self._side(tr, 0, order), self._side(tr, 1, order))
+        return _stack(
+            self._side(t, 0, order),
+            self._side(t, 1, order),
+            self._side(tr, 0, order),
+            self._side(tr, 1, order),
+        )
 
     def displacement(self, t):
         return self._eval(t, 0)
@@ -90,8 +94,9 @@ def sweep_amplitude_m(freq_hz, amp_m: float = 0.01, f_t_hz: float = 1.3):
     return amp_m * np.where(f <= f_t_hz, 1.0, f_t_hz / np.maximum(f, 1e-300))
 
 
-def sweep_point(freq_hz: float, amp_m: float = 0.01, f_t_hz: float = 1.3,
-                rear_delay_s: float = 0.17) -> Harmonic:
+def sweep_point(
+    freq_hz: float, amp_m: float = 0.01, f_t_hz: float = 1.3, rear_delay_s: float = 0.17
+) -> Harmonic:
     """One frequency of the paper's sweep: the same Eq. 6 harmonic under all four wheels."""
     a = float(sweep_amplitude_m(freq_hz, amp_m, f_t_hz))
     return Harmonic(a, a, freq_hz, rear_delay_s)
@@ -161,7 +166,7 @@ class Pulse(_SideRoad):
         tp = np.maximum(t, 0.0)
         s = lam * tp
         e = np.exp(-s) * (t >= 0)
-        k = 0.25 * amp * math.e ** 2
+        k = 0.25 * amp * math.e**2
         if order == 0:
             return k * s * s * e
         if order == 1:
@@ -212,15 +217,21 @@ class Profile:
         if self.periodic:
             u = np.mod(u, n)
         elif np.any(u > n - 1 + 1e-9):
-            raise ValueError(f"road profile too short: {self.length_m:.1f} m, run needs "
-                             f"{float(np.max(dist)):.1f} m; shorten the run or lengthen the profile")
+            raise ValueError(
+                f"road profile too short: {self.length_m:.1f} m, run needs "
+                f"{float(np.max(dist)):.1f} m; shorten the run or lengthen the profile"
+            )
         u = np.maximum(u, 0.0)
         k = np.minimum(np.floor(u).astype(np.int64), n - 1 if self.periodic else n - 2)
         w = u - k
         k1 = (k + 1) % n
         w2, w3 = w * w, w * w * w
-        return ((2 * w3 - 3 * w2 + 1) * values[k] + (w3 - 2 * w2 + w) * self.dx_m * slopes[k]
-                + (3 * w2 - 2 * w3) * values[k1] + (w3 - w2) * self.dx_m * slopes[k1])
+        return (
+            (2 * w3 - 3 * w2 + 1) * values[k]
+            + (w3 - 2 * w2 + w) * self.dx_m * slopes[k]
+            + (3 * w2 - 2 * w3) * values[k1]
+            + (w3 - w2) * self.dx_m * slopes[k1]
+        )
 
     def _eval(self, t, pair, scale, masked):
         (vl, vr), (sl, sr) = pair
@@ -242,7 +253,7 @@ class Profile:
         return self._eval(t, (self.d1, self.d2), self.speed_mps, True)
 
     def acceleration(self, t):
-        return self._eval(t, (self.d2, self.d3), self.speed_mps ** 2, True)
+        return self._eval(t, (self.d2, self.d3), self.speed_mps**2, True)
 
 
 def iso8608_gd0(road_class: str) -> float:
@@ -258,11 +269,20 @@ def iso8608_psd(n_cpm, gd0_m3: float, waviness: float = 2.0):
     return gd0_m3 * (np.asarray(n_cpm, dtype=float) / ISO8608_N0) ** (-waviness)
 
 
-def iso8608(road_class: str = "C", speed_mps: float = 50 / 3.6, seed: int = 0,
-            rear_delay_s: float | None = None, right_scale: float = 0.5,
-            lr_correlation: float = 1.0, n_min_cpm: float = 0.011, n_max_cpm: float = 2.83,
-            dx_m: float = 0.025, n_points: int = 2 ** 15, waviness: float = 2.0,
-            wheelbase_m: float = WHEELBASE_M) -> Profile:
+def iso8608(
+    road_class: str = "C",
+    speed_mps: float = 50 / 3.6,
+    seed: int = 0,
+    rear_delay_s: float | None = None,
+    right_scale: float = 0.5,
+    lr_correlation: float = 1.0,
+    n_min_cpm: float = 0.011,
+    n_max_cpm: float = 2.83,
+    dx_m: float = 0.025,
+    n_points: int = 2**15,
+    waviness: float = 2.0,
+    wheelbase_m: float = WHEELBASE_M,
+) -> Profile:
     """ISO 8608 random road, a periodic sum of sinusoids on a regular grid (inverse FFT).
 
     Components at n_k = k/L (L = n_points*dx_m) inside [n_min, n_max], amplitude
@@ -286,8 +306,9 @@ def iso8608(road_class: str = "C", speed_mps: float = 50 / 3.6, seed: int = 0,
     phase_l = rng.uniform(0, 2 * np.pi, n.size)
     phase_i = rng.uniform(0, 2 * np.pi, n.size)
     spec_l = amp * np.exp(1j * phase_l)
-    spec_r = right_scale * (lr_correlation * spec_l
-                            + math.sqrt(1 - lr_correlation ** 2) * amp * np.exp(1j * phase_i))
+    spec_r = right_scale * (
+        lr_correlation * spec_l + math.sqrt(1 - lr_correlation**2) * amp * np.exp(1j * phase_i)
+    )
     jw = 2j * np.pi * n
 
     def synth(spec):  # sum_k a_k cos(2 pi n_k x + phi_k) on the grid
@@ -296,14 +317,15 @@ def iso8608(road_class: str = "C", speed_mps: float = 50 / 3.6, seed: int = 0,
     left, right = synth(spec_l), synth(spec_r)
     left, right = left - left[0], right - right[0]  # start level: no jolt at t = 0
     d1 = (synth(spec_l * jw), synth(spec_r * jw))
-    d2 = (synth(spec_l * jw ** 2), synth(spec_r * jw ** 2))
-    d3 = (synth(spec_l * jw ** 3), synth(spec_r * jw ** 3))
+    d2 = (synth(spec_l * jw**2), synth(spec_r * jw**2))
+    d3 = (synth(spec_l * jw**3), synth(spec_r * jw**3))
     delay = default_delay_s(speed_mps, wheelbase_m) if rear_delay_s is None else rear_delay_s
     return Profile(dx_m, left, right, speed_mps, delay, d1, d2, d3, periodic=True)
 
 
-def load_profile_csv(path: str, speed_mps: float, rear_delay_s: float | None = None,
-                     wheelbase_m: float = WHEELBASE_M) -> Profile:
+def load_profile_csv(
+    path: str, speed_mps: float, rear_delay_s: float | None = None, wheelbase_m: float = WHEELBASE_M
+) -> Profile:
     """A measured profile from CSV with header ``distance_m,left_m,right_m`` (regular spacing).
 
     Heights are taken relative to the first row (a constant offset is a static shift of the

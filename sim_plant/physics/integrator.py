@@ -12,7 +12,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .model import N_OUT, N_STATE, derivative, outputs
+from sim_plant.physics.model import N_OUT, N_STATE, derivative, outputs
 
 DEFAULT_DT_S = 2.5e-4
 

@@ -4,7 +4,7 @@ Pure parts with time passed in (no bus, no clock): :class:`SensorNode` turns the
 values into E2E-protected frames, :class:`DamperDriver` is the four-channel driver as the bus sees
 it (holds the last valid setpoint, rejects frames failing E2E, falls to 0 A after a command
 timeout, sends its status frames). :class:`PlantNode` puts them around a
-:class:`sim_plant.Plant`. The loops that move frames over a bus are in :mod:`sim_plant.sil`.
+:class:`sim_plant.Plant`. The loops that move frames over a bus are in :mod:`sim_plant.closedloop.sil`.
 """
 
 from __future__ import annotations
@@ -16,8 +16,17 @@ from dataclasses import dataclass, field
 import can
 
 from can_dbc import e2e
-from can_dbc.codec import (CORNERS, CornerAccel, CornerVelocity, DamperCommand, DriverFaults, DriverStatus,
-                           FrameStatus, Matrix, default_matrix)
+from can_dbc.codec import (
+    CORNERS,
+    CornerAccel,
+    CornerVelocity,
+    DamperCommand,
+    DriverFaults,
+    DriverStatus,
+    FrameStatus,
+    Matrix,
+    default_matrix,
+)
 
 SENSOR_OK, SENSOR_SATURATED = 0, 2
 DRIVER_OFF, DRIVER_ACTIVE, DRIVER_TIMEOUT = 0, 1, 2
@@ -57,10 +66,13 @@ class SensorNode:
         self._counter = [0, 0, 0, 0]
         self.last_counter: int | None = None  # alive counter of the last frame sent
         self._limits = {}
-        for kind, msg, sigs in (("velocity", "SNS_FL_Velocity", ("BodyVelocity_mps", "WheelVelocity_mps")),
-                                ("accel", "SNS_FL_Accel", ("BodyAccel_mps2", "WheelAccel_mps2"))):
-            self._limits[kind] = tuple((self.matrix.signal(msg, s).minimum, self.matrix.signal(msg, s).maximum)
-                                       for s in sigs)
+        for kind, msg, sigs in (
+            ("velocity", "SNS_FL_Velocity", ("BodyVelocity_mps", "WheelVelocity_mps")),
+            ("accel", "SNS_FL_Accel", ("BodyAccel_mps2", "WheelAccel_mps2")),
+        ):
+            self._limits[kind] = tuple(
+                (self.matrix.signal(msg, s).minimum, self.matrix.signal(msg, s).maximum) for s in sigs
+            )
 
     def _measure(self, kind: str, body: float, wheel: float) -> tuple[float, float, int]:
         m = self.model
@@ -82,9 +94,13 @@ class SensorNode:
         """The typed value corner ``corner`` sends for the plant's ``sensors``."""
         kind = self.model.kinds[corner]
         if kind == "velocity":
-            b, w, st = self._measure(kind, float(sensors.v_body_mps[corner]), float(sensors.v_wheel_mps[corner]))
+            b, w, st = self._measure(
+                kind, float(sensors.v_body_mps[corner]), float(sensors.v_wheel_mps[corner])
+            )
             return CornerVelocity(corner, b, w, st)
-        b, w, st = self._measure(kind, float(sensors.a_body_mps2[corner]), float(sensors.a_wheel_mps2[corner]))
+        b, w, st = self._measure(
+            kind, float(sensors.a_body_mps2[corner]), float(sensors.a_wheel_mps2[corner])
+        )
         return CornerAccel(corner, b, w, st)
 
     def frames(self, sensors, now_s: float) -> list[can.Message]:
@@ -107,8 +123,12 @@ class DriverCounters:
 class DamperDriver:
     """Four-channel MR damper driver as seen from the bus (time passed in)."""
 
-    def __init__(self, command_timeout_s: float = COMMAND_TIMEOUT_S, supply_voltage_v: float = 12.0,
-                 matrix: Matrix | None = None) -> None:
+    def __init__(
+        self,
+        command_timeout_s: float = COMMAND_TIMEOUT_S,
+        supply_voltage_v: float = 12.0,
+        matrix: Matrix | None = None,
+    ) -> None:
         self.matrix = matrix or default_matrix()
         self.command_timeout_s = command_timeout_s
         self.supply_voltage_v = supply_voltage_v
@@ -155,7 +175,8 @@ class DamperDriver:
         """No valid command for command_timeout_s (or none yet)."""
         # compared in whole microseconds, so the exact boundary does not depend on float rounding
         if self._last_valid_s is None or round((now_s - self._last_valid_s) * 1e6) >= round(
-                self.command_timeout_s * 1e6):
+            self.command_timeout_s * 1e6
+        ):
             if not self._timed_out:
                 self.counters.timeouts += 1
             self._timed_out = True
@@ -193,8 +214,13 @@ class PlantNode:
     with the driver's setpoints held (zero-order hold) and returns the driver's status frames.
     """
 
-    def __init__(self, plant, sensor: SensorModel = SensorModel(), driver: DamperDriver | None = None,
-                 matrix: Matrix | None = None) -> None:
+    def __init__(
+        self,
+        plant,
+        sensor: SensorModel = SensorModel(),
+        driver: DamperDriver | None = None,
+        matrix: Matrix | None = None,
+    ) -> None:
         self.plant = plant
         self.matrix = matrix or default_matrix()
         self.sensors = SensorNode(sensor, self.matrix)

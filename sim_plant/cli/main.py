@@ -3,7 +3,7 @@
 Each subcommand lives in a module listed in :data:`SUBCOMMAND_MODULES` that defines
 ``add_parser(subparsers) -> argparse.ArgumentParser`` and ``run(args) -> int``; a listed module
 that is absent, or has no ``add_parser``, adds nothing. Errors print one line and exit non-zero.
-The shared option helpers live in :mod:`sim_plant.cli_options`.
+The shared option helpers live in :mod:`sim_plant.cli.options`.
 """
 
 from __future__ import annotations
@@ -19,11 +19,11 @@ __all__ = ["main", "build_parser"]
 SIM_PACKAGES = ("numpy", "scipy", "numba", "matplotlib")
 
 SUBCOMMAND_MODULES = (
-    "sim_plant.cli_run",
-    "sim_plant.cli_metrics",
-    "sim_plant.cli_sweep",
-    "sim_plant.cli_sil",
-    "sim_plant.report",
+    "sim_plant.cli.run",
+    "sim_plant.cli.metrics",
+    "sim_plant.cli.sweep",
+    "sim_plant.cli.sil",
+    "sim_plant.report.build",
 )
 
 PROG = "mr-sim"
@@ -45,8 +45,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=PROG, description="7-DOF car with MR dampers: simulate, measure, report.",
-                     allow_abbrev=False)
+    parser = _Parser(
+        prog=PROG, description="7-DOF car with MR dampers: simulate, measure, report.", allow_abbrev=False
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for modname in SUBCOMMAND_MODULES:
@@ -83,8 +84,11 @@ def _missing_sim_packages() -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     missing = _missing_sim_packages()
     if missing:
-        print(f"{PROG}: error: the simulator needs the 'sim' extra ({', '.join(missing)} missing): "
-              f"pip install 'mr-suspension[sim]'", file=sys.stderr)
+        print(
+            f"{PROG}: error: the simulator needs the 'sim' extra ({', '.join(missing)} missing): "
+            f"pip install 'mr-suspension[sim]'",
+            file=sys.stderr,
+        )
         return 2
     parser = build_parser()
     args = parser.parse_args(argv)

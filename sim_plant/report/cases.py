@@ -15,17 +15,32 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import metrics
-from .roads import sweep_amplitude_m
-from .trace import Trace
+from sim_plant.offline import metrics
+from sim_plant.physics.roads import sweep_amplitude_m
+from sim_plant.physics.trace import Trace
 
 RATE_HZ = 500.0
 RECORD_HZ = 1000.0
 KD, M_EXP = 3.0, 2.0
 CONTROL_ARGV = ("--control", "skyhook", "--kd", "3", "--m", "2", "--rate", "500")
 PASSIVE_ARGV = ("--control", "passive", "--rate", "500")
-KEEP_COLUMNS = ("t", "a_g", "a_theta", "a_phi", "a_u1", "F_t1", "F_t2", "F_t3", "F_t4", "a_r1", "x_r1",
-                "i_1", "i_2", "i_3", "i_4")
+KEEP_COLUMNS = (
+    "t",
+    "a_g",
+    "a_theta",
+    "a_phi",
+    "a_u1",
+    "F_t1",
+    "F_t2",
+    "F_t3",
+    "F_t4",
+    "a_r1",
+    "x_r1",
+    "i_1",
+    "i_2",
+    "i_3",
+    "i_4",
+)
 CASE_NAMES = ("harmonic", "asymmetric", "sweep", "pulse", "random")
 ROAD_CLASS = "C"
 RANDOM_SEED = 1
@@ -50,14 +65,17 @@ class Run:
         return [*self.road_argv, *ctrl, "--duration", _num(self.duration_s)]
 
     def command(self, csv_path: str | None = None) -> str:
-        head = ["mr-sim", "sil", "--bus", "virtual", "--pace", "lockstep"] if self.suspension == "mr" \
+        head = (
+            ["mr-sim", "sil", "--bus", "virtual", "--pace", "lockstep"]
+            if self.suspension == "mr"
             else ["mr-sim", "run"]
+        )
         tail = ["--out", csv_path] if csv_path else []
         return " ".join(head + self.argv() + tail)
 
 
 def _parser() -> argparse.ArgumentParser:
-    from .cli_options import add_road_and_control_args
+    from sim_plant.cli.options import add_road_and_control_args
 
     p = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
     add_road_and_control_args(p)
@@ -71,28 +89,47 @@ def parse_run(run: Run) -> argparse.Namespace:
 
 def execute(run: Run, columns=KEEP_COLUMNS):
     """Run it (as the CLI would) and return (Trace with ``columns``, SilStats or None)."""
-    from .cli_options import controller_spec_from_args, params_from_args, road_from_args
+    from sim_plant.cli.options import controller_spec_from_args, params_from_args, road_from_args
 
     args = parse_run(run)
     params = params_from_args(args)
     road = road_from_args(args, params)
     spec = controller_spec_from_args(args)
     if run.suspension == "mr":
-        from .cli_sil import run_sil
+        from sim_plant.cli.sil import run_sil
 
-        res = run_sil(road, spec, args.duration, args.rate, params=params, bus="virtual", pace="lockstep",
-                      record_rate_hz=args.record_rate)
+        res = run_sil(
+            road,
+            spec,
+            args.duration,
+            args.rate,
+            params=params,
+            bus="virtual",
+            pace="lockstep",
+            record_rate_hz=args.record_rate,
+        )
         trace, stats = res.trace, res.stats
     else:
-        from .runner import simulate
+        from sim_plant.offline.runner import simulate
 
-        trace = simulate(road, None, args.duration, args.rate, "passive", params.vehicle, params.damper,
-                         params.driver, args.dt, args.record_rate)
+        trace = simulate(
+            road,
+            None,
+            args.duration,
+            args.rate,
+            "passive",
+            params.vehicle,
+            params.damper,
+            params.driver,
+            args.dt,
+            args.record_rate,
+        )
         stats = None
     return Trace({c: np.asarray(trace[c]) for c in columns}, dict(trace.meta)), stats
 
 
 # --- the plan -------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Plan:
@@ -113,33 +150,80 @@ class Plan:
     random_skip_s: float = 2.0  # start transient left out of the random-road statistics
 
     @classmethod
-    def make(cls, quick: bool) -> "Plan":
+    def make(cls, quick: bool) -> Plan:
         if not quick:
             return cls()
-        return cls(True, harmonic_s=3.0, steady_measure_s=1.4, sweep_n=4, sweep_dense=3, sweep_settle_s=1.0,
-                   sweep_measure_s=0.5, sweep_min_periods=1, pulse_s=2.0, random_s=8.0, random_skip_s=1.0)
+        return cls(
+            True,
+            harmonic_s=3.0,
+            steady_measure_s=1.4,
+            sweep_n=4,
+            sweep_dense=3,
+            sweep_settle_s=1.0,
+            sweep_measure_s=0.5,
+            sweep_min_periods=1,
+            pulse_s=2.0,
+            random_s=8.0,
+            random_skip_s=1.0,
+        )
 
     def sweep_freqs(self) -> tuple[np.ndarray, np.ndarray]:
         """(MR frequencies, dense frequencies); dense[::sweep_dense] are the MR ones."""
         dense = np.geomspace(self.f_start_hz, self.f_end_hz, 1 + (self.sweep_n - 1) * self.sweep_dense)
-        return dense[::self.sweep_dense].copy(), dense
+        return dense[:: self.sweep_dense].copy(), dense
 
     def sweep_periods(self, f_hz: float) -> int:
         return max(self.sweep_min_periods, int(math.ceil(self.sweep_measure_s * f_hz - 1e-9)))
 
 
 def harmonic_argv(left_m: float, right_m: float, f_hz: float, delay_s: float = 0.17) -> tuple[str, ...]:
-    return ("--road", "harmonic", "--amp-left", _num(left_m), "--amp-right", _num(right_m),
-            "--freq", _num(f_hz), "--delay", _num(delay_s))
+    return (
+        "--road",
+        "harmonic",
+        "--amp-left",
+        _num(left_m),
+        "--amp-right",
+        _num(right_m),
+        "--freq",
+        _num(f_hz),
+        "--delay",
+        _num(delay_s),
+    )
 
 
 #: The pulse comes 0.5 s into the run, after the firmware has left its start-up state (it spends
 #: its first ten frames at the fail-safe current before it trusts its inputs).
 PULSE_ONSET_S = 0.5
-PULSE_ARGV = ("--road", "pulse", "--amp-left", "0.02", "--amp-right", "0.01", "--w0", "10.4", "--mu", "3",
-              "--delay", "0.17", "--pulse-start", "0.5")
-RANDOM_ARGV = ("--road", "iso8608", "--class", ROAD_CLASS, "--speed", "50", "--delay", "0.199",
-               "--right-scale", "0.5", "--seed", str(RANDOM_SEED))
+PULSE_ARGV = (
+    "--road",
+    "pulse",
+    "--amp-left",
+    "0.02",
+    "--amp-right",
+    "0.01",
+    "--w0",
+    "10.4",
+    "--mu",
+    "3",
+    "--delay",
+    "0.17",
+    "--pulse-start",
+    "0.5",
+)
+RANDOM_ARGV = (
+    "--road",
+    "iso8608",
+    "--class",
+    ROAD_CLASS,
+    "--speed",
+    "50",
+    "--delay",
+    "0.199",
+    "--right-scale",
+    "0.5",
+    "--seed",
+    str(RANDOM_SEED),
+)
 
 
 def runs_for(case: str, plan: Plan) -> list[Run]:
@@ -164,10 +248,14 @@ def runs_for(case: str, plan: Plan) -> list[Run]:
 
 
 def _pair(case: str, argv, duration_s: float) -> list[Run]:
-    return [Run(f"{case}_mr", tuple(argv), duration_s, "mr"), Run(f"{case}_passive", tuple(argv), duration_s, "passive")]
+    return [
+        Run(f"{case}_mr", tuple(argv), duration_s, "mr"),
+        Run(f"{case}_passive", tuple(argv), duration_s, "passive"),
+    ]
 
 
 # --- analysis (pure) --------------------------------------------------------------------------
+
 
 @dataclass
 class CaseResult:
@@ -233,11 +321,16 @@ def analyse_pulse(passive: Trace, mr: Trace) -> CaseResult:
     res = CaseResult("pulse", window_s=(float(mr.t[0]), float(mr.t[-1])))
     _rms_peak_rows(res, passive, mr, PULSE_SIGNALS)
     for n in PULSE_SIGNALS:
-        res.add(f"settling time {n}, 5 % of peak (s)",
-                metrics.settling_time(passive.t, passive[n], 0.05, PULSE_ONSET_S),
-                metrics.settling_time(mr.t, mr[n], 0.05, PULSE_ONSET_S))
-    res.add("ISO 2631 Wk RMS a_g (m/s^2)", metrics.wk_rms(passive.a_g, fs_of(passive)),
-            metrics.wk_rms(mr.a_g, fs_of(mr)))
+        res.add(
+            f"settling time {n}, 5 % of peak (s)",
+            metrics.settling_time(passive.t, passive[n], 0.05, PULSE_ONSET_S),
+            metrics.settling_time(mr.t, mr[n], 0.05, PULSE_ONSET_S),
+        )
+    res.add(
+        "ISO 2631 Wk RMS a_g (m/s^2)",
+        metrics.wk_rms(passive.a_g, fs_of(passive)),
+        metrics.wk_rms(mr.a_g, fs_of(mr)),
+    )
     return res
 
 
@@ -273,8 +366,11 @@ def analyse_random(passive: Trace, mr: Trace, plan: Plan, static_load_n: float) 
     pp, pm = random_psds(passive, plan.random_skip_s), random_psds(mr, plan.random_skip_s)
     for n in RANDOM_SIGNALS:
         for band in BANDS_HZ:
-            res.add(f"mean PSD {n}, {band[0]:g}-{band[1]:g} Hz ({UNITS[n]})^2/Hz",
-                    band_mean(pp["f_hz"], pp[n], band), band_mean(pm["f_hz"], pm[n], band))
+            res.add(
+                f"mean PSD {n}, {band[0]:g}-{band[1]:g} Hz ({UNITS[n]})^2/Hz",
+                band_mean(pp["f_hz"], pp[n], band),
+                band_mean(pm["f_hz"], pm[n], band),
+            )
     res.extra = {"psd_passive": pp, "psd_mr": pm}
     return res
 
@@ -307,12 +403,17 @@ def analyse_sweep(freqs, mr: dict, passive: dict, dense: dict) -> CaseResult:
         res.add(f"frequency of the {q} peak (Hz)", freqs[kp], freqs[km], pct=False)
     for q, bands in SWEEP_BANDS_HZ.items():
         for band in bands:
-            res.add(f"mean {q}, {band[0]:g}-{band[1]:g} Hz", band_mean(freqs, passive[q], band),
-                    band_mean(freqs, mr[q], band))
+            res.add(
+                f"mean {q}, {band[0]:g}-{band[1]:g} Hz",
+                band_mean(freqs, passive[q], band),
+                band_mean(freqs, mr[q], band),
+            )
     kd = int(np.argmax(dense["T_ag_passive"]))
     ko = int(np.argmax(dense["T_ag_offline"]))
-    res.extra = {"dense_peak_passive": (float(dense["f_hz"][kd]), float(dense["T_ag_passive"][kd])),
-                 "dense_peak_offline": (float(dense["f_hz"][ko]), float(dense["T_ag_offline"][ko]))}
+    res.extra = {
+        "dense_peak_passive": (float(dense["f_hz"][kd]), float(dense["T_ag_passive"][kd])),
+        "dense_peak_offline": (float(dense["f_hz"][ko]), float(dense["T_ag_offline"][ko])),
+    }
     return res
 
 
@@ -323,9 +424,8 @@ def sweep_offline(plan: Plan) -> tuple[list[Trace], list[Trace]]:
     """Steady-state windows on the dense grid: the passive car, and the MR car with the same
     skyhook law evaluated offline (fused, no bus), one batched call each."""
     from firmware_py.laws import LawGains, make_law
-
-    from .roads import sweep_point
-    from .runner import simulate_batch
+    from sim_plant.offline.runner import simulate_batch
+    from sim_plant.physics.roads import sweep_point
 
     _, dense = plan.sweep_freqs()
     duration = plan.sweep_settle_s + max(plan.sweep_periods(f) / f for f in dense)
@@ -333,7 +433,8 @@ def sweep_offline(plan: Plan) -> tuple[list[Trace], list[Trace]]:
     roads = [sweep_point(f, 0.01, 1.3, 0.17) for f in dense]
     out = []
     for ctrl, susp in ((None, "passive"), (make_law("skyhook", LawGains(kd=KD, m=M_EXP)), "mr")):
-        traces = simulate_batch(roads, ctrl, duration, RATE_HZ, susp, record_rate_hz=RECORD_HZ,
-                                columns=list(SWEEP_COLUMNS))
+        traces = simulate_batch(
+            roads, ctrl, duration, RATE_HZ, susp, record_rate_hz=RECORD_HZ, columns=list(SWEEP_COLUMNS)
+        )
         out.append(sweep_windows(traces, dense, plan))
     return out[0], out[1]

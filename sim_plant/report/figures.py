@@ -9,17 +9,26 @@ from __future__ import annotations
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 DPI = 100
 MR_STYLE = dict(color="tab:blue", lw=1.3, label="MR, skyhook (firmware over CAN)")
 PASSIVE_STYLE = dict(color="0.25", lw=1.1, ls="--", label="passive")
 OFFLINE_STYLE = dict(color="tab:orange", lw=0.9, ls=":", label="MR, same law offline (no bus)")
-LABELS = {"a_g": "a_g (m/s²)", "a_u1": "a_u1 (m/s²)", "a_theta": "a_θ (rad/s²)", "a_phi": "a_φ (rad/s²)",
-          "F_t1": "F_t1 (N)"}
-PSD_LABELS = {"a_g": "PSD a_g ((m/s²)²/Hz)", "a_theta": "PSD a_θ ((rad/s²)²/Hz)",
-              "a_phi": "PSD a_φ ((rad/s²)²/Hz)", "F_t1": "PSD F_t1 (N²/Hz)"}
+LABELS = {
+    "a_g": "a_g (m/s²)",
+    "a_u1": "a_u1 (m/s²)",
+    "a_theta": "a_θ (rad/s²)",
+    "a_phi": "a_φ (rad/s²)",
+    "F_t1": "F_t1 (N)",
+}
+PSD_LABELS = {
+    "a_g": "PSD a_g ((m/s²)²/Hz)",
+    "a_theta": "PSD a_θ ((rad/s²)²/Hz)",
+    "a_phi": "PSD a_φ ((rad/s²)²/Hz)",
+    "F_t1": "PSD F_t1 (N²/Hz)",
+}
 
 
 def _save(fig, path: str) -> None:
@@ -28,12 +37,18 @@ def _save(fig, path: str) -> None:
     plt.close(fig)
 
 
-def time_traces(path: str, title: str, passive, mr, names, window_s: tuple[float, float] | None = None) -> None:
+def time_traces(
+    path: str, title: str, passive, mr, names, window_s: tuple[float, float] | None = None
+) -> None:
     """One panel per signal against time, over ``window_s`` (default the whole run)."""
     fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.1 * len(names) + 0.6), sharex=True, squeeze=False)
     for ax, n in zip(axes[:, 0], names):
         for tr, style in ((passive, PASSIVE_STYLE), (mr, MR_STYLE)):
-            keep = np.ones(len(tr.t), bool) if window_s is None else (tr.t >= window_s[0]) & (tr.t <= window_s[1])
+            keep = (
+                np.ones(len(tr.t), bool)
+                if window_s is None
+                else (tr.t >= window_s[0]) & (tr.t <= window_s[1])
+            )
             ax.plot(tr.t[keep], tr[n][keep], **style)
         ax.set_ylabel(LABELS.get(n, n))
         ax.grid(alpha=0.3)
@@ -46,8 +61,10 @@ def time_traces(path: str, title: str, passive, mr, names, window_s: tuple[float
 def sweep(path: str, freqs, mr: dict, passive_dense: dict, offline_dense: dict, title: str) -> None:
     """T_ag and DLC_1 against frequency (log axis): MR points, passive and offline curves."""
     fig, axes = plt.subplots(2, 1, figsize=(8, 6.4), sharex=True)
-    for ax, q, ylabel in ((axes[0], "T_ag", "T_ag = RMS(a_g)/RMS(a_r) (-)"),
-                          (axes[1], "DLC_1", "DLC_1 = RMS(F_t1)/static load (-)")):
+    for ax, q, ylabel in (
+        (axes[0], "T_ag", "T_ag = RMS(a_g)/RMS(a_r) (-)"),
+        (axes[1], "DLC_1", "DLC_1 = RMS(F_t1)/static load (-)"),
+    ):
         ax.plot(passive_dense["f_hz"], passive_dense[q], **PASSIVE_STYLE)
         ax.plot(offline_dense["f_hz"], offline_dense[q], **OFFLINE_STYLE)
         ax.plot(freqs, mr[q], marker="o", ms=3.5, **MR_STYLE)

@@ -9,9 +9,12 @@ import numpy as np
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("sweep", help="steady-state T_ag and DLC_i versus frequency (Eq. 6 input)",
-                              description="Steady-state frequency response of the passive and the controlled car.",
-                              allow_abbrev=False)
+    p = subparsers.add_parser(
+        "sweep",
+        help="steady-state T_ag and DLC_i versus frequency (Eq. 6 input)",
+        description="Steady-state frequency response of the passive and the controlled car.",
+        allow_abbrev=False,
+    )
     p.add_argument("--f-start", type=float, default=0.5, help="first frequency, Hz (default 0.5)")
     p.add_argument("--f-end", type=float, default=25.0, help="last frequency, Hz (default 25)")
     p.add_argument("--n", type=int, default=100, help="number of frequencies, log spaced (default 100)")
@@ -26,22 +29,30 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     from firmware_py.laws import LawGains, make_law
-
-    from .sweep import frequency_sweep
-    from .trace import Trace
+    from sim_plant.offline.sweep import frequency_sweep
+    from sim_plant.physics.trace import Trace
 
     if not (0 < args.f_start < args.f_end) or args.n < 2:
         raise ValueError("need 0 < --f-start < --f-end and --n >= 2")
     freqs = np.geomspace(args.f_start, args.f_end, args.n)
     wall = time.perf_counter()
     passive = frequency_sweep(freqs, None, "passive", rear_delay_s=args.delay, settle_s=args.settle)
-    mr = frequency_sweep(freqs, make_law(args.control, LawGains(kd=args.kd, m=args.m)), "mr",
-                         rear_delay_s=args.delay, settle_s=args.settle)
+    mr = frequency_sweep(
+        freqs,
+        make_law(args.control, LawGains(kd=args.kd, m=args.m)),
+        "mr",
+        rear_delay_s=args.delay,
+        settle_s=args.settle,
+    )
     wall = time.perf_counter() - wall
     kp, km = int(np.argmax(passive.t_ag)), int(np.argmax(mr.t_ag))
-    print(f"{args.n} frequencies {args.f_start:g}..{args.f_end:g} Hz, passive and MR {args.control}: {wall:.2f} s wall")
-    print(f"  T_ag peak passive {passive.t_ag[kp]:.3f} at {freqs[kp]:.2f} Hz, MR {mr.t_ag[km]:.3f} at {freqs[km]:.2f} Hz "
-          f"({100 * (mr.t_ag[km] / passive.t_ag[kp] - 1):+.1f} %)")
+    print(
+        f"{args.n} frequencies {args.f_start:g}..{args.f_end:g} Hz, passive and MR {args.control}: {wall:.2f} s wall"
+    )
+    print(
+        f"  T_ag peak passive {passive.t_ag[kp]:.3f} at {freqs[kp]:.2f} Hz, MR {mr.t_ag[km]:.3f} at {freqs[km]:.2f} Hz "
+        f"({100 * (mr.t_ag[km] / passive.t_ag[kp] - 1):+.1f} %)"
+    )
     if args.out:
         cols = {"freq_hz": freqs, "T_ag_passive": passive.t_ag, "T_ag_mr": mr.t_ag}
         for k in range(4):

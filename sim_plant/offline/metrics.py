@@ -1,6 +1,6 @@
 """Ride and handling metrics of a run: RMS, peak, T_ag, DLC_i, Welch PSD, settling time, ISO 2631-1 Wk.
 
-All functions are pure, on numpy arrays (or a :class:`~sim_plant.trace.Trace` for
+All functions are pure, on numpy arrays (or a :class:`~sim_plant.physics.trace.Trace` for
 :func:`summary`).
 """
 
@@ -11,8 +11,8 @@ import math
 import numpy as np
 from scipy.signal import welch
 
-from .params import VehicleParams
-from .trace import Trace
+from sim_plant.physics.params import VehicleParams
+from sim_plant.physics.trace import Trace
 
 #: ISO 2631-1 (via ISO 8041) Wk parameters: band limits f1, f2 (Q = 1/sqrt 2), a-v transition
 #: f3, f4, Q4, upward step f5, Q5, f6, Q6, gain K = 1.
@@ -78,8 +78,11 @@ def wk_response(f_hz):
     hh = s * s / (s * s + w["f1"] * s / q1 + w["f1"] ** 2)
     hl = w["f2"] ** 2 / (s * s + w["f2"] * s / q2 + w["f2"] ** 2)
     ht = (1 + s / w["f3"]) / (1 + s / (WK["q4"] * w["f4"]) + (s / w["f4"]) ** 2)
-    hs = ((1 + s / (WK["q5"] * w["f5"]) + (s / w["f5"]) ** 2) / (1 + s / (WK["q6"] * w["f6"]) + (s / w["f6"]) ** 2)
-          * (w["f5"] / w["f6"]) ** 2)
+    hs = (
+        (1 + s / (WK["q5"] * w["f5"]) + (s / w["f5"]) ** 2)
+        / (1 + s / (WK["q6"] * w["f6"]) + (s / w["f6"]) ** 2)
+        * (w["f5"] / w["f6"]) ** 2
+    )
     return hh * hl * ht * hs
 
 
@@ -97,8 +100,12 @@ def wk_rms(x, fs_hz: float) -> float:
     return rms(wk_filter(x, fs_hz))
 
 
-def summary(trace: Trace, start_s: float | None = None, end_s: float | None = None,
-            vehicle: VehicleParams | None = None) -> dict[str, float]:
+def summary(
+    trace: Trace,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    vehicle: VehicleParams | None = None,
+) -> dict[str, float]:
     """Metrics over a window of a recorded run: RMS and peak of accelerations, tyre forces,
     strokes, currents; T_ag (needs a_r1), DLC_i, Wk-weighted RMS of a_g, settling time of a_g."""
     vehicle = vehicle or VehicleParams()
@@ -109,7 +116,9 @@ def summary(trace: Trace, start_s: float | None = None, end_s: float | None = No
         if need not in w:
             raise ValueError(f"the run has no column {need!r}")
     out: dict[str, float] = {"start_s": float(w.t[0]), "end_s": float(w.t[-1]), "samples": float(len(w))}
-    for name in ["a_g", "a_theta", "a_phi"] + [f"{p}{k}" for p in ("a_u", "F_t", "stroke_", "i_") for k in range(1, 5)]:
+    for name in ["a_g", "a_theta", "a_phi"] + [
+        f"{p}{k}" for p in ("a_u", "F_t", "stroke_", "i_") for k in range(1, 5)
+    ]:
         if name in w:
             out[f"rms_{name}"] = rms(w[name])
             out[f"peak_{name}"] = peak(w[name])

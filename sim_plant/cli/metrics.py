@@ -6,9 +6,12 @@ import argparse
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("metrics", help="metrics of a recorded run (CSV from mr-sim run --out)",
-                              description="RMS and peak values, T_ag, DLC_i and ISO 2631-1 Wk RMS of a run.",
-                              allow_abbrev=False)
+    p = subparsers.add_parser(
+        "metrics",
+        help="metrics of a recorded run (CSV from mr-sim run --out)",
+        description="RMS and peak values, T_ag, DLC_i and ISO 2631-1 Wk RMS of a run.",
+        allow_abbrev=False,
+    )
     p.add_argument("csv", help="CSV written by mr-sim run --out")
     p.add_argument("--start", type=float, help="window start, s")
     p.add_argument("--end", type=float, help="window end, s")
@@ -17,9 +20,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .cli_options import params_from_args
-    from .metrics import summary
-    from .trace import Trace
+    from sim_plant.cli.options import params_from_args
+    from sim_plant.offline.metrics import summary
+    from sim_plant.physics.trace import Trace
 
     if args.start is not None and args.end is not None and args.end <= args.start:
         raise ValueError(f"--end ({args.end}) must be after --start ({args.start})")

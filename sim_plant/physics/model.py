@@ -17,7 +17,7 @@ import math
 import numba
 import numpy as np
 
-from .params import DamperParams, DriverParams, VehicleParams
+from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
 
 N_STATE = 26
 SUSPENSIONS = ("passive", "mr")
@@ -49,23 +49,37 @@ N_OUT = len(OUTPUT_COLUMNS)
 OUT_INDEX = {name: k for k, name in enumerate(OUTPUT_COLUMNS)}
 
 
-def pack_params(vehicle: VehicleParams, damper: DamperParams, driver: DriverParams,
-                suspension: str) -> np.ndarray:
+def pack_params(
+    vehicle: VehicleParams, damper: DamperParams, driver: DriverParams, suspension: str
+) -> np.ndarray:
     """Flatten the three parameter sets into the vector the kernels read."""
     if suspension not in SUSPENSIONS:
         raise ValueError(f"unknown suspension {suspension!r}; choose one of {', '.join(SUSPENSIONS)}")
     p = np.zeros(N_PARAM)
     p[P_M], p[P_ITH], p[P_IPHI] = vehicle.mass_body_kg, vehicle.inertia_pitch_kgm2, vehicle.inertia_roll_kgm2
-    p[P_MU:P_MU + 4] = vehicle.mass_wheel_kg()
-    p[P_KT:P_KT + 4] = vehicle.k_tyre_npm
-    p[P_KS:P_KS + 4] = vehicle.k_susp_npm()
-    p[P_CS:P_CS + 4] = vehicle.c_susp_nspm if suspension == "passive" else 0.0
-    p[P_PX:P_PX + 4] = vehicle.pitch_arm_m()
-    p[P_PY:P_PY + 4] = vehicle.roll_arm_m()
+    p[P_MU : P_MU + 4] = vehicle.mass_wheel_kg()
+    p[P_KT : P_KT + 4] = vehicle.k_tyre_npm
+    p[P_KS : P_KS + 4] = vehicle.k_susp_npm()
+    p[P_CS : P_CS + 4] = vehicle.c_susp_nspm if suspension == "passive" else 0.0
+    p[P_PX : P_PX + 4] = vehicle.pitch_arm_m()
+    p[P_PY : P_PY + 4] = vehicle.roll_arm_m()
     p[P_MR] = 1.0 if suspension == "mr" else 0.0
     d = damper
-    p[P_GAMMA:P_I0 + 1] = (d.gamma, d.beta, d.alpha_npm, d.c0_nspm, d.c1_nspm, d.k0_npm, d.k1_npm,
-                           d.k2, d.n, d.A, d.x0_m, d.a2_per_a, d.i0_a)
+    p[P_GAMMA : P_I0 + 1] = (
+        d.gamma,
+        d.beta,
+        d.alpha_npm,
+        d.c0_nspm,
+        d.c1_nspm,
+        d.k0_npm,
+        d.k1_npm,
+        d.k2,
+        d.n,
+        d.A,
+        d.x0_m,
+        d.a2_per_a,
+        d.i0_a,
+    )
     p[P_TAU] = driver.time_constant_s
     p[P_SAT] = 1.0 if driver.saturate else 0.0
     p[P_IMAX] = driver.i_max_a
@@ -128,7 +142,7 @@ def derivative(x, cmd, xr, p, dx, aux):
                 zn = z * z
             else:
                 zn1 = z * az ** (n - 1.0)
-                zn = az ** n
+                zn = az**n
             dx[14 + k] = ydot
             dx[18 + k] = -gamma * abs(u) * zn1 - beta * u * zn + A * u
             f_d = current_factor(i_coil, p) * (c1 * ydot + p[P_K1] * (s - p[P_X0]))
@@ -187,8 +201,9 @@ def corner_velocities(x, p, v_body, v_wheel):
         v_wheel[k] = x[10 + k]
 
 
-def static_state(vehicle: VehicleParams, damper: DamperParams, suspension: str,
-                 current_a: float = 0.0) -> np.ndarray:
+def static_state(
+    vehicle: VehicleParams, damper: DamperParams, suspension: str, current_a: float = 0.0
+) -> np.ndarray:
     """Equilibrium on a flat road at constant current.
 
     Zero for the passive car. The MR damper's accumulator term k1*(x - x0) pushes with
@@ -201,24 +216,24 @@ def static_state(vehicle: VehicleParams, damper: DamperParams, suspension: str,
         return x
     p = pack_params(vehicle, damper, DriverParams(), suspension)
     c = damper.current_factor(current_a)
-    kt = p[P_KT:P_KT + 4]
-    ks = p[P_KS:P_KS + 4] + c * damper.k1_npm
+    kt = p[P_KT : P_KT + 4]
+    ks = p[P_KS : P_KS + 4] + c * damper.k1_npm
     f0 = c * damper.k1_npm * damper.x0_m
     # unknowns q = (x_g, theta, phi, x_u1..4); stroke_i = B_i . q ; force_i = ks_i*stroke_i - f0
     B = np.zeros((4, 7))
     B[:, 0] = 1.0
-    B[:, 1] = p[P_PX:P_PX + 4]
-    B[:, 2] = p[P_PY:P_PY + 4]
+    B[:, 1] = p[P_PX : P_PX + 4]
+    B[:, 2] = p[P_PY : P_PY + 4]
     B[:, 3:] = -np.eye(4)
     Kf = ks[:, None] * B  # force_i = Kf_i . q - f0
     K = np.zeros((7, 7))
     rhs = np.zeros(7)
     K[0] = Kf.sum(axis=0)
-    K[1] = (p[P_PX:P_PX + 4, None] * Kf).sum(axis=0)
-    K[2] = (p[P_PY:P_PY + 4, None] * Kf).sum(axis=0)
+    K[1] = (p[P_PX : P_PX + 4, None] * Kf).sum(axis=0)
+    K[2] = (p[P_PY : P_PY + 4, None] * Kf).sum(axis=0)
     rhs[0] = 4 * f0
-    rhs[1] = f0 * p[P_PX:P_PX + 4].sum()
-    rhs[2] = f0 * p[P_PY:P_PY + 4].sum()
+    rhs[1] = f0 * p[P_PX : P_PX + 4].sum()
+    rhs[2] = f0 * p[P_PY : P_PY + 4].sum()
     K[3:] = -Kf
     K[3:, 3:] += np.diag(kt)
     rhs[3:] = -f0

@@ -1,6 +1,6 @@
 """The paper's frequency response (Fig. 5): steady-state T_ag and DLC_i under the Eq. 6 harmonic.
 
-Every frequency is one run of a batch (see :func:`sim_plant.runner.simulate_batch`): the car is
+Every frequency is one run of a batch (see :func:`sim_plant.offline.runner.simulate_batch`): the car is
 driven for ``settle_s`` and then measured over the whole number of periods of that frequency
 that fit in the last ``measure_s`` seconds (at least one period).
 """
@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import DamperParams, DriverParams, VehicleParams
-from .roads import sweep_point
-from .runner import simulate_batch
+from sim_plant.offline.runner import simulate_batch
+from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
+from sim_plant.physics.roads import sweep_point
 
 SWEEP_COLUMNS = ["a_g", "a_theta", "a_phi", "F_t1", "F_t2", "F_t3", "F_t4", "a_r1"]
 
@@ -28,11 +28,21 @@ class SweepResult:
     a_phi_rms: np.ndarray
 
 
-def frequency_sweep(freqs_hz, controller=None, suspension: str = "mr", amp_m: float = 0.01,
-                    f_t_hz: float = 1.3, rear_delay_s: float = 0.17, settle_s: float = 5.0,
-                    measure_s: float = 2.0, rate_hz: float = 1000.0, dt_s: float | None = None,
-                    vehicle: VehicleParams | None = None, damper: DamperParams | None = None,
-                    driver: DriverParams | None = None) -> SweepResult:
+def frequency_sweep(
+    freqs_hz,
+    controller=None,
+    suspension: str = "mr",
+    amp_m: float = 0.01,
+    f_t_hz: float = 1.3,
+    rear_delay_s: float = 0.17,
+    settle_s: float = 5.0,
+    measure_s: float = 2.0,
+    rate_hz: float = 1000.0,
+    dt_s: float | None = None,
+    vehicle: VehicleParams | None = None,
+    damper: DamperParams | None = None,
+    driver: DriverParams | None = None,
+) -> SweepResult:
     """Steady-state response at each frequency (one batched call)."""
     freqs = np.asarray(freqs_hz, dtype=float).reshape(-1)
     if freqs.size == 0 or np.any(freqs <= 0):
@@ -42,8 +52,19 @@ def frequency_sweep(freqs_hz, controller=None, suspension: str = "mr", amp_m: fl
     duration = settle_s + measure
     duration = np.ceil(duration * rate_hz) / rate_hz
     roads = [sweep_point(f, amp_m, f_t_hz, rear_delay_s) for f in freqs]
-    traces = simulate_batch(roads, controller, duration, rate_hz, suspension, [vehicle], [damper], [driver],
-                            dt_s, 1000.0, columns=SWEEP_COLUMNS)
+    traces = simulate_batch(
+        roads,
+        controller,
+        duration,
+        rate_hz,
+        suspension,
+        [vehicle],
+        [damper],
+        [driver],
+        dt_s,
+        1000.0,
+        columns=SWEEP_COLUMNS,
+    )
     static = np.array(vehicle.static_tyre_load_n())
     n = freqs.size
     t_ag, a_g, a_th, a_ph = (np.empty(n) for _ in range(4))
@@ -53,7 +74,7 @@ def frequency_sweep(freqs_hz, controller=None, suspension: str = "mr", amp_m: fl
         t_end = tr.t[-1]
         keep = tr.t > t_end - periods / f + 1e-12
 
-        def rms(name):
+        def rms(name, tr=tr, keep=keep):
             return float(np.sqrt(np.mean(tr[name][keep] ** 2)))
 
         a_g[k], a_th[k], a_ph[k] = rms("a_g"), rms("a_theta"), rms("a_phi")

@@ -1,9 +1,9 @@
 """Command-line options shared by every subcommand that drives the car: road, control, output.
 
-    add_road_and_control_args(parser)      # adds the options
-    road = road_from_args(args)            # a sim_plant.roads object
-    spec = controller_spec_from_args(args) # .suspension, .make() -> controller or None
-    params = params_from_args(args)        # ParamSet (defaults, or --params FILE)
+add_road_and_control_args(parser)      # adds the options
+road = road_from_args(args)            # a sim_plant.physics.roads object
+spec = controller_spec_from_args(args) # .suspension, .make() -> controller or None
+params = params_from_args(args)        # ParamSet (defaults, or --params FILE)
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass
 
-from .params import ParamSet, load_params
-from .roads import Harmonic, Pulse, Sweep, default_delay_s, iso8608, load_profile_csv
+from sim_plant.physics.params import ParamSet, load_params
+from sim_plant.physics.roads import Harmonic, Pulse, Sweep, default_delay_s, iso8608, load_profile_csv
 
 ROADS = ("harmonic", "pulse", "sweep", "iso8608", "profile")
 CONTROLS = ("passive", "skyhook", "onoff", "karnopp", "groundhook", "hybrid", "constant")
@@ -55,11 +55,17 @@ def add_road_and_control_args(parser: argparse.ArgumentParser) -> None:
     r.add_argument("--f-t", type=_positive, default=1.3, help="sweep: f_T of Eq. 6, Hz (default 1.3)")
     r.add_argument("--f-start", type=_positive, default=0.5, help="sweep: start frequency, Hz (default 0.5)")
     r.add_argument("--f-end", type=_positive, default=25.0, help="sweep: end frequency, Hz (default 25)")
-    r.add_argument("--sweep-time", type=_positive, help="sweep: duration of the log sweep, s (default --duration)")
+    r.add_argument(
+        "--sweep-time", type=_positive, help="sweep: duration of the log sweep, s (default --duration)"
+    )
     r.add_argument("--class", dest="road_class", default="C", help="iso8608: road class A-H (default C)")
     r.add_argument("--seed", type=int, default=0, help="iso8608: random seed (default 0)")
-    r.add_argument("--right-scale", type=_nonneg, default=0.5, help="iso8608: right/left amplitude (default 0.5)")
-    r.add_argument("--lr-correlation", type=_nonneg, default=1.0, help="iso8608: left/right correlation 0..1 (default 1)")
+    r.add_argument(
+        "--right-scale", type=_nonneg, default=0.5, help="iso8608: right/left amplitude (default 0.5)"
+    )
+    r.add_argument(
+        "--lr-correlation", type=_nonneg, default=1.0, help="iso8608: left/right correlation 0..1 (default 1)"
+    )
     r.add_argument("--file", help="profile: CSV with distance_m,left_m,right_m")
     c = parser.add_argument_group("control")
     c.add_argument("--control", choices=CONTROLS, default="skyhook", help="control law (default skyhook)")
@@ -77,7 +83,9 @@ def add_road_and_control_args(parser: argparse.ArgumentParser) -> None:
     s.add_argument("--dt", type=_positive, help="integration step, s (default 0.25 ms, divides the period)")
     s.add_argument("--params", help="TOML file overriding [vehicle], [damper], [driver] parameters")
     s.add_argument("--out", help="write the samples to this CSV file")
-    s.add_argument("--record-rate", type=_positive, default=1000.0, help="samples per second in --out (default 1000)")
+    s.add_argument(
+        "--record-rate", type=_positive, default=1000.0, help="samples per second in --out (default 1000)"
+    )
 
 
 def road_from_args(args: argparse.Namespace, params: ParamSet | None = None):
@@ -98,8 +106,15 @@ def road_from_args(args: argparse.Namespace, params: ParamSet | None = None):
         sweep_s = args.sweep_time if args.sweep_time is not None else args.duration
         return Sweep(args.f_start, args.f_end, sweep_s, args.sweep_amp, args.f_t, delay)
     if args.road == "iso8608":
-        return iso8608(args.road_class, speed_mps, args.seed, delay, args.right_scale, args.lr_correlation,
-                       wheelbase_m=wheelbase)
+        return iso8608(
+            args.road_class,
+            speed_mps,
+            args.seed,
+            delay,
+            args.right_scale,
+            args.lr_correlation,
+            wheelbase_m=wheelbase,
+        )
     if not args.file:
         raise ValueError("--road profile needs --file FILE.csv")
     return load_profile_csv(args.file, speed_mps, delay, wheelbase)
@@ -125,8 +140,16 @@ class ControllerSpec:
         return make_law(self.name, self.gains)
 
 
-_GAIN_OPTIONS = {"kd": "kd", "m": "m", "current": "constant_a", "i_on": "i_on_a", "i_off": "i_off_a",
-                 "c_sky": "c_sky_nspm", "kd_ground": "kd_ground", "alpha": "alpha"}
+_GAIN_OPTIONS = {
+    "kd": "kd",
+    "m": "m",
+    "current": "constant_a",
+    "i_on": "i_on_a",
+    "i_off": "i_off_a",
+    "c_sky": "c_sky_nspm",
+    "kd_ground": "kd_ground",
+    "alpha": "alpha",
+}
 
 
 def controller_spec_from_args(args: argparse.Namespace) -> ControllerSpec:
@@ -136,13 +159,15 @@ def controller_spec_from_args(args: argparse.Namespace) -> ControllerSpec:
 
     if args.control == "constant" and args.current is None:
         raise ValueError("--control constant needs --current A")
-    changes = {field: getattr(args, opt) for opt, field in _GAIN_OPTIONS.items() if getattr(args, opt) is not None}
+    changes = {
+        field: getattr(args, opt) for opt, field in _GAIN_OPTIONS.items() if getattr(args, opt) is not None
+    }
     return ControllerSpec(args.control, LawGains().replace(**changes))
 
 
 def params_from_args(args: argparse.Namespace) -> ParamSet:
     if getattr(args, "params", None):
         return load_params(args.params)
-    from .params import DamperParams, DriverParams, VehicleParams
+    from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
 
     return ParamSet(VehicleParams(), DamperParams(), DriverParams())

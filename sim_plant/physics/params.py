@@ -58,8 +58,11 @@ class VehicleParams:
     g_mps2: float = G_MPS2
 
     def __post_init__(self) -> None:
-        _check(self, positive=tuple(f.name for f in fields(self) if f.name != "c_susp_nspm"),
-               nonneg=("c_susp_nspm",))
+        _check(
+            self,
+            positive=tuple(f.name for f in fields(self) if f.name != "c_susp_nspm"),
+            nonneg=("c_susp_nspm",),
+        )
 
     @property
     def wheelbase_m(self) -> float:
@@ -107,8 +110,11 @@ class DamperParams:
     i0_a: float = 0.069
 
     def __post_init__(self) -> None:
-        _check(self, positive=("c0_nspm", "c1_nspm", "n", "a2_per_a"),
-               nonneg=("gamma", "beta", "alpha_npm", "k0_npm", "k1_npm", "k2", "A"))
+        _check(
+            self,
+            positive=("c0_nspm", "c1_nspm", "n", "a2_per_a"),
+            nonneg=("gamma", "beta", "alpha_npm", "k0_npm", "k1_npm", "k2", "A"),
+        )
         if self.n < 1:
             raise ParamError(f"DamperParams.n: must be >= 1, got {self.n!r}")
 
@@ -119,8 +125,11 @@ class DamperParams:
 
     def current_factor(self, current_a: float) -> float:
         """C(i) of Eq. 3; C(0) = 1."""
-        return (1.0 + self.k2 / (1.0 + math.exp(-self.a2_per_a * (current_a + self.i0_a)))
-                - self.k2 / (1.0 + math.exp(-self.a2_per_a * self.i0_a)))
+        return (
+            1.0
+            + self.k2 / (1.0 + math.exp(-self.a2_per_a * (current_a + self.i0_a)))
+            - self.k2 / (1.0 + math.exp(-self.a2_per_a * self.i0_a))
+        )
 
 
 @dataclass(frozen=True)
@@ -154,7 +163,9 @@ def params_from_mapping(data: dict, base: ParamSet | None = None) -> ParamSet:
     out = base._asdict()
     for section, values in data.items():
         if section not in _SECTIONS:
-            raise ParamError(f"unknown parameter section [{section}]; expected one of: {', '.join(_SECTIONS)}")
+            raise ParamError(
+                f"unknown parameter section [{section}]; expected one of: {', '.join(_SECTIONS)}"
+            )
         if not isinstance(values, dict):
             raise ParamError(f"[{section}] must be a table of field = value")
         cls = _SECTIONS[section]
@@ -162,7 +173,11 @@ def params_from_mapping(data: dict, base: ParamSet | None = None) -> ParamSet:
         for name, value in values.items():
             if name not in known:
                 raise ParamError(f"{cls.__name__}.{name}: unknown field; known: {', '.join(known)}")
-            if known[name].type not in ("bool", bool) and isinstance(value, int) and not isinstance(value, bool):
+            if (
+                known[name].type not in ("bool", bool)
+                and isinstance(value, int)
+                and not isinstance(value, bool)
+            ):
                 values[name] = float(value)
         out[section] = replace(out[section], **values)
     return ParamSet(**out)

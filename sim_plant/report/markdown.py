@@ -15,13 +15,15 @@ import subprocess
 from dataclasses import asdict
 from pathlib import Path
 
-from . import report_cases as rc
+from sim_plant.report import cases as rc
 
-TITLES = {"harmonic": "Harmonic input, 2 cm at 1.5 Hz (paper Fig. 3)",
-          "asymmetric": "Asymmetric harmonic, 2.5 cm left / 0.5 cm right, 1.5 Hz (paper Fig. 4)",
-          "sweep": "Frequency response under the Eq. 6 input (paper Fig. 5)",
-          "pulse": "Rounded pulse, 2 cm left / 1 cm right (paper Fig. 6)",
-          "random": f"Random road, ISO 8608 class {rc.ROAD_CLASS}, 50 km/h (paper Fig. 7)"}
+TITLES = {
+    "harmonic": "Harmonic input, 2 cm at 1.5 Hz (paper Fig. 3)",
+    "asymmetric": "Asymmetric harmonic, 2.5 cm left / 0.5 cm right, 1.5 Hz (paper Fig. 4)",
+    "sweep": "Frequency response under the Eq. 6 input (paper Fig. 5)",
+    "pulse": "Rounded pulse, 2 cm left / 1 cm right (paper Fig. 6)",
+    "random": f"Random road, ISO 8608 class {rc.ROAD_CLASS}, 50 km/h (paper Fig. 7)",
+}
 
 
 def fmt(x: float) -> str:
@@ -37,8 +39,13 @@ def fmt_pct(x: float) -> str:
 
 def _git_commit() -> str:
     try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).resolve().parent,
-                             capture_output=True, text=True, timeout=5)
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
         return out.stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -48,21 +55,33 @@ def setup_info(plan: rc.Plan, command: str, wall_s: float) -> dict:
     """What the runs were made with (vehicle, damper, law, loop, machine), as plain values."""
     import firmware_py
     from firmware_py import EcuConfig
-
-    from .cli_sil import ecu_config_for
-    from .cli_options import ControllerSpec
-    from .integrator import DEFAULT_DT_S
-    from .params import DamperParams, DriverParams, VehicleParams
     from firmware_py.laws import LawGains
+    from sim_plant.cli.options import ControllerSpec
+    from sim_plant.cli.sil import ecu_config_for
+    from sim_plant.physics.integrator import DEFAULT_DT_S
+    from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
 
     cfg = ecu_config_for(ControllerSpec("skyhook", LawGains(kd=rc.KD, m=rc.M_EXP)), rc.RATE_HZ, EcuConfig())
-    return {"vehicle": asdict(VehicleParams()), "damper": asdict(DamperParams()), "driver": asdict(DriverParams()),
-            "law": cfg.law, "kd": cfg.gains.kd, "m": cfg.gains.m, "rate_hz": cfg.control_rate_hz,
-            "slew_rate_a_per_s": cfg.slew_rate_a_per_s, "input_kinds": list(cfg.input_kinds),
-            "firmware_version": firmware_py.__version__, "commit": _git_commit(),
-            "dt_s": DEFAULT_DT_S, "record_hz": rc.RECORD_HZ, "quick": plan.quick,
-            "command": command, "wall_s": wall_s, "machine": f"{platform.node()} ({platform.machine()}, "
-            f"Python {platform.python_version()})", "date": datetime.datetime.now().strftime("%Y-%m-%d %H:%M")}
+    return {
+        "vehicle": asdict(VehicleParams()),
+        "damper": asdict(DamperParams()),
+        "driver": asdict(DriverParams()),
+        "law": cfg.law,
+        "kd": cfg.gains.kd,
+        "m": cfg.gains.m,
+        "rate_hz": cfg.control_rate_hz,
+        "slew_rate_a_per_s": cfg.slew_rate_a_per_s,
+        "input_kinds": list(cfg.input_kinds),
+        "firmware_version": firmware_py.__version__,
+        "commit": _git_commit(),
+        "dt_s": DEFAULT_DT_S,
+        "record_hz": rc.RECORD_HZ,
+        "quick": plan.quick,
+        "command": command,
+        "wall_s": wall_s,
+        "machine": f"{platform.node()} ({platform.machine()}, Python {platform.python_version()})",
+        "date": datetime.datetime.now().strftime("%Y-%m-%d %H:%M"),
+    }
 
 
 # --- the paper's claims (model.md, "What the paper reports") -------------------------------------
@@ -115,18 +134,35 @@ def claims(results: dict) -> dict[str, list[dict]]:
     if "harmonic" in results:
         a, u = ch("harmonic", "peak a_g"), ch("harmonic", "peak a_u1")
         out["harmonic"] = [
-            _claim("Peak body acceleration a_g lower with MR (about -30 %)", f"peak a_g {fmt_pct(a)}",
-                   {"a_g": _neg(a)}, "not lower", -30, a),
-            _claim("Peak front-left wheel acceleration a_u1 higher with MR (about +100 %)",
-                   f"peak a_u1 {fmt_pct(u)}", {"a_u1": _pos(u)}, "not higher", 100, u)]
+            _claim(
+                "Peak body acceleration a_g lower with MR (about -30 %)",
+                f"peak a_g {fmt_pct(a)}",
+                {"a_g": _neg(a)},
+                "not lower",
+                -30,
+                a,
+            ),
+            _claim(
+                "Peak front-left wheel acceleration a_u1 higher with MR (about +100 %)",
+                f"peak a_u1 {fmt_pct(u)}",
+                {"a_u1": _pos(u)},
+                "not higher",
+                100,
+                u,
+            ),
+        ]
     if "asymmetric" in results:
         pk = {n: ch("asymmetric", f"peak {n}") for n in ("a_theta", "a_phi")}
         rms = {n: ch("asymmetric", f"RMS {n}") for n in ("a_theta", "a_phi")}
         rms_note = "lower" if all(v < 0 for v in rms.values()) else "not all lower"
         out["asymmetric"] = [
-            _claim("Pitch and roll acceleration amplitudes clearly lower with MR",
-                   _list("peak ", pk) + "; " + _list("RMS ", rms),
-                   {f"peak {n}": _neg(v) for n, v in pk.items()}, f"not lower (the RMS values are {rms_note})")]
+            _claim(
+                "Pitch and roll acceleration amplitudes clearly lower with MR",
+                _list("peak ", pk) + "; " + _list("RMS ", rms),
+                {f"peak {n}": _neg(v) for n, v in pk.items()},
+                f"not lower (the RMS values are {rms_note})",
+            )
+        ]
     if "sweep" in results:
         r = results["sweep"]
         pk = ch("sweep", "peak T_ag")
@@ -134,40 +170,83 @@ def claims(results: dict) -> dict[str, list[dict]]:
         mid = ch("sweep", "mean T_ag, 2-8")
         d1, d2 = ch("sweep", "mean DLC_1, 2-6.5"), ch("sweep", "mean DLC_1, 6.5-15.5")
         out["sweep"] = [
-            _claim("T_ag peak near the body resonance falls markedly with MR (about -40 %)",
-                   f"peak T_ag {fmt_pct(pk)} (passive at {fmt(fp)} Hz, MR at {fmt(fm)} Hz)",
-                   {"the peak": _is(pk, lambda x: x < -10)}, "falls by less than 10 %", -40, pk),
-            _claim("T_ag rises slightly at 2-8 Hz with MR", f"mean T_ag 2-8 Hz {fmt_pct(mid)}",
-                   {"T_ag": _pos(mid)}, "does not rise", slight=[mid]),
-            _claim("DLC_1 rises slightly at 2-6.5 Hz and falls at 6.5-15.5 Hz with MR",
-                   f"mean DLC_1 2-6.5 Hz {fmt_pct(d1)}, 6.5-15.5 Hz {fmt_pct(d2)}",
-                   {"2-6.5 Hz": _pos(d1), "6.5-15.5 Hz": _neg(d2)}, "goes the other way", slight=[d1, d2]),
-            _claim("The body resonance frequency shifts a little with MR",
-                   f"T_ag peak at {fmt(fp)} Hz passive, {fmt(fm)} Hz MR", {"the peak": fp != fm}, "does not move")]
+            _claim(
+                "T_ag peak near the body resonance falls markedly with MR (about -40 %)",
+                f"peak T_ag {fmt_pct(pk)} (passive at {fmt(fp)} Hz, MR at {fmt(fm)} Hz)",
+                {"the peak": _is(pk, lambda x: x < -10)},
+                "falls by less than 10 %",
+                -40,
+                pk,
+            ),
+            _claim(
+                "T_ag rises slightly at 2-8 Hz with MR",
+                f"mean T_ag 2-8 Hz {fmt_pct(mid)}",
+                {"T_ag": _pos(mid)},
+                "does not rise",
+                slight=[mid],
+            ),
+            _claim(
+                "DLC_1 rises slightly at 2-6.5 Hz and falls at 6.5-15.5 Hz with MR",
+                f"mean DLC_1 2-6.5 Hz {fmt_pct(d1)}, 6.5-15.5 Hz {fmt_pct(d2)}",
+                {"2-6.5 Hz": _pos(d1), "6.5-15.5 Hz": _neg(d2)},
+                "goes the other way",
+                slight=[d1, d2],
+            ),
+            _claim(
+                "The body resonance frequency shifts a little with MR",
+                f"T_ag peak at {fmt(fp)} Hz passive, {fmt(fm)} Hz MR",
+                {"the peak": fp != fm},
+                "does not move",
+            ),
+        ]
     if "pulse" in results:
         st = {n: ch("pulse", f"settling time {n}") for n in rc.PULSE_SIGNALS}
         pk = {n: ch("pulse", f"peak {n}") for n in ("a_g", "a_theta", "a_phi")}
         out["pulse"] = [
-            _claim("Transients of a_g, a_theta, a_phi and F_t1 die out much faster with MR",
-                   _list("settling time ", st), {n: _neg(v) for n, v in st.items()}, "settles later with MR"),
-            _claim("Peaks of a_g, a_theta and a_phi a little higher with MR", _list("peak ", pk),
-                   {n: _pos(v) for n, v in pk.items()}, "not higher with MR", slight=list(pk.values()))]
+            _claim(
+                "Transients of a_g, a_theta, a_phi and F_t1 die out much faster with MR",
+                _list("settling time ", st),
+                {n: _neg(v) for n, v in st.items()},
+                "settles later with MR",
+            ),
+            _claim(
+                "Peaks of a_g, a_theta and a_phi a little higher with MR",
+                _list("peak ", pk),
+                {n: _pos(v) for n, v in pk.items()},
+                "not higher with MR",
+                slight=list(pk.values()),
+            ),
+        ]
     if "random" in results:
         lo = {n: ch("random", f"mean PSD {n}, 0.5-2") for n in rc.RANDOM_SIGNALS}
         hi = {n: ch("random", f"mean PSD {n}, 2-8") for n in rc.RANDOM_SIGNALS}
         big = ("a_g", "a_theta", "F_t1")
         out["random"] = [
-            _claim("PSD of a_g, a_theta and F_t1 much lower at 0.5-2 Hz with MR",
-                   _list("mean PSD 0.5-2 Hz ", {n: lo[n] for n in big}),
-                   {n: _is(lo[n], lambda x: x < -10) for n in big}, "falls by less than 10 %"),
-            _claim("PSD of a_phi changes little at 0.5-2 Hz", f"mean PSD a_phi 0.5-2 Hz {fmt_pct(lo['a_phi'])}",
-                   {"a_phi": _is(lo["a_phi"], lambda x: abs(x) < 25)}, "changes by 25 % or more"),
-            _claim("PSDs slightly higher at 2-8 Hz with MR", _list("mean PSD 2-8 Hz ", hi),
-                   {n: _pos(v) for n, v in hi.items()}, "not higher", slight=list(hi.values()))]
+            _claim(
+                "PSD of a_g, a_theta and F_t1 much lower at 0.5-2 Hz with MR",
+                _list("mean PSD 0.5-2 Hz ", {n: lo[n] for n in big}),
+                {n: _is(lo[n], lambda x: x < -10) for n in big},
+                "falls by less than 10 %",
+            ),
+            _claim(
+                "PSD of a_phi changes little at 0.5-2 Hz",
+                f"mean PSD a_phi 0.5-2 Hz {fmt_pct(lo['a_phi'])}",
+                {"a_phi": _is(lo["a_phi"], lambda x: abs(x) < 25)},
+                "changes by 25 % or more",
+            ),
+            _claim(
+                "PSDs slightly higher at 2-8 Hz with MR",
+                _list("mean PSD 2-8 Hz ", hi),
+                {n: _pos(v) for n, v in hi.items()},
+                "not higher",
+                slight=list(hi.values()),
+            ),
+        ]
     return out
 
 
 # --- markdown ----------------------------------------------------------------------------------
+
 
 def table(rows: list[dict]) -> list[str]:
     lines = ["| quantity | passive | MR (skyhook) | MR vs passive |", "|---|---:|---:|---:|"]
@@ -179,7 +258,8 @@ def table(rows: list[dict]) -> list[str]:
 def _setup_lines(meta: dict) -> list[str]:
     v, d = meta["vehicle"], meta["damper"]
     return [
-        "## Set-up", "",
+        "## Set-up",
+        "",
         f"- Vehicle: Ford Granada, 7 DOF (paper Table 1): M {v['mass_body_kg']:g} kg, I_theta "
         f"{v['inertia_pitch_kgm2']:g} kg m^2, I_phi {v['inertia_roll_kgm2']:g} kg m^2, m_u {v['mass_wheel_front_kg']:g}"
         f"/{v['mass_wheel_rear_kg']:g} kg, k_s {v['k_susp_front_npm'] / 1e3:g}/{v['k_susp_rear_npm'] / 1e3:g} kN/m, "
@@ -196,7 +276,10 @@ def _setup_lines(meta: dict) -> list[str]:
         f"command: deterministic), embedded ECU. Plant: RK4, dt {meta['dt_s'] * 1e3:g} ms, recorded at "
         f"{meta['record_hz']:g} Hz. Passive runs offline on the same integrator.",
         f"- Made by `{meta['command']}` on {meta['machine']}, {meta['date']}, {meta['wall_s']:.1f} s wall"
-        + (" (quick mode: short runs, not the paper's numbers)" if meta["quick"] else "") + ".", ""]
+        + (" (quick mode: short runs, not the paper's numbers)" if meta["quick"] else "")
+        + ".",
+        "",
+    ]
 
 
 NOTES = {
@@ -204,22 +287,26 @@ NOTES = {
     "asymmetric": "Steady state: whole periods in the last {m:g} s of a {d:g} s run (window {w0:.3f}-{w1:.3f} s).",
     "pulse": "From the pulse onset at 0.5 s to the end of the {d:g} s run; settling time: from the onset to the last instant |x| exceeds 5 % of its peak.",
     "random": "Statistics from t = {w0:g} s to the end of a {d:g} s run (seed {seed}); Welch PSD with 4 s Hann "
-              "segments, 50 % overlap; band means are the mean PSD over the band.",
+    "segments, 50 % overlap; band means are the mean PSD over the band.",
     "sweep": "Each frequency: {settle:g} s to settle, then whole periods (at least {mp}, about {ms:g} s) measured. "
-             "T_ag = RMS(a_g)/RMS(front road acceleration), DLC_1 = RMS(F_t1)/{static:.1f} N. MR points: one "
-             "closed-loop run per frequency ({n} log-spaced, {f0:g}-{f1:g} Hz); passive and offline curves: "
-             "{nd} frequencies. Band means over the MR frequencies, passive at the same frequencies.",
+    "T_ag = RMS(a_g)/RMS(front road acceleration), DLC_1 = RMS(F_t1)/{static:.1f} N. MR points: one "
+    "closed-loop run per frequency ({n} log-spaced, {f0:g}-{f1:g} Hz); passive and offline curves: "
+    "{nd} frequencies. Band means over the MR frequencies, passive at the same frequencies.",
 }
 
 
 def render(results: dict, data: dict, meta: dict, plan: rc.Plan) -> str:
     """The whole report.md."""
-    from .params import VehicleParams
+    from sim_plant.physics.params import VehicleParams
 
-    lines = ["# MR versus passive full-vehicle suspension: the paper's Section 4, with the firmware in the loop", "",
-             "Every MR number below is the closed loop of the simulated car with the real firmware over CAN; "
-             "the passive car runs offline. The paper's percentages come from a Simulink model with unstated "
-             "solver and sampling: the verdicts say where this implementation of the same equations agrees.", ""]
+    lines = [
+        "# MR versus passive full-vehicle suspension: the paper's Section 4, with the firmware in the loop",
+        "",
+        "Every MR number below is the closed loop of the simulated car with the real firmware over CAN; "
+        "the passive car runs offline. The paper's percentages come from a Simulink model with unstated "
+        "solver and sampling: the verdicts say where this implementation of the same equations agrees.",
+        "",
+    ]
     lines += _setup_lines(meta)
     cl = claims(results)
     static = VehicleParams().static_tyre_load_n()[0]
@@ -231,18 +318,37 @@ def render(results: dict, data: dict, meta: dict, plan: rc.Plan) -> str:
         dur = rc.runs_for(case, plan)[0].duration_s
         w = res.window_s or (0.0, 0.0)
         lines += [f"## {TITLES[case]}", "", f"![{case}]({case}.png)", ""]
-        lines.append(NOTES[case].format(m=plan.steady_measure_s, d=dur, w0=w[0], w1=w[1], seed=rc.RANDOM_SEED,
-                                        settle=plan.sweep_settle_s, mp=plan.sweep_min_periods,
-                                        ms=plan.sweep_measure_s, static=static, n=plan.sweep_n,
-                                        f0=plan.f_start_hz, f1=plan.f_end_hz, nd=len(dense)))
+        lines.append(
+            NOTES[case].format(
+                m=plan.steady_measure_s,
+                d=dur,
+                w0=w[0],
+                w1=w[1],
+                seed=rc.RANDOM_SEED,
+                settle=plan.sweep_settle_s,
+                mp=plan.sweep_min_periods,
+                ms=plan.sweep_measure_s,
+                static=static,
+                n=plan.sweep_n,
+                f0=plan.f_start_hz,
+                f1=plan.f_end_hz,
+                nd=len(dense),
+            )
+        )
         lines += ["", *table(res.rows), ""]
         if case == "sweep":
             (fp, tp), (fo, to) = res.extra["dense_peak_passive"], res.extra["dense_peak_offline"]
-            lines += [f"On the fine grid the passive T_ag peak is {fmt(tp)} at {fmt(fp)} Hz; the same law run "
-                      f"offline (no bus) peaks at {fmt(to)} at {fmt(fo)} Hz.", ""]
-        lines += [f"Bus: {d['cycles']} control cycles, {d['commands_taken']} commands taken, "
-                  f"{d['missed_commands']} missed, {d['frames']} frames; closed loop {d['sil_sim_s']:.1f} s "
-                  f"simulated in {d['sil_wall_s']:.1f} s wall.", ""]
+            lines += [
+                f"On the fine grid the passive T_ag peak is {fmt(tp)} at {fmt(fp)} Hz; the same law run "
+                f"offline (no bus) peaks at {fmt(to)} at {fmt(fo)} Hz.",
+                "",
+            ]
+        lines += [
+            f"Bus: {d['cycles']} control cycles, {d['commands_taken']} commands taken, "
+            f"{d['missed_commands']} missed, {d['frames']} frames; closed loop {d['sil_sim_s']:.1f} s "
+            f"simulated in {d['sil_wall_s']:.1f} s wall.",
+            "",
+        ]
         lines += ["| the paper reports | measured here | verdict |", "|---|---|---|"]
         lines += [f"| {c['claim']} | {c['measured']} | {c['verdict']} |" for c in cl.get(case, [])]
         lines += ["", "Reproduce:", "", "```"]
@@ -257,6 +363,7 @@ def render(results: dict, data: dict, meta: dict, plan: rc.Plan) -> str:
 
 
 # --- a minimal markdown to HTML ---------------------------------------------------------------------
+
 
 def _inline(text: str) -> str:
     out = html.escape(text, quote=False)
@@ -281,7 +388,7 @@ def to_html(md: str, title: str) -> str:
             j = i + 1
             while j < len(lines) and not lines[j].startswith("```"):
                 j += 1
-            body.append("<pre>" + html.escape("\n".join(lines[i + 1:j])) + "</pre>")
+            body.append("<pre>" + html.escape("\n".join(lines[i + 1 : j])) + "</pre>")
             i = j + 1
             continue
         if m := re.match(r"(#{1,6}) (.*)", ln):
@@ -289,7 +396,9 @@ def to_html(md: str, title: str) -> str:
             body.append(f"<h{len(m[1])}>{_inline(m[2])}</h{len(m[1])}>")
         elif m := re.fullmatch(r"!\[([^\]]*)\]\(([^)]+)\)", ln.strip()):
             flush()
-            body.append(f'<p><img src="{html.escape(m[2])}" alt="{html.escape(m[1])}" style="max-width:100%"></p>')
+            body.append(
+                f'<p><img src="{html.escape(m[2])}" alt="{html.escape(m[1])}" style="max-width:100%"></p>'
+            )
         elif ln.startswith("|"):
             flush()
             rows = []
@@ -316,8 +425,12 @@ def to_html(md: str, title: str) -> str:
             para.append(ln)
         i += 1
     flush()
-    style = ("body{font-family:sans-serif;max-width:60em;margin:auto}table{border-collapse:collapse}"
-             "td,th{border:1px solid #bbb;padding:2px 6px}td{text-align:right}td:first-child{text-align:left}"
-             "pre{background:#f4f4f4;padding:6px;overflow-x:auto}")
-    return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
-            f"<style>{style}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
+    style = (
+        "body{font-family:sans-serif;max-width:60em;margin:auto}table{border-collapse:collapse}"
+        "td,th{border:1px solid #bbb;padding:2px 6px}td{text-align:right}td:first-child{text-align:left}"
+        "pre{background:#f4f4f4;padding:6px;overflow-x:auto}"
+    )
+    return (
+        f'<!DOCTYPE html>\n<html><head><meta charset="utf-8"><title>{html.escape(title)}</title>'
+        f"<style>{style}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n"
+    )

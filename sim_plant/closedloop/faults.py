@@ -12,7 +12,7 @@ and works on plain lists of ``can.Message`` alike. Every spec takes the keyword-
 fields of :class:`FaultSpec`: an active window ``[start_s, end_s)``, DBC frame names, a
 corner index (its sensor frames) and a direction. What it did is in ``inj.counters``.
 
-Noise and bias of the sensors themselves are in :class:`sim_plant.node.SensorModel`.
+Noise and bias of the sensors themselves are in :class:`sim_plant.closedloop.node.SensorModel`.
 """
 
 from __future__ import annotations
@@ -25,10 +25,25 @@ import can
 
 from can_dbc import e2e
 from can_dbc.codec import CORNERS, CornerAccel, CornerVelocity, FrameStatus, Matrix, default_matrix
-
-from .fault_specs import (_EPS_S, Babbler, CommandLost, CorruptCrc, Delay, DropBurst, DropRandom,  # noqa: F401
-                          ErrorFrames, FaultSpec, FreezeCounter, Reorder, SensorSilent, SkipCounter,
-                          StuckSensor, _check, parse_fault, parse_faults)
+from sim_plant.closedloop.fault_specs import (
+    _EPS_S,
+    Babbler,
+    CommandLost,
+    CorruptCrc,
+    Delay,
+    DropBurst,
+    DropRandom,
+    ErrorFrames,
+    FaultSpec,
+    FreezeCounter,
+    Reorder,
+    SensorSilent,
+    SkipCounter,
+    StuckSensor,
+    _check,
+    parse_fault,
+    parse_faults,
+)
 
 
 @dataclass
@@ -57,10 +72,18 @@ class InjectorCounters:
 
 
 def _copy(msg: can.Message, data) -> can.Message:
-    return can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
-                       is_extended_id=msg.is_extended_id, data=bytes(data), dlc=len(data),
-                       channel=msg.channel, is_rx=msg.is_rx, is_remote_frame=msg.is_remote_frame,
-                       is_error_frame=msg.is_error_frame, is_fd=msg.is_fd)
+    return can.Message(
+        timestamp=msg.timestamp,
+        arbitration_id=msg.arbitration_id,
+        is_extended_id=msg.is_extended_id,
+        data=bytes(data),
+        dlc=len(data),
+        channel=msg.channel,
+        is_rx=msg.is_rx,
+        is_remote_frame=msg.is_remote_frame,
+        is_error_frame=msg.is_error_frame,
+        is_fd=msg.is_fd,
+    )
 
 
 class _Stage:
@@ -123,7 +146,7 @@ class FaultInjector:
     def flush(self, t_s: float, rx: bool | None = None) -> list[can.Message]:
         """Delayed frames due at ``t_s`` (one direction, or both when ``rx`` is None)."""
         out = []
-        for d in (("tx", "rx") if rx is None else ("rx" if rx else "tx",)):
+        for d in ("tx", "rx") if rx is None else ("rx" if rx else "tx",):
             out += self._release(t_s, d)
         return out
 
@@ -190,11 +213,20 @@ class FaultInjector:
         st.state["acc"] = acc - n
         if isinstance(st.spec, ErrorFrames):
             self.counters.error_frames += n
-            return [can.Message(timestamp=t_s, is_error_frame=True, arbitration_id=0, dlc=0, data=b"")
-                    for _ in range(n)]
+            return [
+                can.Message(timestamp=t_s, is_error_frame=True, arbitration_id=0, dlc=0, data=b"")
+                for _ in range(n)
+            ]
         self.counters.injected += n
-        return [can.Message(timestamp=t_s, arbitration_id=st.spec.frame_id, is_extended_id=False,
-                            data=st.rng.randbytes(st.spec.dlc)) for _ in range(n)]
+        return [
+            can.Message(
+                timestamp=t_s,
+                arbitration_id=st.spec.frame_id,
+                is_extended_id=False,
+                data=st.rng.randbytes(st.spec.dlc),
+            )
+            for _ in range(n)
+        ]
 
     def _reorder(self, st: _Stage, msgs, direction) -> list[can.Message]:
         out = []
@@ -283,13 +315,18 @@ class FaultInjector:
         if d.status is not FrameStatus.OK or not isinstance(d.value, (CornerVelocity, CornerAccel)):
             return m
         v = d.value
-        fb, fw = ("body_velocity_mps", "wheel_velocity_mps") if isinstance(v, CornerVelocity) \
+        fb, fw = (
+            ("body_velocity_mps", "wheel_velocity_mps")
+            if isinstance(v, CornerVelocity)
             else ("body_accel_mps2", "wheel_accel_mps2")
+        )
         body, wheel = st.spec.body, st.spec.wheel
         if body is None and wheel is None:
             body, wheel = st.state.setdefault(m.arbitration_id, (getattr(v, fb), getattr(v, fw)))
-        stuck = replace(v, **{fb: getattr(v, fb) if body is None else body,
-                              fw: getattr(v, fw) if wheel is None else wheel})
+        stuck = replace(
+            v,
+            **{fb: getattr(v, fb) if body is None else body, fw: getattr(v, fw) if wheel is None else wheel},
+        )
         out = self.matrix.message_for(stuck, d.counter, timestamp=m.timestamp)
         out.channel = m.channel
         self.counters.stuck += 1
@@ -306,11 +343,33 @@ class FaultInjector:
         return m
 
 
-_FRAME_FAULTS = {DropRandom: FaultInjector._drop_random, DropBurst: FaultInjector._drop_burst,
-                 CorruptCrc: FaultInjector._corrupt, FreezeCounter: FaultInjector._freeze,
-                 SkipCounter: FaultInjector._skip, StuckSensor: FaultInjector._stuck,
-                 SensorSilent: FaultInjector._silent, CommandLost: FaultInjector._command_lost}
+_FRAME_FAULTS = {
+    DropRandom: FaultInjector._drop_random,
+    DropBurst: FaultInjector._drop_burst,
+    CorruptCrc: FaultInjector._corrupt,
+    FreezeCounter: FaultInjector._freeze,
+    SkipCounter: FaultInjector._skip,
+    StuckSensor: FaultInjector._stuck,
+    SensorSilent: FaultInjector._silent,
+    CommandLost: FaultInjector._command_lost,
+}
 
-__all__ = ["Babbler", "CommandLost", "CorruptCrc", "Delay", "DropBurst", "DropRandom", "ErrorFrames",
-           "FaultInjector", "FaultSpec", "FreezeCounter", "InjectorCounters", "Reorder", "SensorSilent",
-           "SkipCounter", "StuckSensor", "parse_fault", "parse_faults"]
+__all__ = [
+    "Babbler",
+    "CommandLost",
+    "CorruptCrc",
+    "Delay",
+    "DropBurst",
+    "DropRandom",
+    "ErrorFrames",
+    "FaultInjector",
+    "FaultSpec",
+    "FreezeCounter",
+    "InjectorCounters",
+    "Reorder",
+    "SensorSilent",
+    "SkipCounter",
+    "StuckSensor",
+    "parse_fault",
+    "parse_faults",
+]

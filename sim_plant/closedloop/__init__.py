@@ -1,0 +1,1 @@
+"""The closed loop: the plant as a CAN node (sensors, damper driver), fault injection, sessions against the firmware."""

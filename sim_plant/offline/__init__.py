@@ -1,0 +1,1 @@
+"""Offline runs: simulate with a controller callable, batched frequency sweeps, metrics."""

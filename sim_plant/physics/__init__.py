@@ -1,0 +1,1 @@
+"""The car's physics: parameters, the 7-DOF model, the integrator, roads, the stepping plant, recorded runs."""
