@@ -38,6 +38,7 @@ from can_dbc.codec import (
 
 from . import trigger
 from . import validity as V
+from .actuator import ActuatorCounters, ActuatorMonitor, apply_verdict
 from .config import EcuConfig
 from .laws import law_function
 from .output import OutputLimits, setpoint_raw
@@ -116,6 +117,8 @@ class Ecu:
         self._bus_code = m.value_table("ECU_Faults", "BusState")
         self._bus_state = self._bus_code["Ok"]
         self._missed_cycles = 0
+        self._actuator = ActuatorMonitor(m, grace_s=cfg.startup_timeout_s)
+        self._drv_ids = self._actuator.frame_ids
 
     # --- counters -----------------------------------------------------------------------------
     def _reset_counts(self) -> None:
@@ -188,6 +191,10 @@ class Ecu:
                 self._saturated += 1
             self._accept(corner, src, value, now)
             self._input_counter = dec.counter
+        elif frame_id in self._drv_ids:
+            reason = self._actuator.on_frame(frame_id, value, dec.counter, now)
+            if reason is not None:
+                self._reject(reason, None)
         elif frame_id == self._tst_id:
             if self._counter_ok(frame_id, dec.counter, None, None, allow_skip=True):
                 self._tester(value)
@@ -259,6 +266,7 @@ class Ecu:
         """Clear the diagnostic counters; a latched internal fault clears unless still active."""
         self._reset_counts()
         self._fault_latched = self._fault_active
+        self._actuator.reset()
 
     # --- cycle --------------------------------------------------------------------------------
     def cycle_due(self, now: float) -> bool:
@@ -368,8 +376,10 @@ class Ecu:
         if self._fault_active:
             base = EcuState.FAILSAFE
             raw = [self._fs_raw] * 4
+        base, raw = apply_verdict(self._actuator.verdict(now), base, raw, self._fs_raw)
         self._state = base
         self._raw = raw
+        self._actuator.note_command(self.setpoints_a, now)
         out = [self._command_message(now)]
         if finite_now and self._status_due(now):
             out.append(self._status_message(now))
@@ -407,6 +417,9 @@ class Ecu:
 
     def _corner_fault(self, c: V.Corner) -> int:
         """CornerFault value (DBC value table) of the fault that holds corner ``c``, 0 when none."""
+        drv = self._actuator.corner_fault(c.index)  # a driver channel's fault holds the corner first
+        if drv is not None:
+            return self._fault_code[drv]
         if self._stale(c):
             return self._fault_code["SensorLost"]
         if c.active is None:
@@ -418,7 +431,7 @@ class Ecu:
             self._bus_state,
             tuple(self._corner_fault(c) for c in self._corners),  # type: ignore[arg-type]
             False,
-            False,
+            self._actuator.any_fault,
             self._missed_cycles,
         )
         msg = self.matrix.message_for(fl, self._faults_counter, now)
@@ -454,7 +467,13 @@ class Ecu:
         for label, key in _BUS_FAULT_KEYS.items():
             if self._bus_state == self._bus_code.get(label):
                 out.add(key)
+        out |= self._actuator.fault_keys()
         return frozenset(out)
+
+    @property
+    def actuator_counters(self) -> ActuatorCounters:
+        """Driver faults and DRV frames counted by the actuator monitor (firmware_py.actuator)."""
+        return self._actuator.counters
 
     @property
     def missed_cycles(self) -> int:

@@ -2,13 +2,21 @@
 
 feed = SensorFeed()
 for msg in feed.velocity_frames(body_mps=(0.1,) * 4, wheel_mps=(0.0,) * 4, t=0.0): ecu.handle(msg, 0.0)
-feed.drive(ecu, cycles=20)   # steady frames on every corner, one tick per cycle
+feed.drive(ecu, cycles=20)   # steady frames on every corner and a healthy driver, one tick per cycle
 """
 
 from __future__ import annotations
 
 from can_dbc import e2e
-from can_dbc.codec import CornerAccel, CornerVelocity, DamperCommand, Matrix, default_matrix
+from can_dbc.codec import (
+    CornerAccel,
+    CornerVelocity,
+    DamperCommand,
+    DriverFaults,
+    DriverStatus,
+    Matrix,
+    default_matrix,
+)
 
 
 class SensorFeed:
@@ -17,6 +25,7 @@ class SensorFeed:
     def __init__(self, matrix: Matrix | None = None) -> None:
         self.matrix = matrix if matrix is not None else default_matrix()
         self._counters: dict[str, int] = {}
+        self._driver_due: dict[str, float] = {}
 
     def message(self, value, t: float = 0.0):
         key = type(value).__name__ + str(getattr(value, "corner", ""))
@@ -33,16 +42,44 @@ class SensorFeed:
     def velocity_frames(self, body_mps=(0.0,) * 4, wheel_mps=(0.0,) * 4, t: float = 0.0, corners=range(4)):
         return [self.velocity(c, body_mps[c], wheel_mps[c], t) for c in corners]
 
+    def driver_frames(self, ecu, t: float) -> list:
+        """A healthy damper driver's frames due at ``t`` (DRV_Status and DRV_Faults at their DBC
+        cycle times, from the first call): the ECU's last setpoints as the measured currents, 12 V,
+        state Active, no fault bits."""
+        out = []
+        for name in ("DRV_Status", "DRV_Faults"):
+            due = self._driver_due.get(name)
+            if due is not None and t + 1e-9 < due:
+                continue
+            self._driver_due[name] = t + self.matrix.cycle_time_s(name)
+            if name == "DRV_Status":
+                value = DriverStatus(tuple(ecu.setpoints_a), 12.0, 1)
+            else:
+                value = DriverFaults((False,) * 4, (False,) * 4, (False,) * 4, False)
+            out.append(self.message(value, t))
+        return out
+
     def drive(
-        self, ecu, cycles: int, t0: float = 0.0, body_mps=(0.0,) * 4, wheel_mps=(0.0,) * 4, corners=range(4)
+        self,
+        ecu,
+        cycles: int,
+        t0: float = 0.0,
+        body_mps=(0.0,) * 4,
+        wheel_mps=(0.0,) * 4,
+        corners=range(4),
+        driver: bool = True,
     ) -> tuple[float, list]:
-        """``cycles`` control cycles with velocity frames on ``corners``; returns (next t, frames)."""
+        """``cycles`` control cycles with velocity frames on ``corners`` (and a healthy driver's
+        frames unless ``driver`` is False); returns (next t, frames)."""
         out = []
         t = t0
         dt = ecu.config.period_s
         for _ in range(cycles):
             for msg in self.velocity_frames(body_mps, wheel_mps, t, corners):
                 ecu.handle(msg, t)
+            if driver:
+                for msg in self.driver_frames(ecu, t):
+                    ecu.handle(msg, t)
             out.extend(ecu.tick(t))
             t += dt
         return t, out

@@ -59,6 +59,11 @@ class Probe:
     def on_cycle(self, k: int) -> None:
         self.inj.on_cycle(k)
 
+    @property
+    def driver_faults(self):
+        """The damper driver's own faults among the specs (the driver model applies them)."""
+        return self.inj.driver_faults
+
     def filter(self, msgs, t_s: float, rx: bool = False):
         msgs = list(msgs)
         if rx:

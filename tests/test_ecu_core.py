@@ -188,10 +188,17 @@ def test_foreign_frames_are_counted_and_ignored(msg, reason):
 def test_valid_frames_the_ecu_does_not_use():
     ecu, feed, t = running_ecu(input_kinds=("velocity",) * 4)
     ecu.handle(feed.accel(0, 1.0, 1.0, t), t)
-    ecu.handle(M.message_for(DriverStatus((0.1,) * 4, 12.0, 1), 0), t)
     ecu.handle(ecu.tick(t)[0], t)  # our own DMP_Command echoed back
-    assert dict(ecu.counters.ignored) == {"other_kind": 1, "not_input": 1, "own_id": 1}
+    assert dict(ecu.counters.ignored) == {"other_kind": 1, "own_id": 1}
     assert ecu.counters.rejected_total == 0 and ecu.corners[0].ignored == 1
+
+
+def test_driver_frames_are_inputs_of_the_actuator_monitor_not_ignored():
+    ecu, feed, t = running_ecu()
+    before = ecu.actuator_counters.status_frames
+    ecu.handle(feed.message(DriverStatus((0.1,) * 4, 12.0, 1), t), t)
+    assert dict(ecu.counters.ignored) == {} and ecu.counters.rejected_total == 0
+    assert ecu.actuator_counters.status_frames == before + 1
 
 
 def tst_frame(counter: int, cmd: Cmd) -> can.Message:

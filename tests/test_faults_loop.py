@@ -47,9 +47,10 @@ def test_unknown_ids_error_frames_and_foreign_frames_are_counted_and_change_noth
     rej = res.ecu.counters.rejected
     assert rej["unknown_id"] == 4 * n
     assert rej["not_data"] == n
-    # each random payload at DRV_Status is rejected (bad CRC, or by chance a bad field) or ignored
-    extra_ignored = res.ecu.counters.ignored["not_input"] - clean.ecu.counters.ignored["not_input"]
-    assert res.ecu.counters.rejected_total - 5 * n + extra_ignored == n
+    # each random payload at DRV_Status is rejected (bad CRC, by chance a bad field or its alive
+    # counter) or taken by the actuator monitor
+    extra_taken = res.ecu.actuator_counters.status_frames - clean.ecu.actuator_counters.status_frames
+    assert res.ecu.counters.rejected_total - 5 * n + extra_taken == n
     assert rej["bad_crc"] > 0.9 * n
     assert all(not c.rejected for c in res.ecu.corners)
     # the very same setpoints and modes (the first junk frame at t = 0 runs one extra Startup

@@ -419,7 +419,13 @@ non_inputs = st.one_of(
     ),
     st.builds(
         lambda v, k: M.message_for(v, k),
-        typed_values.filter(lambda v: not isinstance(v, (CornerVelocity, CornerAccel, DiagnosticRequest))),
+        typed_values.filter(
+            lambda v: (
+                not isinstance(
+                    v, (CornerVelocity, CornerAccel, DiagnosticRequest, DriverStatus, DriverFaults)
+                )
+            )
+        ),
         st.integers(0, 14),
     ),
 )

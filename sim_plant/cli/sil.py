@@ -149,7 +149,8 @@ def run_sil(
     cfg = ecu_config_for(spec, rate_hz, ecu_config)
     dt_s, subs, rec_every, _ = step_grid(duration_s, rate_hz, dt_s, record_rate_hz)
     plant = Plant(road, "mr", params.vehicle, params.damper, params.driver, dt_s, rec_every * dt_s)
-    node = PlantNode(plant, sensor, DamperDriver(command_timeout_s))
+    driver_faults = getattr(injector, "driver_faults", ())  # applied by the driver model
+    node = PlantNode(plant, sensor, DamperDriver(command_timeout_s, faults=driver_faults))
     hooks = {}
     if injector is not None:
         hooks = {"bus_filter": injector.filter, "on_cycle": injector.on_cycle}

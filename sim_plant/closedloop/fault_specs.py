@@ -41,6 +41,8 @@ _RULES = {
     "jump": (lambda x: x in range(1, e2e.COUNTER_MODULO - 1), f"1..{e2e.COUNTER_MODULO - 2}"),
     "frame_id": (lambda x: x in range(0x800), "an 11-bit ID 0..0x7FF"),
     "dlc": (lambda x: x in range(9), "0..8"),
+    "volts": (lambda x: 0.0 <= x <= 25.5, "in [0, 25.5] V (the DRV_Status signal's range)"),
+    "amps": (lambda x: x is None or 0.0 <= x <= 0.5, "in [0, 0.5] A"),
 }
 
 
@@ -195,6 +197,66 @@ class ErrorFrames(FaultSpec):
         _check(self.direction != "rx", "ErrorFrames injects on the tx side only")
 
 
+@dataclass(frozen=True)
+class DriverFault(FaultSpec):
+    """A fault of the damper driver itself (not of a frame): the driver model applies it
+    (:class:`sim_plant.closedloop.node.DamperDriver`), the frame injector passes it by. Only the
+    window and the corner apply; it takes no frame names or direction."""
+
+    def _validate(self):
+        _check(not self.frames, f"{type(self).__name__} acts in the damper driver: it takes no frames")
+        _check(self.direction == "any", f"{type(self).__name__} acts in the damper driver: it takes no dir")
+        self._validate_driver()
+
+    def _validate_driver(self) -> None:
+        """Checks across fields, per driver kind."""
+
+
+@dataclass(frozen=True)
+class _ChannelFault(DriverFault):
+    def _validate_driver(self):
+        _check(self.corner is not None, f"{type(self).__name__} needs a corner (0..3)")
+
+
+@dataclass(frozen=True)
+class OpenLoad(_ChannelFault):
+    """The corner's coil is disconnected: no current flows (the damper's zero-current force);
+    the driver reports OpenLoad."""
+
+
+@dataclass(frozen=True)
+class ShortCircuit(_ChannelFault):
+    """The corner's coil is shorted: the driver's protection switches the channel off (0 A through
+    the coil, the damper's zero-current force) and reports Short."""
+
+
+@dataclass(frozen=True)
+class OverTemp(_ChannelFault):
+    """The corner's output stage is over temperature: the driver's thermal shutdown switches the
+    channel off (0 A) and reports OverTemp."""
+
+
+@dataclass(frozen=True)
+class CurrentStuck(_ChannelFault):
+    """The corner's coil current no longer follows the command: it stays at ``amps`` (or, when
+    None, at the current the channel had when the fault began). No fault bit is set."""
+
+    amps: float | None = None
+
+
+@dataclass(frozen=True)
+class SupplyVoltage(DriverFault):
+    """The driver's supply is at ``volts`` (reported in DRV_Status); the coil currents stay
+    regulated (the model does not brown out)."""
+
+    volts: float = 12.0
+
+
+@dataclass(frozen=True)
+class DriverStateFault(DriverFault):
+    """The driver reports DriverState Fault and switches every channel off (0 A)."""
+
+
 # -- the CLI form: "kind:key=value,key=value" -------------------------------------------------------
 
 _COMMON = {
@@ -218,6 +280,12 @@ _KINDS = {
     "cmdlost": (CommandLost, {"rate": "rate"}),
     "babble": (Babbler, {"rate": "rate_per_cycle", "id": "frame_id", "dlc": "dlc"}),
     "errors": (ErrorFrames, {"rate": "rate_per_cycle"}),
+    "open_load": (OpenLoad, {}),
+    "short": (ShortCircuit, {}),
+    "over_temp": (OverTemp, {}),
+    "current_stuck": (CurrentStuck, {"amps": "amps"}),
+    "supply": (SupplyVoltage, {"volts": "volts"}),
+    "driver_fault": (DriverStateFault, {}),
 }
 _INTS = {"corner", "seed", "count", "byte", "bit", "jump", "frame_id", "dlc"}
 

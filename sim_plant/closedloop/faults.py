@@ -8,7 +8,10 @@ per fault, there is no clock. It plugs into the closed loop as
     inj = FaultInjector([DropRandom(0.1), StuckSensor(corner=0, body=0.2)], seed=1)
     sil.run(node, bus, 5.0, bus_filter=inj.filter, on_cycle=inj.on_cycle)
 
-and works on plain lists of ``can.Message`` alike. Every spec takes the keyword-only target
+and works on plain lists of ``can.Message`` alike. Faults of the damper driver itself
+(:class:`DriverFault` kinds: open load, short, over-temperature, stuck current, supply, driver
+state) pass the frames by: ``inj.driver_faults`` go to the driver model
+(:class:`sim_plant.closedloop.node.DamperDriver`), which ``run_sil`` builds with them. Every spec takes the keyword-only target
 fields of :class:`FaultSpec`: an active window ``[start_s, end_s)``, DBC frame names, a
 corner index (its sensor frames) and a direction. What it did is in ``inj.counters``.
 
@@ -30,16 +33,23 @@ from sim_plant.closedloop.fault_specs import (
     Babbler,
     CommandLost,
     CorruptCrc,
+    CurrentStuck,
     Delay,
+    DriverFault,
+    DriverStateFault,
     DropBurst,
     DropRandom,
     ErrorFrames,
     FaultSpec,
     FreezeCounter,
+    OpenLoad,
+    OverTemp,
     Reorder,
     SensorSilent,
+    ShortCircuit,
     SkipCounter,
     StuckSensor,
+    SupplyVoltage,
     _check,
     parse_fault,
     parse_faults,
@@ -105,8 +115,12 @@ class FaultInjector:
         self._name_of = {m.frame_id: m.name for m in self.matrix.db.messages}
         known = set(self._name_of.values())
         self._stages: list[_Stage] = []
+        #: faults of the damper driver itself: applied by the driver model, not to frames
+        self.driver_faults = tuple(f for f in self.faults if isinstance(f, DriverFault))
         for i, f in enumerate(self.faults):
             _check(isinstance(f, FaultSpec), f"fault {i} is not a fault spec: {f!r}")
+            if isinstance(f, DriverFault):
+                continue
             bad = [n for n in f.frames if n not in known]
             _check(not bad, f"fault {i} ({type(f).__name__}): unknown frame name(s) {', '.join(bad)}")
             names = set(f.frames) if f.frames else None
@@ -358,7 +372,14 @@ __all__ = [
     "Babbler",
     "CommandLost",
     "CorruptCrc",
+    "CurrentStuck",
     "Delay",
+    "DriverFault",
+    "DriverStateFault",
+    "OpenLoad",
+    "OverTemp",
+    "ShortCircuit",
+    "SupplyVoltage",
     "DropBurst",
     "DropRandom",
     "ErrorFrames",

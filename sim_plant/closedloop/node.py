@@ -27,9 +27,21 @@ from can_dbc.codec import (
     Matrix,
     default_matrix,
 )
+from sim_plant.closedloop.fault_specs import (
+    CurrentStuck,
+    DriverFault,
+    DriverStateFault,
+    OpenLoad,
+    OverTemp,
+    ShortCircuit,
+    SupplyVoltage,
+)
+
+#: Channel faults that switch the coil current off, and the DRV_Faults bit each sets.
+_CHANNEL_OFF = {OpenLoad: "open_load", ShortCircuit: "short", OverTemp: "over_temp"}
 
 SENSOR_OK, SENSOR_SATURATED = 0, 2
-DRIVER_OFF, DRIVER_ACTIVE, DRIVER_TIMEOUT = 0, 1, 2
+DRIVER_OFF, DRIVER_ACTIVE, DRIVER_TIMEOUT, DRIVER_FAULT = 0, 1, 2, 3
 
 #: InputCounterEcho of an ECU that has accepted no sensor frame yet.
 NO_ECHO = 15
@@ -121,15 +133,25 @@ class DriverCounters:
 
 
 class DamperDriver:
-    """Four-channel MR damper driver as seen from the bus (time passed in)."""
+    """Four-channel MR damper driver as seen from the bus (time passed in).
+
+    ``faults``: driver fault specs (:class:`sim_plant.closedloop.fault_specs.DriverFault`), each
+    active in its window: an open, shorted or over-temperature channel carries no coil current and
+    sets its DRV_Faults bit; a stuck channel holds its current whatever the command; a supply
+    fault changes the reported voltage; a driver fault reports DriverState Fault with every
+    channel off. Deterministic: no randomness."""
 
     def __init__(
         self,
         command_timeout_s: float = COMMAND_TIMEOUT_S,
         supply_voltage_v: float = 12.0,
         matrix: Matrix | None = None,
+        faults=(),
     ) -> None:
         self.matrix = matrix or default_matrix()
+        self.faults = tuple(f for f in faults if isinstance(f, DriverFault))
+        self._stuck_at: dict[int, float] = {}  # fault position -> held current (CurrentStuck, amps None)
+        self._last_coil = (0.0, 0.0, 0.0, 0.0)
         self.command_timeout_s = command_timeout_s
         self.supply_voltage_v = supply_voltage_v
         self._cmd_id = self.matrix.frame_id("DMP_Command")
@@ -186,21 +208,61 @@ class DamperDriver:
         """The currents the driver regulates to now: the last valid command, or 0 A after a timeout."""
         return (0.0, 0.0, 0.0, 0.0) if self.timed_out(now_s) else self._setpoints
 
+    def active_faults(self, now_s: float) -> list[tuple[int, DriverFault]]:
+        """(position, spec) of the driver faults active at ``now_s``."""
+        return [(k, f) for k, f in enumerate(self.faults) if f.active(now_s)]
+
+    def coil_currents(self, now_s: float) -> tuple[float, float, float, float]:
+        """The currents that flow in the four coils now: the setpoints, after the active faults."""
+        cur = list(self.setpoints(now_s))
+        live = set()
+        for k, f in self.active_faults(now_s):
+            if isinstance(f, DriverStateFault):
+                cur = [0.0] * 4
+            elif type(f) in _CHANNEL_OFF:
+                cur[f.corner] = 0.0
+            elif isinstance(f, CurrentStuck):
+                live.add(k)
+                held = (
+                    f.amps if f.amps is not None else self._stuck_at.setdefault(k, self._last_coil[f.corner])
+                )
+                cur[f.corner] = held
+        for k in [k for k in self._stuck_at if k not in live]:
+            del self._stuck_at[k]  # a later window of the same fault holds its own value
+        self._last_coil = tuple(cur)
+        return self._last_coil  # type: ignore[return-value]
+
+    def _fault_bits(self, now_s: float):
+        bits = {"open_load": [False] * 4, "short": [False] * 4, "over_temp": [False] * 4}
+        volts, failed = self.supply_voltage_v, False
+        for _, f in self.active_faults(now_s):
+            if type(f) in _CHANNEL_OFF:
+                bits[_CHANNEL_OFF[type(f)]][f.corner] = True
+            elif isinstance(f, SupplyVoltage):
+                volts = f.volts
+            elif isinstance(f, DriverStateFault):
+                failed = True
+        return bits, volts, failed
+
     def status_frames(self, now_s: float, coil_currents_a=None) -> list[can.Message]:
-        """DRV_Status and DRV_Faults when due (their DBC cycle times)."""
+        """DRV_Status and DRV_Faults when due (their DBC cycle times). ``coil_currents_a``: the
+        measured coil currents (the plant's); by default the currents the driver drives now."""
         out = []
         timeout = self.timed_out(now_s)
+        bits, volts, failed = self._fault_bits(now_s)
         for name in ("DRV_Status", "DRV_Faults"):
             if now_s + 1e-12 < self._next_tx[name]:
                 continue
             self._next_tx[name] = now_s + self.matrix.cycle_time_s(name)
             if name == "DRV_Status":
-                cur = coil_currents_a if coil_currents_a is not None else self.setpoints(now_s)
+                cur = coil_currents_a if coil_currents_a is not None else self.coil_currents(now_s)
                 cur = tuple(min(max(float(i), 0.0), 1.023) for i in cur)
-                state = DRIVER_TIMEOUT if timeout else DRIVER_ACTIVE
-                value = DriverStatus(cur, round(self.supply_voltage_v, 1), state)
+                state = DRIVER_FAULT if failed else DRIVER_TIMEOUT if timeout else DRIVER_ACTIVE
+                value = DriverStatus(cur, round(volts, 1), state)
             else:
-                value = DriverFaults((False,) * 4, (False,) * 4, (False,) * 4, timeout)
+                value = DriverFaults(
+                    tuple(bits["open_load"]), tuple(bits["short"]), tuple(bits["over_temp"]), timeout
+                )
             out.append(self.matrix.message_for(value, self._tx_counter[name], timestamp=now_s))
             self._tx_counter[name] = e2e.next_counter(self._tx_counter[name])
         return out
@@ -237,9 +299,12 @@ class PlantNode:
         return self.driver.handle(msg, self.t_s)
 
     def advance(self, period_s: float) -> list[can.Message]:
+        """Integrate one period with the coil currents the driver drives now (after its faults);
+        the status frames due now report the plant's coil currents as measured (so a coil lag of
+        the plant, ``DriverParams.time_constant_s``, shows in DRV_Status)."""
         now = self.t_s
-        currents = self.driver.setpoints(now)
-        status = self.driver.status_frames(now)
+        currents = self.driver.coil_currents(now)
+        status = self.driver.status_frames(now, self.plant.coil_currents_a())
         self.plant.advance(currents, period_s)
         return status
 

@@ -115,6 +115,11 @@ class Plant:
             out[_AU : _AU + 4].copy(),
         )
 
+    def coil_currents_a(self) -> np.ndarray:
+        """The four coil currents at t_s (the lagged coil's state, or the held command as the coil
+        sees it): what a driver measures."""
+        return self._outputs_now()[_I["i_1"] : _I["i_1"] + 4].copy()
+
     def advance(self, current_cmd_a, duration_s: float) -> None:
         """Hold the four commanded currents for duration_s (a whole number of steps)."""
         cmd = np.asarray(current_cmd_a, dtype=float).reshape(-1)

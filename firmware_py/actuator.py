@@ -1,0 +1,371 @@
+"""Actuator monitoring: what the damper driver reports (DRV_Status, DRV_Faults), judged per channel.
+
+Pure, with the time passed in (compared in whole microseconds, as :mod:`firmware_py.trigger`
+does). The core hands it every valid DRV frame (:meth:`ActuatorMonitor.on_frame`: CRC, length
+and ranges already checked by the codec; the alive counter is checked here with
+:class:`can_dbc.e2e.CounterTracker`), every command it sends (:meth:`note_command`), and asks
+once per control cycle for the :class:`Verdict` (:meth:`verdict`): which channels must be
+commanded 0 A and whether every corner must go to the fail-safe current.
+
+Faults, their detection and their recovery (the reasons are in docs/safety.md):
+
+==================  ====================================================  =========================
+key                 detected when                                         clears
+==================  ====================================================  =========================
+open_load:C         one valid DRV_Faults frame with OpenLoadC set          latched (see below)
+short:C             one valid DRV_Faults frame with ShortC set             latched
+over_temp:C         one valid DRV_Faults frame with OverTempC set          bit clear for 1 s
+current_mismatch:C  measured coil current outside the commands of the      latched
+                    last CURRENT_LAG_S +- CURRENT_TOLERANCE_A in every
+                    DRV_Status frame for CURRENT_MISMATCH_TIME_S
+supply_voltage      SupplyVoltage_V outside [SUPPLY_MIN_V, SUPPLY_MAX_V]   in range for 1 s
+                    in every DRV_Status frame for SUPPLY_DEBOUNCE_S
+driver_fault        one valid DRV_Status frame with DriverState Fault      latched
+driver_lost         no valid DRV_Status (DRV_Faults) frame for more than   a valid frame of each
+                    LOST_CYCLES of its DBC cycle time (startup_timeout_s
+                    before the first one)
+==================  ====================================================  =========================
+
+A latched fault stays until :meth:`reset` (the core's ``reset_counters``, i.e. the fault memory
+cleared by the tester) finds its cause gone, or the ECU restarts. Reaction (applied by the core):
+a channel with open load, short, over-temperature or a current mismatch is commanded 0 A, the
+other corners stay on the law (ECU Degraded; FailSafe when no channel is left); with the supply
+out of range, the driver in Fault or its frames lost, every corner gets the fail-safe current
+(FailSafe), the faulty channels still 0 A.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, fields
+
+from can_dbc import e2e
+from can_dbc.codec import CORNERS, DriverFaults, DriverStatus, Matrix
+
+from .states import EcuState
+from .trigger import us
+
+#: Largest alive-counter step accepted on DRV frames: up to two lost frames in a row cost no
+#: further frame (their loss is judged by the staleness bound, not by the counter).
+DRV_MAX_COUNTER_JUMP = 3
+#: A DRV frame is lost after this many of its DBC cycle times without a valid one.
+LOST_CYCLES = 3
+#: Coil current tolerance: 10 % of the 0.5 A range; the DRV_Status resolution is 1 mA.
+CURRENT_TOLERANCE_A = 0.05
+#: The measured current may follow any command of this last window (frame age, one command
+#: period, the coil's current-loop lag).
+CURRENT_LAG_S = 0.020
+#: A mismatch in every DRV_Status frame for this long is a fault (5 frames at 10 ms).
+CURRENT_MISMATCH_TIME_S = 0.050
+#: Operating range of the 12 V system at the driver (ISO 16750-2, 12 V code C: 9 V to 16 V).
+SUPPLY_MIN_V = 9.0
+SUPPLY_MAX_V = 16.0
+#: An out-of-range supply in every DRV_Status frame for this long is a fault (a dip shorter
+#: than this, e.g. a load step, is not).
+SUPPLY_DEBOUNCE_S = 0.100
+#: Time a self-healing fault (supply, over-temperature) must be absent before it clears.
+SUPPLY_RECOVERY_S = 1.0
+OVER_TEMP_RECOVERY_S = 1.0
+
+#: Channel faults in the order of their CornerFault priority: (fault key, CornerFault label).
+CHANNEL_FAULTS = (
+    ("open_load", "OpenLoad"),
+    ("short", "ShortCircuit"),
+    ("over_temp", "OverTemp"),
+    ("current_mismatch", "CurrentMismatch"),
+)
+#: Reasons a valid-by-the-codec DRV frame is dropped (keys of the ECU's rejected counters).
+REPEATED_COUNTER = "repeated_counter"
+SKIPPED_COUNTER = "skipped_counter"
+
+_EPS_A = 1e-9
+
+
+@dataclass(frozen=True)
+class ActuatorLimits:
+    """The monitor's thresholds and times (defaults: the module constants)."""
+
+    current_tolerance_a: float = CURRENT_TOLERANCE_A
+    current_lag_s: float = CURRENT_LAG_S
+    current_mismatch_time_s: float = CURRENT_MISMATCH_TIME_S
+    supply_min_v: float = SUPPLY_MIN_V
+    supply_max_v: float = SUPPLY_MAX_V
+    supply_debounce_s: float = SUPPLY_DEBOUNCE_S
+    supply_recovery_s: float = SUPPLY_RECOVERY_S
+    over_temp_recovery_s: float = OVER_TEMP_RECOVERY_S
+    lost_cycles: int = LOST_CYCLES
+    max_counter_jump: int = DRV_MAX_COUNTER_JUMP
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What the core applies in a cycle."""
+
+    channel_off: tuple[bool, bool, bool, bool]  # command 0 A on these channels
+    failsafe: bool  # every other corner at the fail-safe current
+
+
+@dataclass(frozen=True)
+class ActuatorCounters:
+    """Counts since start (or the last reset): fault onsets and frames."""
+
+    status_frames: int = 0  # valid DRV_Status frames taken
+    faults_frames: int = 0  # valid DRV_Faults frames taken
+    rejected_frames: int = 0  # DRV frames dropped on their alive counter
+    open_load: int = 0  # onsets of each fault (any channel)
+    short: int = 0
+    over_temp: int = 0
+    current_mismatch: int = 0
+    supply_voltage: int = 0
+    driver_fault: int = 0
+    driver_lost: int = 0
+    command_timeouts: int = 0  # DRV frames saying the driver timed out on DMP_Command
+
+
+class _Channel:
+    __slots__ = ("latched", "over_temp", "over_temp_clear_since", "mismatch_since", "flags_now")
+
+    def __init__(self) -> None:
+        self.latched: set[str] = set()  # open_load, short, current_mismatch
+        self.over_temp = False
+        self.over_temp_clear_since: int | None = None
+        self.mismatch_since: int | None = None
+        self.flags_now: set[str] = set()  # bits of the last DRV_Faults frame
+
+    def keys(self) -> set[str]:
+        out = set(self.latched)
+        if self.over_temp:
+            out.add("over_temp")
+        return out
+
+
+class ActuatorMonitor:
+    """Judges the damper driver's frames; see the module doc."""
+
+    def __init__(self, matrix: Matrix, limits: ActuatorLimits | None = None, grace_s: float = 2.0) -> None:
+        self.limits = lim = limits if limits is not None else ActuatorLimits()
+        self._status_id = matrix.frame_id("DRV_Status")
+        self._faults_id = matrix.frame_id("DRV_Faults")
+        self.frame_ids = frozenset((self._status_id, self._faults_id))
+        states = matrix.value_table("DRV_Status", "DriverState")
+        self._state_fault = states["Fault"]
+        self._state_active = states["Active"]
+        self._state_timeout = states["CommandTimeout"]
+        self._timeout_us = {
+            fid: us(lim.lost_cycles * (matrix.cycle_time_s(name) or 0.0))
+            for fid, name in ((self._status_id, "DRV_Status"), (self._faults_id, "DRV_Faults"))
+        }
+        self._grace_us = us(grace_s)
+        self._tol_a = lim.current_tolerance_a
+        self._lag_us = us(lim.current_lag_s)
+        self._mismatch_us = us(lim.current_mismatch_time_s)
+        self._tracker = e2e.CounterTracker(lim.max_counter_jump)
+        self._start_us: int | None = None
+        self._last_valid_us: dict[int, int] = {}
+        self._channels = tuple(_Channel() for _ in CORNERS)
+        self._commands: deque[tuple[int, tuple[float, ...]]] = deque()
+        self._supply_out_since: int | None = None
+        self._supply_in_since: int | None = None
+        self._supply_fault = False
+        self._driver_fault = False
+        self._lost = False
+        self.last_status: DriverStatus | None = None
+        self.last_faults: DriverFaults | None = None
+        self._counts = {f.name: 0 for f in fields(ActuatorCounters)}
+
+    # --- input -------------------------------------------------------------------------------
+    def on_frame(self, frame_id: int, value, counter: int, now_s: float) -> str | None:
+        """One DRV frame that the codec found valid; returns the reason when it is dropped."""
+        t = us(now_s)
+        timed = isinstance(t, int)
+        last = self._last_valid_us.get(frame_id)
+        if timed and last is not None and t - last > self._timeout_us[frame_id]:
+            self._tracker.forget(frame_id)  # after a loss the counter may have wrapped: re-synchronise
+        st = self._tracker.update(frame_id, counter)
+        if st is e2e.CounterStatus.REPEATED or st is e2e.CounterStatus.INVALID:
+            self._counts["rejected_frames"] += 1
+            return REPEATED_COUNTER
+        if st is e2e.CounterStatus.SKIPPED:
+            self._counts["rejected_frames"] += 1
+            return SKIPPED_COUNTER
+        if timed:
+            self._last_valid_us[frame_id] = t
+        if frame_id == self._status_id:
+            self._counts["status_frames"] += 1
+            self.last_status = value
+            if timed:
+                self._on_status(value, t)
+        else:
+            self._counts["faults_frames"] += 1
+            self.last_faults = value
+            if value.command_timeout:
+                self._counts["command_timeouts"] += 1
+            if timed:
+                self._on_faults(value, t)
+        return None
+
+    def _onset(self, key: str) -> None:
+        self._counts[key] += 1
+
+    def _on_faults(self, v: DriverFaults, t: int) -> None:
+        for k, ch in enumerate(self._channels):
+            bits = {name for name, on in (("open_load", v.open_load[k]), ("short", v.short[k])) if on}
+            for key in bits - ch.latched:
+                self._onset(key)
+            ch.latched |= bits
+            ch.flags_now = bits | ({"over_temp"} if v.over_temp[k] else set())
+            if v.over_temp[k]:
+                if not ch.over_temp:
+                    self._onset("over_temp")
+                ch.over_temp = True
+                ch.over_temp_clear_since = None
+            elif ch.over_temp:
+                if ch.over_temp_clear_since is None:
+                    ch.over_temp_clear_since = t
+                if t - ch.over_temp_clear_since >= us(self.limits.over_temp_recovery_s):
+                    ch.over_temp = False
+                    ch.over_temp_clear_since = None
+
+    def _on_status(self, v: DriverStatus, t: int) -> None:
+        lim = self.limits
+        if v.state == self._state_fault:
+            if not self._driver_fault:
+                self._onset("driver_fault")
+            self._driver_fault = True
+        if v.state == self._state_timeout:
+            self._counts["command_timeouts"] += 1
+        # supply voltage, debounced both ways
+        inside = lim.supply_min_v <= v.supply_voltage_v <= lim.supply_max_v
+        if inside:
+            self._supply_out_since = None
+            if self._supply_fault:
+                if self._supply_in_since is None:
+                    self._supply_in_since = t
+                if t - self._supply_in_since >= us(lim.supply_recovery_s):
+                    self._supply_fault = False
+                    self._supply_in_since = None
+        else:
+            self._supply_in_since = None
+            if self._supply_out_since is None:
+                self._supply_out_since = t
+            if not self._supply_fault and t - self._supply_out_since >= us(lim.supply_debounce_s):
+                self._supply_fault = True
+                self._onset("supply_voltage")
+        # coil current against the commands (only while the driver regulates: Active)
+        active = v.state == self._state_active
+        for k, ch in enumerate(self._channels):
+            if not active or self._follows(k, v.coil_currents_a[k], t):
+                ch.mismatch_since = None
+                continue
+            if ch.mismatch_since is None:
+                ch.mismatch_since = t
+            if t - ch.mismatch_since >= self._mismatch_us and "current_mismatch" not in ch.latched:
+                ch.latched.add("current_mismatch")
+                self._onset("current_mismatch")
+
+    def _follows(self, k: int, measured_a: float, t: int) -> bool:
+        """The measured current lies within the tolerance of the commands of the last lag window
+        (the command in force at the window's start included). No command yet: nothing to judge."""
+        lo = hi = None
+        start = t - self._lag_us
+        for tc, cur in reversed(self._commands):
+            if tc > t:
+                continue
+            x = cur[k]
+            lo = x if lo is None or x < lo else lo
+            hi = x if hi is None or x > hi else hi
+            if tc <= start:
+                break
+        if lo is None:
+            return True
+        return lo - self._tol_a - _EPS_A <= measured_a <= hi + self._tol_a + _EPS_A
+
+    def note_command(self, currents_a, now_s: float) -> None:
+        """The currents the ECU commanded at ``now_s`` (the DMP_Command just built)."""
+        t = us(now_s)
+        if not isinstance(t, int):
+            return
+        q = self._commands
+        q.append((t, tuple(currents_a)))
+        # keep the window plus the command in force at its start
+        while len(q) > 2 and q[1][0] <= t - self._lag_us:
+            q.popleft()
+
+    # --- per cycle ---------------------------------------------------------------------------
+    def verdict(self, now_s: float) -> Verdict:
+        """The reaction for this cycle; also updates the loss of DRV frames (time-based)."""
+        t = us(now_s)
+        if isinstance(t, int):
+            if self._start_us is None or t < self._start_us:
+                self._start_us = t
+            lost = False
+            for fid, timeout in self._timeout_us.items():
+                last = self._last_valid_us.get(fid)
+                if last is None:
+                    lost |= t - self._start_us > self._grace_us
+                else:
+                    lost |= t - last > timeout
+            if lost and not self._lost:
+                self._onset("driver_lost")
+            self._lost = lost
+        off = tuple(bool(ch.keys()) for ch in self._channels)
+        return Verdict(off, self._lost or self._supply_fault or self._driver_fault)  # type: ignore[arg-type]
+
+    # --- what the ECU reports ----------------------------------------------------------------
+    def corner_fault(self, index: int) -> str | None:
+        """CornerFault label (DBC value table) of the actuator fault holding a corner, or None."""
+        keys = self._channels[index].keys()
+        for key, label in CHANNEL_FAULTS:
+            if key in keys:
+                return label
+        if self._lost:
+            return "DriverLost"
+        if self._supply_fault:
+            return "SupplyVoltage"
+        return None
+
+    def fault_keys(self) -> set[str]:
+        """Active faults as keys of ``Ecu.active_faults``."""
+        out = {f"{key}:{CORNERS[k]}" for k, ch in enumerate(self._channels) for key in ch.keys()}
+        if self._supply_fault:
+            out.add("supply_voltage")
+        if self._driver_fault:
+            out.add("driver_fault")
+        if self._lost:
+            out.add("driver_lost")
+        return out
+
+    @property
+    def any_fault(self) -> bool:
+        """The DriverFault flag of ECU_Faults: the driver reports a fault, or its frames are lost."""
+        return bool(self.fault_keys())
+
+    @property
+    def counters(self) -> ActuatorCounters:
+        return ActuatorCounters(**self._counts)
+
+    def reset(self) -> None:
+        """The fault memory is cleared: counts to zero; a latched fault clears unless its cause is
+        still reported (a fault bit in the last DRV_Faults frame, DriverState still Fault)."""
+        self._counts = dict.fromkeys(self._counts, 0)
+        for ch in self._channels:
+            ch.latched &= ch.flags_now
+            ch.mismatch_since = None
+        st = self.last_status
+        self._driver_fault = st is not None and st.state == self._state_fault and self._driver_fault
+
+
+def apply_verdict(
+    v: Verdict, state: EcuState, raw: list[int], failsafe_raw: int
+) -> tuple[EcuState, list[int]]:
+    """The state and raw setpoints of a cycle after the actuator monitor's verdict (pure)."""
+    if v.failsafe:
+        state = EcuState.FAILSAFE
+        raw = [failsafe_raw] * 4
+    if any(v.channel_off):
+        raw = [0 if off else r for off, r in zip(v.channel_off, raw)]
+        if all(v.channel_off):
+            state = EcuState.FAILSAFE
+        elif state is EcuState.RUNNING:
+            state = EcuState.DEGRADED
+    return state, raw

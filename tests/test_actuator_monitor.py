@@ -1,0 +1,363 @@
+"""The actuator monitor on its own (firmware_py.actuator): every threshold and time, both sides.
+
+Times are chosen on the microsecond grid the monitor compares on; "just below" is one microsecond
+(or one DRV_Status LSB, 1 mA / 0.1 V) short of the bound, "just above" one past it.
+"""
+
+import pytest
+
+from can_dbc import e2e
+from can_dbc.codec import DriverFaults, DriverStatus, default_matrix
+from firmware_py import actuator as A
+from firmware_py.states import EcuState
+
+M = default_matrix()
+STATUS_ID, FAULTS_ID = M.frame_id("DRV_Status"), M.frame_id("DRV_Faults")
+STATUS_S, FAULTS_S = M.cycle_time_s("DRV_Status"), M.cycle_time_s("DRV_Faults")
+ACTIVE, TIMEOUT, FAULT = (
+    M.value_of("DRV_Status", "DriverState", n) for n in ("Active", "CommandTimeout", "Fault")
+)
+NO = (False,) * 4
+US = 1e-6
+
+
+def only(k: int) -> tuple[bool, bool, bool, bool]:
+    return tuple(i == k for i in range(4))  # type: ignore[return-value]
+
+
+class Driver:
+    """Frames of one driver with consecutive alive counters, straight into a monitor."""
+
+    def __init__(self, mon: A.ActuatorMonitor | None = None):
+        self.mon = mon or A.ActuatorMonitor(M)
+        self.ctr = {STATUS_ID: 0, FAULTS_ID: 0}
+
+    def send(self, fid, value, t):
+        k = self.ctr[fid]
+        self.ctr[fid] = e2e.next_counter(k)
+        return self.mon.on_frame(fid, value, k, t)
+
+    def status(self, t, currents=(0.25,) * 4, volts=12.0, state=ACTIVE):
+        return self.send(STATUS_ID, DriverStatus(tuple(currents), volts, state), t)
+
+    def faults(self, t, open_load=NO, short=NO, over_temp=NO, timeout=False):
+        return self.send(FAULTS_ID, DriverFaults(open_load, short, over_temp, timeout), t)
+
+
+def healthy(t_end: float = 0.1, currents=(0.25,) * 4):
+    """A monitor that has seen commands of ``currents`` and a healthy driver from 0 to t_end."""
+    d = Driver()
+    t = 0.0
+    while t <= t_end + 1e-9:
+        d.mon.note_command(currents, t)
+        d.mon.verdict(t)
+        k = round(t / 0.002)
+        if k % 5 == 0:
+            d.status(t, currents)
+        if k % 50 == 0:
+            d.faults(t)
+        t = round(t + 0.002, 6)
+    assert not d.mon.fault_keys()
+    return d, round(t_end, 6)
+
+
+# --- fault bits of DRV_Faults -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "key,field,label", [("open_load", "open_load", "OpenLoad"), ("short", "short", "ShortCircuit")]
+)
+def test_an_open_or_shorted_coil_takes_one_frame_and_stays_latched_until_the_fault_memory_is_cleared(
+    key, field, label
+):
+    d, t = healthy()
+    d.faults(t + 0.1, **{field: only(1)})
+    d.status(t + 0.1)
+    v = d.mon.verdict(t + 0.1)
+    assert v.channel_off == only(1) and not v.failsafe
+    assert d.mon.fault_keys() == {f"{key}:FR"} and d.mon.corner_fault(1) == label
+    assert d.mon.corner_fault(0) is None and d.mon.any_fault
+    d.faults(t + 0.2)  # the bit is gone: still latched (an intermittent coil is not trusted)
+    d.status(t + 0.2)
+    assert d.mon.verdict(t + 0.2).channel_off == only(1)
+    assert getattr(d.mon.counters, key) == 1
+    d.faults(t + 0.3, **{field: only(1)})
+    d.mon.reset()  # cause still reported: stays
+    assert d.mon.fault_keys() == {f"{key}:FR"}
+    d.faults(t + 0.4)
+    d.mon.reset()  # cause gone: cleared, counts to zero
+    assert d.mon.fault_keys() == set() and d.mon.verdict(t + 0.4).channel_off == NO
+    assert getattr(d.mon.counters, key) == 0
+
+
+@pytest.mark.parametrize(
+    "clear_for_s,still", [(A.OVER_TEMP_RECOVERY_S - US, True), (A.OVER_TEMP_RECOVERY_S, False)]
+)
+def test_over_temperature_clears_after_the_bit_has_been_clear_for_its_recovery_time(clear_for_s, still):
+    d, t = healthy()
+    d.faults(t + 0.1, over_temp=only(3))
+    assert d.mon.fault_keys() == {"over_temp:RR"} and d.mon.corner_fault(3) == "OverTemp"
+    t0 = t + 0.2
+    d.faults(t0)  # first frame with the bit clear
+    d.faults(t0 + clear_for_s)
+    assert ("over_temp:RR" in d.mon.fault_keys()) is still
+    assert d.mon.verdict(t0 + clear_for_s).channel_off == (only(3) if still else NO)
+    assert d.mon.counters.over_temp == 1
+
+
+def test_over_temperature_coming_back_restarts_its_recovery_time():
+    d, t = healthy()
+    d.faults(t + 0.1, over_temp=only(0))
+    d.faults(t + 0.2)
+    d.faults(t + 0.3, over_temp=only(0))
+    d.faults(t + 0.4)
+    d.faults(t + 1.2 + US)  # 1 s after the first clear frame, but not after the last one
+    assert "over_temp:FL" in d.mon.fault_keys()
+    d.faults(t + 1.4)
+    assert "over_temp:FL" not in d.mon.fault_keys()
+    assert d.mon.counters.over_temp == 1  # one onset: it never cleared in between
+
+
+def test_fault_priority_on_a_corner_follows_the_corner_fault_order():
+    d, t = healthy()
+    d.faults(t + 0.1, open_load=only(2), short=only(2), over_temp=only(2))
+    assert d.mon.corner_fault(2) == "OpenLoad"
+    assert d.mon.fault_keys() == {"open_load:RL", "short:RL", "over_temp:RL"}
+
+
+# --- coil current against the command ------------------------------------------------------------
+
+
+def _mismatch_run(offset_a: float, lasting_s: float, state=ACTIVE):
+    """Commands stay at 0.25 A; from t0 the driver measures 0.25 A + offset at every 10 ms frame,
+    the last one ``lasting_s`` after the first."""
+    d, t = healthy(0.1)
+    t0 = t + 0.01
+    times = [round(t0 + k * STATUS_S, 6) for k in range(int(lasting_s / STATUS_S + 1e-9) + 1)]
+    if times[-1] < t0 + lasting_s - 1e-9:
+        times.append(round(t0 + lasting_s, 6))
+    for k, tt in enumerate(times):
+        d.mon.note_command((0.25,) * 4, tt)
+        d.status(tt, (0.25 + offset_a, 0.25, 0.25, 0.25), state=state)
+        if k % 10 == 0:
+            d.faults(tt)
+        d.mon.verdict(tt)
+    return d
+
+
+@pytest.mark.parametrize(
+    "offset_a,lasting_s,fault",
+    [
+        (A.CURRENT_TOLERANCE_A + 0.001, A.CURRENT_MISMATCH_TIME_S, True),
+        (-(A.CURRENT_TOLERANCE_A + 0.001), A.CURRENT_MISMATCH_TIME_S, True),
+        (A.CURRENT_TOLERANCE_A - 0.001, 1.0, False),  # inside the tolerance: never
+        (-(A.CURRENT_TOLERANCE_A - 0.001), 1.0, False),
+        (A.CURRENT_TOLERANCE_A + 0.001, A.CURRENT_MISMATCH_TIME_S - US, False),  # not yet long enough
+        (0.2, A.CURRENT_MISMATCH_TIME_S - US, False),
+    ],
+)
+def test_a_coil_current_off_the_command_is_a_fault_beyond_its_tolerance_for_its_time(
+    offset_a, lasting_s, fault
+):
+    d = _mismatch_run(offset_a, lasting_s)
+    assert ("current_mismatch:FL" in d.mon.fault_keys()) is fault
+    assert d.mon.counters.current_mismatch == int(fault)
+    assert d.mon.fault_keys() <= {"current_mismatch:FL"}  # the other channels matched
+    if fault:
+        assert d.mon.corner_fault(0) == "CurrentMismatch" and d.mon.verdict(1.0).channel_off == only(0)
+
+
+def test_no_current_is_judged_while_the_driver_is_not_regulating():
+    """In command timeout the driver holds 0 A on purpose: not a coil fault."""
+    d = _mismatch_run(-0.25, 0.5, state=TIMEOUT)
+    assert d.mon.fault_keys() == set()
+    assert d.mon.counters.command_timeouts > 0
+
+
+def test_one_matching_frame_restarts_the_mismatch_time():
+    d, t = healthy(0.1)
+    t0 = t + 0.01
+    for k in range(10):
+        tt = round(t0 + k * STATUS_S, 6)
+        d.mon.note_command((0.25,) * 4, tt)
+        bad = k % 5 != 4  # every fifth frame matches: 40 ms runs of mismatch
+        d.status(tt, (0.0 if bad else 0.25, 0.25, 0.25, 0.25))
+    assert d.mon.fault_keys() == set()
+
+
+@pytest.mark.parametrize("age_s,ok", [(A.CURRENT_LAG_S, True), (A.CURRENT_LAG_S + 0.002, False)])
+def test_the_measured_current_may_follow_any_command_of_the_lag_window(age_s, ok):
+    """A step 0 -> 0.5 A: a measurement still at 0 A is fine while the 0 A command is within the
+    lag window (the command in force at its start counts), a mismatch once it has left it."""
+    mon = A.ActuatorMonitor(M)
+    t0, tq = 1.0, round(1.0 - 0.002 + age_s, 6)  # the last 0 A command at t0 - 2 ms; asked at tq
+    for k in range(20):
+        mon.note_command((0.0,) * 4, round(t0 - 0.04 + k * 0.002, 6))
+    k = 0
+    while (tc := round(t0 + k * 0.002, 6)) <= tq:
+        mon.note_command((0.5,) * 4, tc)
+        k += 1
+    assert mon._follows(0, 0.0, A.us(tq)) is ok
+    assert mon._follows(0, 0.5, A.us(tq))
+
+
+def test_before_any_command_nothing_is_judged():
+    d = Driver()
+    for k in range(20):
+        d.status(k * STATUS_S, (0.9,) * 4)
+    assert d.mon.fault_keys() == set()
+
+
+# --- supply voltage --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "volts,fault",
+    [
+        (A.SUPPLY_MIN_V - 0.1, True),
+        (A.SUPPLY_MIN_V, False),
+        (A.SUPPLY_MAX_V, False),
+        (A.SUPPLY_MAX_V + 0.1, True),
+        (0.0, True),
+        (25.5, True),
+    ],
+)
+def test_supply_voltage_outside_the_12_v_range_for_the_debounce_time_is_a_fault(volts, fault):
+    d, t = healthy()
+    t0 = t + 0.01
+    for k in range(int(A.SUPPLY_DEBOUNCE_S / STATUS_S) + 1):
+        d.status(round(t0 + k * STATUS_S, 6), volts=volts)
+    assert ("supply_voltage" in d.mon.fault_keys()) is fault
+    v = d.mon.verdict(t0 + A.SUPPLY_DEBOUNCE_S)
+    assert v.failsafe is fault and v.channel_off == NO
+    assert d.mon.corner_fault(0) == ("SupplyVoltage" if fault else None)
+
+
+@pytest.mark.parametrize("lasting_s,fault", [(A.SUPPLY_DEBOUNCE_S - US, False), (A.SUPPLY_DEBOUNCE_S, True)])
+def test_supply_dip_shorter_than_the_debounce_time_is_not_a_fault(lasting_s, fault):
+    d, t = healthy()
+    t0 = t + 0.01
+    d.status(t0, volts=8.0)
+    d.status(t0 + lasting_s, volts=8.0)
+    assert ("supply_voltage" in d.mon.fault_keys()) is fault
+    d.status(t0 + lasting_s + 0.01, volts=12.0)
+    d.status(t0 + lasting_s + 0.02, volts=8.0)  # a good frame restarted the debounce
+    assert ("supply_voltage" in d.mon.fault_keys()) is fault
+
+
+@pytest.mark.parametrize(
+    "in_range_s,cleared", [(A.SUPPLY_RECOVERY_S - US, False), (A.SUPPLY_RECOVERY_S, True)]
+)
+def test_supply_fault_clears_after_its_recovery_time_in_range(in_range_s, cleared):
+    d, t = healthy()
+    t0 = t + 0.01
+    d.status(t0, volts=17.0)
+    d.status(t0 + 0.1, volts=17.0)
+    assert "supply_voltage" in d.mon.fault_keys()
+    d.status(t0 + 0.11, volts=12.0)
+    d.status(t0 + 0.11 + in_range_s, volts=12.0)
+    assert ("supply_voltage" not in d.mon.fault_keys()) is cleared
+    assert d.mon.counters.supply_voltage == 1
+
+
+# --- driver state, lost frames, counters ------------------------------------------------------------
+
+
+def test_driver_state_fault_puts_every_corner_at_the_failsafe_current_and_is_latched():
+    d, t = healthy()
+    d.status(t + 0.01, state=FAULT)
+    v = d.mon.verdict(t + 0.01)
+    assert v.failsafe and v.channel_off == NO and d.mon.fault_keys() == {"driver_fault"}
+    d.status(t + 0.02)
+    assert d.mon.verdict(t + 0.02).failsafe
+    d.mon.reset()
+    assert d.mon.fault_keys() == set() and not d.mon.verdict(t + 0.03).failsafe
+
+
+@pytest.mark.parametrize(
+    "fid,cycle_s", [(STATUS_ID, STATUS_S), (FAULTS_ID, FAULTS_S)], ids=["DRV_Status", "DRV_Faults"]
+)
+@pytest.mark.parametrize("extra_s,lost", [(0.0, False), (US, True)])
+def test_driver_frames_are_lost_after_their_bound_of_cycle_times(fid, cycle_s, extra_s, lost):
+    d, t = healthy()
+    d.status(t)
+    d.faults(t)
+    bound = A.LOST_CYCLES * cycle_s
+    other = FAULTS_ID if fid == STATUS_ID else STATUS_ID
+    k = 1
+    while k * (STATUS_S if other == STATUS_ID else FAULTS_S) <= bound + 1e-9:  # the other one stays fresh
+        tk = round(t + k * (STATUS_S if other == STATUS_ID else FAULTS_S), 6)
+        d.status(tk) if other == STATUS_ID else d.faults(tk)
+        k += 1
+    v = d.mon.verdict(t + bound + extra_s)
+    assert v.failsafe is lost and ("driver_lost" in d.mon.fault_keys()) is lost
+    assert d.mon.corner_fault(2) == ("DriverLost" if lost else None)
+    assert d.mon.counters.driver_lost == int(lost)
+    if lost:  # a fresh valid frame ends it (counter re-synchronised after the loss)
+        d.ctr[fid] = 9
+        d.send(
+            fid,
+            DriverStatus((0.25,) * 4, 12.0, ACTIVE) if fid == STATUS_ID else DriverFaults(NO, NO, NO, False),
+            t + bound + 0.001,
+        )
+        assert not d.mon.verdict(t + bound + 0.001).failsafe
+
+
+@pytest.mark.parametrize("extra_s,lost", [(0.0, False), (US, True)])
+def test_a_driver_never_heard_is_lost_after_the_startup_grace(extra_s, lost):
+    mon = A.ActuatorMonitor(M, grace_s=2.0)
+    mon.verdict(5.0)  # the first cycle starts the clock
+    assert mon.verdict(7.0 + extra_s).failsafe is lost
+    assert ("driver_lost" in mon.fault_keys()) is lost
+
+
+@pytest.mark.parametrize(
+    "jump,accepted", [(1, True), (A.DRV_MAX_COUNTER_JUMP, True), (A.DRV_MAX_COUNTER_JUMP + 1, False)]
+)
+def test_driver_frames_are_e2e_checked_on_their_alive_counter(jump, accepted):
+    d, t = healthy()
+    k = (d.ctr[STATUS_ID] - 1 + jump) % 15
+    reason = d.mon.on_frame(STATUS_ID, DriverStatus((0.25,) * 4, 5.0, ACTIVE), k, t + 0.01)
+    assert (reason is None) is accepted
+    assert d.mon.last_status.supply_voltage_v == (5.0 if accepted else 12.0)
+    if not accepted:
+        assert reason == A.SKIPPED_COUNTER
+        # re-synchronised: the next consecutive frame is taken
+        assert (
+            d.mon.on_frame(STATUS_ID, DriverStatus((0.25,) * 4, 12.0, ACTIVE), (k + 1) % 15, t + 0.02) is None
+        )
+
+
+def test_a_repeated_driver_frame_is_dropped_and_its_content_unused():
+    d, t = healthy()
+    last = (d.ctr[FAULTS_ID] - 1) % 15
+    reason = d.mon.on_frame(FAULTS_ID, DriverFaults(only(0), NO, NO, False), last, t + 0.01)
+    assert reason == A.REPEATED_COUNTER and d.mon.fault_keys() == set()
+    assert d.mon.counters.rejected_frames == 1
+
+
+def test_nan_time_frames_count_but_judge_nothing():
+    d, _ = healthy()
+    assert d.faults(float("nan"), open_load=only(0)) is None
+    assert d.mon.fault_keys() == set()
+    assert d.mon.verdict(float("nan")).channel_off == NO
+
+
+# --- the reaction applied to a cycle -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "off,failsafe,state_in,state_out,raw_out",
+    [
+        (NO, False, EcuState.RUNNING, EcuState.RUNNING, [10, 20, 30, 40]),
+        (only(1), False, EcuState.RUNNING, EcuState.DEGRADED, [10, 0, 30, 40]),
+        (only(1), False, EcuState.DEGRADED, EcuState.DEGRADED, [10, 0, 30, 40]),
+        (only(1), False, EcuState.STARTUP, EcuState.STARTUP, [10, 0, 30, 40]),
+        ((True,) * 4, False, EcuState.RUNNING, EcuState.FAILSAFE, [0, 0, 0, 0]),
+        (NO, True, EcuState.RUNNING, EcuState.FAILSAFE, [99] * 4),
+        (only(2), True, EcuState.DEGRADED, EcuState.FAILSAFE, [99, 99, 0, 99]),
+    ],
+)
+def test_the_verdict_sets_the_state_and_the_channels(off, failsafe, state_in, state_out, raw_out):
+    state, raw = A.apply_verdict(A.Verdict(off, failsafe), state_in, [10, 20, 30, 40], 99)
+    assert state is state_out and raw == raw_out
