@@ -1,0 +1,155 @@
+"""The core with the actuator monitor: DRV frames in, the reaction in DMP_Command, ECU_Faults,
+active_faults and the counters (firmware_py.core + firmware_py.actuator)."""
+
+import pytest
+
+from can_dbc.codec import DriverFaults, DriverStatus, default_matrix
+from firmware_py import Ecu, EcuConfig, EcuState
+from firmware_py import actuator as A
+from firmware_py.testing import SensorFeed, commands
+
+M = default_matrix()
+EFL_ID = M.frame_id("ECU_Faults")
+CF = M.value_table("ECU_Faults", "CornerFaultFL")
+NO = (False,) * 4
+BODY = (0.2,) * 4  # skyhook with v_wheel = 0: kd*v^2 = 0.12 A on every corner
+LAW_A = 0.12
+
+
+def only(k):
+    return tuple(i == k for i in range(4))
+
+
+def running():
+    ecu, feed = Ecu(EcuConfig()), SensorFeed()
+    t, _ = feed.drive(ecu, 20, body_mps=BODY)
+    assert ecu.state is EcuState.RUNNING and ecu.active_faults == frozenset()
+    return ecu, feed, t
+
+
+def ecu_faults(frames):
+    return [M.decode_message(f).value for f in frames if f.arbitration_id == EFL_ID]
+
+
+def drive_with_faults(ecu, feed, t, cycles, **bits):
+    """Cycles with a driver whose DRV_Faults carry ``bits``; returns (t, frames)."""
+    out = []
+    for _ in range(cycles):
+        for m in feed.velocity_frames(BODY, (0.0,) * 4, t):
+            ecu.handle(m, t)
+        for m in feed.driver_frames(ecu, t):
+            if m.arbitration_id == M.frame_id("DRV_Faults"):
+                m = M.message_for(
+                    DriverFaults(
+                        bits.get("open_load", NO), bits.get("short", NO), bits.get("over_temp", NO), False
+                    ),
+                    M.decode_message(m).counter,
+                    t,
+                )
+            ecu.handle(m, t)
+        out += ecu.tick(t)
+        t = round(t + ecu.config.period_s, 6)
+    return t, out
+
+
+def test_an_open_coil_reported_by_the_driver_sets_that_channel_to_zero_and_the_ecu_degraded():
+    ecu, feed, t = running()
+    t, out = drive_with_faults(ecu, feed, t, 60, open_load=only(0))
+    cmd = commands(M, out)[-1]
+    assert cmd.currents_a[0] == 0.0 and cmd.currents_a[1:] == pytest.approx((LAW_A,) * 3, abs=1e-3)
+    assert ecu.state is EcuState.DEGRADED and cmd.mode == EcuState.DEGRADED
+    assert ecu.active_faults == {"open_load:FL"}
+    shown = ecu_faults(out)[-1]
+    assert shown.corner_fault == (CF["OpenLoad"], 0, 0, 0) and shown.driver_fault
+    assert ecu.actuator_counters.open_load == 1
+
+
+def test_the_driver_fault_holds_the_corner_before_a_sensor_fault():
+    ecu, feed, t = running()
+    t, out = drive_with_faults(ecu, feed, t, 40, short=only(0))  # a DRV_Faults frame at 0.1 s
+    for _ in range(60):  # FL's sensor goes silent too
+        for m in feed.velocity_frames(BODY, (0.0,) * 4, t, corners=(1, 2, 3)):
+            ecu.handle(m, t)
+        for m in feed.driver_frames(ecu, t):
+            ecu.handle(m, t)
+        out += ecu.tick(t)
+        t = round(t + ecu.config.period_s, 6)
+    assert ecu.active_faults == {"short:FL", "sensor_lost:FL"}
+    assert ecu_faults(out)[-1].corner_fault[0] == CF["ShortCircuit"]
+    assert commands(M, out)[-1].currents_a[0] == 0.0  # not the fail-safe current of a lost sensor
+
+
+def test_reset_counters_clears_a_latched_channel_fault_only_once_its_cause_is_gone():
+    ecu, feed, t = running()
+    t, _ = drive_with_faults(ecu, feed, t, 60, open_load=only(2))
+    ecu.reset_counters()
+    assert ecu.active_faults == {"open_load:RL"}  # the last DRV_Faults still reports it
+    t, _ = drive_with_faults(ecu, feed, t, 60)
+    assert ecu.active_faults == {"open_load:RL"}  # gone, but latched
+    ecu.reset_counters()
+    t, out = drive_with_faults(ecu, feed, t, 5)
+    assert ecu.active_faults == frozenset() and ecu.state is EcuState.RUNNING
+    assert commands(M, out)[-1].currents_a == pytest.approx((LAW_A,) * 4, abs=1e-3)
+    assert ecu.actuator_counters.open_load == 0
+
+
+def test_a_driver_frame_with_a_bad_crc_is_rejected_and_changes_nothing():
+    ecu, feed, t = running()
+    m = feed.message(DriverFaults(only(0), only(0), only(0), False), t)
+    data = bytearray(m.data)
+    data[0] ^= 0x01
+    m.data = bytes(data)
+    ecu.handle(m, t)
+    ecu.tick(t)
+    assert ecu.counters.rejected == {"bad_crc": 1} and ecu.active_faults == frozenset()
+
+
+def test_a_replayed_driver_frame_is_rejected_on_its_counter():
+    ecu, feed, t = running()
+    good = feed.message(DriverStatus((0.12,) * 4, 12.0, 1), t)
+    ecu.handle(good, t)
+    ecu.handle(good, t + 0.001)
+    assert ecu.counters.rejected == {A.REPEATED_COUNTER: 1}
+
+
+@pytest.mark.parametrize(
+    "silent_s,lost", [(A.LOST_CYCLES * 0.010, False), (A.LOST_CYCLES * 0.010 + 0.002, True)]
+)
+def test_lost_driver_frames_put_every_corner_at_the_failsafe_current(silent_s, lost):
+    ecu, feed, t0 = running()
+    last_status = max(k * 0.010 for k in range(100) if k * 0.010 < t0 - 1e-9)  # the feed's last DRV_Status
+    t, out = feed.drive(ecu, int(round((last_status + silent_s - t0) / 0.002)) + 1, t0, BODY, driver=False)
+    assert ("driver_lost" in ecu.active_faults) is lost
+    cmd = commands(M, out)[-1]
+    if lost:
+        assert ecu.state is EcuState.FAILSAFE and cmd.currents_a == (ecu.config.failsafe_current_a,) * 4
+    else:
+        assert ecu.state is EcuState.RUNNING
+
+
+@pytest.mark.parametrize("cycles,lost", [(1001, False), (1002, True)])
+def test_a_driver_never_heard_is_lost_after_the_startup_timeout(cycles, lost):
+    ecu = Ecu(EcuConfig(startup_timeout_s=2.0))
+    _, out = SensorFeed().drive(ecu, cycles, body_mps=BODY, driver=False)  # last tick at (cycles-1)*2 ms
+    assert ecu.state is (EcuState.FAILSAFE if lost else EcuState.RUNNING)
+    assert ("driver_lost" in ecu.active_faults) is lost
+
+
+def test_supply_out_of_range_is_shown_on_every_corner_and_failsafe():
+    ecu, feed, t = running()
+    out = []
+    for _ in range(120):  # out of range from 0.04 s, debounced by 0.14 s, in ECU_Faults at 0.2 s
+        for m in feed.velocity_frames(BODY, (0.0,) * 4, t):
+            ecu.handle(m, t)
+        for m in feed.driver_frames(ecu, t):
+            if m.arbitration_id == M.frame_id("DRV_Status"):
+                m = M.message_for(
+                    DriverStatus(tuple(ecu.setpoints_a), 7.5, 1), M.decode_message(m).counter, t
+                )
+            ecu.handle(m, t)
+        out += ecu.tick(t)
+        t = round(t + 0.002, 6)
+    assert ecu.state is EcuState.FAILSAFE and ecu.active_faults == {"supply_voltage"}
+    shown = ecu_faults(out)[-1]
+    assert shown.corner_fault == (CF["SupplyVoltage"],) * 4 and shown.driver_fault
+    assert ecu.actuator_counters.supply_voltage == 1
