@@ -16,13 +16,15 @@ open_load:C         one valid DRV_Faults frame with OpenLoadC set          latch
 short:C             one valid DRV_Faults frame with ShortC set             latched
 over_temp:C         one valid DRV_Faults frame with OverTempC set          bit clear for 1 s
 current_mismatch:C  measured coil current outside the commands of the      latched
-                    last CURRENT_LAG_S +- CURRENT_TOLERANCE_A in every
+                    last CURRENT_LAG_S (at least the last two)
+                    +- CURRENT_TOLERANCE_A in every
                     DRV_Status frame for CURRENT_MISMATCH_TIME_S
 supply_voltage      SupplyVoltage_V outside [SUPPLY_MIN_V, SUPPLY_MAX_V]   in range for 1 s
                     in every DRV_Status frame for SUPPLY_DEBOUNCE_S
 driver_fault        one valid DRV_Status frame with DriverState Fault      latched
 driver_lost         no valid DRV_Status (DRV_Faults) frame for more than   a valid frame of each
-                    LOST_CYCLES of its DBC cycle time (startup_timeout_s
+                    LOST_CYCLES of its DBC cycle time (or the corners'
+                    staleness bound, if longer; startup_timeout_s
                     before the first one)
 ==================  ====================================================  =========================
 
@@ -53,8 +55,10 @@ LOST_CYCLES = 3
 #: Coil current tolerance: 10 % of the 0.5 A range; the DRV_Status resolution is 1 mA.
 CURRENT_TOLERANCE_A = 0.05
 #: The measured current may follow any command of this last window (frame age, one command
-#: period, the coil's current-loop lag).
+#: period, the coil's current-loop lag), and always the last LAG_COMMANDS commands whatever their
+#: age (the one being applied and the one before it: a bench slower than real time).
 CURRENT_LAG_S = 0.020
+LAG_COMMANDS = 2
 #: A mismatch in every DRV_Status frame for this long is a fault (5 frames at 10 ms).
 CURRENT_MISMATCH_TIME_S = 0.050
 #: Operating range of the 12 V system at the driver (ISO 16750-2, 12 V code C: 9 V to 16 V).
@@ -142,7 +146,16 @@ class _Channel:
 class ActuatorMonitor:
     """Judges the damper driver's frames; see the module doc."""
 
-    def __init__(self, matrix: Matrix, limits: ActuatorLimits | None = None, grace_s: float = 2.0) -> None:
+    def __init__(
+        self,
+        matrix: Matrix,
+        limits: ActuatorLimits | None = None,
+        grace_s: float = 2.0,
+        min_lost_s: float = 0.0,
+    ) -> None:
+        """``grace_s``: how long a driver never heard may take to appear (the ECU's start-up
+        timeout); ``min_lost_s``: no DRV frame counts as lost sooner than this (the corners' own
+        staleness bound, so that a bench pausing the whole bus node pauses both alike)."""
         self.limits = lim = limits if limits is not None else ActuatorLimits()
         self._status_id = matrix.frame_id("DRV_Status")
         self._faults_id = matrix.frame_id("DRV_Faults")
@@ -152,7 +165,7 @@ class ActuatorMonitor:
         self._state_active = states["Active"]
         self._state_timeout = states["CommandTimeout"]
         self._timeout_us = {
-            fid: us(lim.lost_cycles * (matrix.cycle_time_s(name) or 0.0))
+            fid: max(us(lim.lost_cycles * (matrix.cycle_time_s(name) or 0.0)), us(min_lost_s))
             for fid, name in ((self._status_id, "DRV_Status"), (self._faults_id, "DRV_Faults"))
         }
         self._grace_us = us(grace_s)
@@ -265,16 +278,19 @@ class ActuatorMonitor:
 
     def _follows(self, k: int, measured_a: float, t: int) -> bool:
         """The measured current lies within the tolerance of the commands of the last lag window
-        (the command in force at the window's start included). No command yet: nothing to judge."""
+        (the command in force at the window's start included, and at least the last LAG_COMMANDS).
+        No command yet: nothing to judge."""
         lo = hi = None
         start = t - self._lag_us
+        n = 0
         for tc, cur in reversed(self._commands):
             if tc > t:
                 continue
             x = cur[k]
             lo = x if lo is None or x < lo else lo
             hi = x if hi is None or x > hi else hi
-            if tc <= start:
+            n += 1
+            if tc <= start and n >= LAG_COMMANDS:
                 break
         if lo is None:
             return True
@@ -287,8 +303,8 @@ class ActuatorMonitor:
             return
         q = self._commands
         q.append((t, tuple(currents_a)))
-        # keep the window plus the command in force at its start
-        while len(q) > 2 and q[1][0] <= t - self._lag_us:
+        # keep the window plus the command in force at its start, and at least LAG_COMMANDS
+        while len(q) > LAG_COMMANDS and q[1][0] <= t - self._lag_us:
             q.popleft()
 
     # --- per cycle ---------------------------------------------------------------------------

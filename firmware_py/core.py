@@ -117,7 +117,8 @@ class Ecu:
         self._bus_code = m.value_table("ECU_Faults", "BusState")
         self._bus_state = self._bus_code["Ok"]
         self._missed_cycles = 0
-        self._actuator = ActuatorMonitor(m, grace_s=cfg.startup_timeout_s)
+        stale_s = cfg.stale_cycles * (cfg.period_s + cfg.backup_margin_s)  # corners' staleness bound
+        self._actuator = ActuatorMonitor(m, grace_s=cfg.startup_timeout_s, min_lost_s=stale_s)
         self._drv_ids = self._actuator.frame_ids
 
     # --- counters -----------------------------------------------------------------------------

@@ -361,3 +361,23 @@ def test_nan_time_frames_count_but_judge_nothing():
 def test_the_verdict_sets_the_state_and_the_channels(off, failsafe, state_in, state_out, raw_out):
     state, raw = A.apply_verdict(A.Verdict(off, failsafe), state_in, [10, 20, 30, 40], 99)
     assert state is state_out and raw == raw_out
+
+
+def test_on_a_bench_slower_than_real_time_the_last_two_commands_always_count():
+    """Commands 100 ms apart (a lockstep bench on a slow machine): the measurement of the command
+    before the last one is not a mismatch, whatever its age."""
+    mon = A.ActuatorMonitor(M)
+    mon.note_command((0.0,) * 4, 1.0)
+    mon.note_command((0.5,) * 4, 1.1)
+    assert mon._follows(0, 0.0, A.us(1.15)) and mon._follows(0, 0.5, A.us(1.15))
+    mon.note_command((0.3,) * 4, 1.2)
+    assert not mon._follows(0, 0.0, A.us(1.25))
+
+
+@pytest.mark.parametrize("extra_s,lost", [(0.0, False), (US, True)])
+def test_driver_frames_are_never_lost_sooner_than_the_corners_staleness_bound(extra_s, lost):
+    mon = A.ActuatorMonitor(M, min_lost_s=1.0)  # e.g. the lockstep bench's 250 timer cycles
+    d = Driver(mon)
+    d.status(0.0)
+    d.faults(0.0)
+    assert mon.verdict(1.0 + extra_s).failsafe is lost
