@@ -324,7 +324,7 @@ class ActuatorMonitor:
             if lost and not self._lost:
                 self._onset("driver_lost")
             self._lost = lost
-        off = tuple(bool(ch.keys()) for ch in self._channels)
+        off = tuple(bool(ch.latched) or ch.over_temp for ch in self._channels)
         return Verdict(off, self._lost or self._supply_fault or self._driver_fault)  # type: ignore[arg-type]
 
     # --- what the ECU reports ----------------------------------------------------------------
