@@ -8,7 +8,7 @@ lockstep, exactly as the report runs them, optionally with the plant's coil as a
 lag (``--tau``, s; ``DriverParams.time_constant_s``). Per run: DRV frames taken, the onsets of
 every actuator fault counted by the ECU (``Ecu.actuator_counters``), and the largest distance
 between a measured coil current and the commands of the monitor's lag window over the run
-(the margin to the tolerance; from 20 ms on: the coil starts at 0 A under the first command).
+(the margin to the tolerance), in the first 0.1 s (the coil charging from 0 A at start) and after.
 Exit 1 when any actuator fault was raised.
 """
 
@@ -36,9 +36,9 @@ KEYS = (
 M = default_matrix()
 STATUS_ID = M.frame_id("DRV_Status")
 CMD_ID = M.frame_id("DMP_Command")
-#: The margin is taken from here on: at t = 0 the coil starts at 0 A while the first command is
-#: already the fail-safe current (one frame, never a fault).
-SKIP_S = 0.02
+#: The margin is shown apart before this time: at t = 0 the coil starts at 0 A while the first
+#: commands are already the fail-safe current (a lagging coil takes a few frames to get there).
+START_S = 0.1
 
 
 class Margin:
@@ -47,7 +47,7 @@ class Margin:
 
     def __init__(self) -> None:
         self.mon = A.ActuatorMonitor(M)
-        self.worst_a = 0.0
+        self.worst_a = {"start": 0.0, "run": 0.0}
 
     def on_cycle(self, k: int) -> None:
         pass
@@ -59,11 +59,12 @@ class Margin:
                 continue
             if m.arbitration_id == CMD_ID:
                 self.mon.note_command(d.value.currents_a, t_s)
-            elif m.arbitration_id == STATUS_ID and t_s >= SKIP_S:
+            elif m.arbitration_id == STATUS_ID:
+                part = "start" if t_s < START_S else "run"
                 for k, i in enumerate(d.value.coil_currents_a):
                     lo, hi = self._envelope(k, A.us(t_s))
                     if lo is not None:
-                        self.worst_a = max(self.worst_a, lo - i, i - hi)
+                        self.worst_a[part] = max(self.worst_a[part], lo - i, i - hi)
         return list(msgs)
 
     def _envelope(self, k, t):
@@ -88,7 +89,7 @@ def main(argv=None) -> int:
     raised = 0
     print(f"plan {'quick' if args.quick else 'full'}, coil time constant {1e3 * args.tau:g} ms")
     print(
-        f"{'run':16s} {'sim s':>6s} {'DRV_Status':>10s} {'DRV_Faults':>10s} {'worst |dI| out of envelope':>27s}  onsets"
+        f"{'run':16s} {'sim s':>6s} {'DRV_Status':>10s} {'DRV_Faults':>10s}   worst out of envelope: start / run  onsets"
     )
     for case in args.cases.split(","):
         for run in (r for r in cases.runs_for(case, plan) if r.suspension == "mr"):
@@ -111,7 +112,7 @@ def main(argv=None) -> int:
             raised += bool(onsets)
             print(
                 f"{run.key:16s} {a.duration:6.2f} {c.status_frames:10d} {c.faults_frames:10d} "
-                f"{1e3 * margin.worst_a:24.1f} mA  {onsets or 'none'}"
+                f"{1e3 * margin.worst_a['start']:21.1f} / {1e3 * margin.worst_a['run']:5.1f} mA  {onsets or 'none'}"
             )
     print(f"tolerance {1e3 * A.CURRENT_TOLERANCE_A:.0f} mA; runs with an actuator fault: {raised}")
     return 1 if raised else 0
