@@ -185,12 +185,14 @@ def test_one_matching_frame_restarts_the_mismatch_time():
     assert d.mon.fault_keys() == set()
 
 
-@pytest.mark.parametrize("age_s,ok", [(A.CURRENT_LAG_S, True), (A.CURRENT_LAG_S + 0.002, False)])
-def test_the_measured_current_may_follow_any_command_of_the_lag_window(age_s, ok):
-    """A step 0 -> 0.5 A: a measurement still at 0 A is fine while the 0 A command is within the
-    lag window (the command in force at its start counts), a mismatch once it has left it."""
+@pytest.mark.parametrize("since_s,ok", [(A.CURRENT_LAG_S - US, True), (A.CURRENT_LAG_S, False)])
+def test_the_measured_current_may_follow_any_command_of_the_lag_window(since_s, ok):
+    """A step 0 -> 0.5 A at t0: a measurement still at 0 A is fine while the 0 A command was in
+    force at some time of the lag window (less than CURRENT_LAG_S since the step), a mismatch from
+    then on."""
     mon = A.ActuatorMonitor(M)
-    t0, tq = 1.0, round(1.0 - 0.002 + age_s, 6)  # the last 0 A command at t0 - 2 ms; asked at tq
+    t0 = 1.0
+    tq = t0 + since_s
     for k in range(20):
         mon.note_command((0.0,) * 4, round(t0 - 0.04 + k * 0.002, 6))
     k = 0

@@ -2,6 +2,8 @@
 active_faults and the counters (firmware_py.core + firmware_py.actuator)."""
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from can_dbc.codec import DriverFaults, DriverStatus, default_matrix
 from firmware_py import Ecu, EcuConfig, EcuState
@@ -153,3 +155,45 @@ def test_supply_out_of_range_is_shown_on_every_corner_and_failsafe():
     shown = ecu_faults(out)[-1]
     assert shown.corner_fault == (CF["SupplyVoltage"],) * 4 and shown.driver_fault
     assert ecu.actuator_counters.supply_voltage == 1
+
+
+# --- any driver frames at all: the output stays in range and a faulty channel is at 0 A -----------
+
+bits = st.tuples(*[st.booleans()] * 4)
+drv_value = st.one_of(
+    st.builds(
+        DriverStatus,
+        st.tuples(*[st.floats(0.0, 1.023)] * 4),
+        st.floats(0.0, 25.5),
+        st.sampled_from(tuple(M.value_table("DRV_Status", "DriverState").values())),
+    ),
+    st.builds(DriverFaults, bits, bits, bits, st.booleans()),
+)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
+@given(st.lists(st.tuples(st.lists(drv_value, max_size=3), st.booleans()), min_size=1, max_size=150))
+def test_any_sequence_of_driver_frames_keeps_the_output_in_range_and_faulty_channels_at_zero(steps):
+    ecu, feed = Ecu(EcuConfig()), SensorFeed()
+    t, _ = feed.drive(ecu, 12, body_mps=BODY)
+    fs = ecu.config.failsafe_current_a
+    for values, reset in steps:
+        for m in feed.velocity_frames(BODY, (0.0,) * 4, t):
+            ecu.handle(m, t)
+        for v in values:
+            ecu.handle(feed.message(v, t), t)
+        if reset:
+            ecu.reset_counters()
+        cmd = commands(M, ecu.tick(t))[0]
+        t = round(t + 0.002, 6)
+        keys = ecu.active_faults
+        for k, c in enumerate(("FL", "FR", "RL", "RR")):
+            off = any(f"{n}:{c}" in keys for n in ("open_load", "short", "over_temp", "current_mismatch"))
+            i = cmd.currents_a[k]
+            assert 0.0 <= i <= 0.5
+            if off:
+                assert i == 0.0
+            elif keys & {"supply_voltage", "driver_fault", "driver_lost"}:
+                assert i == pytest.approx(fs) and cmd.mode == EcuState.FAILSAFE
+        assert cmd.mode == int(ecu.state)
+    assert ecu.counters.handler_errors == 0
