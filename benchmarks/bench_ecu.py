@@ -1,4 +1,5 @@
-"""Cost of one ECU control cycle in CPython: handle the cycle's 4 sensor frames, run the law on
+"""Cost of one ECU control cycle in CPython: handle the cycle's 4 sensor frames (and the damper
+driver's DRV_Status every 5th cycle, DRV_Faults every 50th), run the law on
 four corners, encode the command frame (and the status frame every 50th cycle).
 
     python benchmarks/bench_ecu.py [--cycles N] [--kind velocity|accel] [--law NAME]
@@ -18,7 +19,7 @@ import time
 
 from can_dbc.codec import default_matrix
 from firmware_py import Ecu, EcuConfig, EcuState
-from firmware_py.testing import SensorFeed
+from firmware_py.testing import SensorFeed, with_driver
 
 
 def percentile(sorted_ns: list[int], q: float) -> float:
@@ -43,8 +44,9 @@ def frames_for(cycles: int, kind: str) -> list[list]:
 
 
 def bench_cycles(cycles: int, kind: str, law: str) -> tuple[list[int], Ecu]:
-    ecu = Ecu(EcuConfig(law=law, input_kinds=(kind,) * 4))
-    rows = frames_for(cycles, kind)
+    cfg = EcuConfig(law=law, input_kinds=(kind,) * 4)
+    rows = with_driver(frames_for(cycles, kind), Ecu(cfg), 0.002)  # + DRV_Status / DRV_Faults
+    ecu = Ecu(cfg)
     perf = time.perf_counter_ns
     handle, tick = ecu.handle, ecu.tick
     ns = []
@@ -121,7 +123,7 @@ def main(argv=None) -> int:
         f"python {platform.python_version()} on {platform.machine()}, {platform.processor() or platform.platform()}"
     )
     print(
-        f"ECU cycle ({args.kind} frames, law {args.law}, {args.cycles} cycles, 4 frames in + command out, "
+        f"ECU cycle ({args.kind} frames, law {args.law}, {args.cycles} cycles, 4 frames (+ DRV) in + command out, "
         f"gc {args.gc}):"
     )
     print(

@@ -37,6 +37,7 @@ from can_dbc.busload import bitrate_of, frame_bits_worst_case
 from can_dbc.codec import CornerAccel, CornerVelocity, DiagnosticRequest, FrameStatus, default_matrix
 from firmware_py import Ecu, EcuConfig, EcuState
 from firmware_py.laws import LAW_NAMES
+from firmware_py.testing import with_driver
 
 M = default_matrix()
 CMD_ID = M.frame_id("DMP_Command")
@@ -278,12 +279,15 @@ def costs(a) -> int:
         for k, m in enumerate(sensor[:n_]):
             h(m, (k // 4) * period)
 
-    def cycle(n_):  # n_ cycles of 4 frames + tick, in Running after the first recovery_frames
+    # the cycles' frames with a healthy damper driver's (DRV_Status every 5th cycle)
+    rows = with_driver([sensor[4 * k : 4 * k + 4] for k in range(n // 4)], Ecu(cfg), period)
+
+    def cycle(n_):  # n_/4 cycles of 4 frames (+ DRV) + tick, in Running after the first recovery_frames
         ecu = Ecu(cfg)
         h = ecu.handle
         for k in range(n_ // 4):
             t = k * period
-            for m in sensor[4 * k : 4 * k + 4]:
+            for m in rows[k]:
                 h(m, t)
             ecu.tick(t)
         assert ecu.state is EcuState.RUNNING

@@ -85,6 +85,25 @@ class SensorFeed:
         return t, out
 
 
+def with_driver(rows, ecu, period_s: float) -> list[list]:
+    """Per-cycle frame lists ``rows`` (cycle k at ``k * period_s``) with a healthy driver's frames
+    added, their measured currents the commands ``ecu`` sends for these very rows (``ecu`` is run
+    over them once). Replayed to a fresh ECU of the same configuration, the rows give the same
+    commands: a benchmark can time them without building frames in the timed loop."""
+    feed = SensorFeed(ecu.matrix)
+    out = []
+    for k, row in enumerate(rows):
+        now = k * period_s
+        for msg in row:
+            ecu.handle(msg, now)
+        drv = feed.driver_frames(ecu, now)
+        for msg in drv:
+            ecu.handle(msg, now)
+        ecu.tick(now)
+        out.append(list(row) + drv)
+    return out
+
+
 def commands(matrix: Matrix, frames) -> list[DamperCommand]:
     """The decoded DMP_Command values among ``frames`` (raises on a frame that does not decode)."""
     fid = matrix.frame_id("DMP_Command")

@@ -102,6 +102,8 @@ def drive_accel(ecu: Ecu, feed: SensorFeed, seconds: float, f_hz: float, bias=(0
                 ),
                 t,
             )
+        for m in feed.driver_frames(ecu, t):  # a healthy damper driver
+            ecu.handle(m, t)
         ecu.tick(t)
         est_b.append(ecu.corners[0].body_velocity_mps)
         est_w.append(ecu.corners[0].wheel_velocity_mps)
@@ -135,6 +137,8 @@ def test_auto_corner_switches_from_velocity_to_accel_bumplessly():
     for _ in range(30):  # velocity frames stop; accelerometer frames start: constant velocity, a = 0
         for c in range(4):
             ecu.handle(feed.accel(c, 0.0, 0.0, t), t)
+        for m in feed.driver_frames(ecu, t):  # a healthy damper driver
+            ecu.handle(m, t)
         ecu.tick(t)
         states.append((ecu.state, ecu.corners[0].active_kind))
         t += T

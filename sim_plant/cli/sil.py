@@ -237,7 +237,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="velocity | accel, for all corners or per corner as FL,FR,RL,RR (e.g. velocity,accel,...)",
     )
     b.add_argument(
-        "--fault", action="append", default=[], help="inject a fault (repeatable), e.g. drop:rate=0.1"
+        "--fault",
+        action="append",
+        default=[],
+        help="inject a fault (repeatable), e.g. drop:rate=0.1, or one of the driver's: open_load:corner=1,start=1",
     )
     n = p.add_argument_group("sensor imperfections (seeded by --seed)")
     n.add_argument("--velocity-noise", type=float, default=0.0, help="velocity sensors: white noise std, m/s")
