@@ -328,9 +328,13 @@ def test_with_one_corner_open_the_others_on_the_law_ride_better_than_all_at_the_
         ("FL open, others fail-safe", fixed),
     ):
         w = r.trace.window(SETTLE_S, 6.0)
-        rows[name] = (rms(w["a_g"]), rms(w["a_theta"]), rms(w["a_phi"]))
-    print("\nharmonic road, rms after settling:  a_g m/s^2   pitch rad/s^2   roll rad/s^2")
-    for name, (g, th, ph) in rows.items():
-        print(f"  {name:28s} {g:.4f}      {th:.4f}          {ph:.4f}")
-    assert rows["FL open, others law"][0] < rows["FL open, others fail-safe"][0]
+        tyre = [float(np.std(w[f"F_t{k}"])) for k in range(1, 5)]  # dynamic tyre load, N
+        rows[name] = (rms(w["a_g"]), rms(w["a_theta"]), rms(w["a_phi"]), tyre[0], max(tyre))
+    print(
+        "\nharmonic road, after settling: rms a_g m/s^2, pitch, roll rad/s^2; dynamic tyre load FL, worst, N"
+    )
+    for name, (g, th, ph, t_fl, t_max) in rows.items():
+        print(f"  {name:28s} {g:.4f}  {th:.4f}  {ph:.4f}   {t_fl:7.1f}  {t_max:7.1f}")
+    assert rows["FL open, others law"][0] < rows["FL open, others fail-safe"][0]  # comfort
+    assert rows["FL open, others law"][4] < rows["FL open, others fail-safe"][4]  # road holding, worst corner
     assert rms_after_settling(law.trace) == pytest.approx(rows["FL open, others law"][0])
