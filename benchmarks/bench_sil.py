@@ -67,8 +67,8 @@ def main() -> int:
     args = ap.parse_args()
 
     from firmware_py.laws import LawGains
-    from sim_plant.cli.options import ControllerSpec
-    from sim_plant.cli.sil import run_sil
+    from sim_plant.closedloop.session import run_sil
+    from sim_plant.offline.spec import ControllerSpec
     from sim_plant.physics.roads import Harmonic
 
     road, spec = Harmonic(0.02, 0.02, 1.5, 0.17), ControllerSpec("skyhook", LawGains())

@@ -316,9 +316,9 @@ def costs(a) -> int:
 def loop_costs() -> None:
     """Wall time per cycle of the whole closed loop (plant, virtual bus, ECU) with a babbler."""
     from firmware_py.laws import LawGains
-    from sim_plant.cli.options import ControllerSpec
-    from sim_plant.cli.sil import run_sil
     from sim_plant.closedloop.faults import Babbler, FaultInjector
+    from sim_plant.closedloop.session import run_sil
+    from sim_plant.offline.spec import ControllerSpec
     from sim_plant.physics.roads import Harmonic
 
     spec = ControllerSpec("skyhook", LawGains())

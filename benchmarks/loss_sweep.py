@@ -24,11 +24,11 @@ import numpy as np
 from can_dbc.codec import CORNERS, default_matrix
 from firmware_py import EcuConfig
 from firmware_py.laws import LawGains, make_law
-from sim_plant.cli.options import ControllerSpec
-from sim_plant.cli.sil import run_sil
 from sim_plant.closedloop.faults import DropRandom, FaultInjector
+from sim_plant.closedloop.session import run_sil
 from sim_plant.offline.metrics import rms
 from sim_plant.offline.runner import simulate
+from sim_plant.offline.spec import ControllerSpec
 from sim_plant.physics.roads import Harmonic
 
 RATE_HZ = 500.0

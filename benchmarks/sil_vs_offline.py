@@ -7,10 +7,10 @@ scripts/with-vcan .venv/bin/python benchmarks/sil_vs_offline.py socketcan
 import sys
 
 from firmware_py.laws import LawGains, make_law
-from sim_plant.cli.options import ControllerSpec
-from sim_plant.cli.sil import run_sil
+from sim_plant.closedloop.session import run_sil
 from sim_plant.offline.metrics import rms
 from sim_plant.offline.runner import simulate
+from sim_plant.offline.spec import ControllerSpec
 from sim_plant.physics.roads import Harmonic, Pulse
 
 bus = sys.argv[1]

@@ -14,12 +14,12 @@ from can_dbc import e2e
 from can_dbc.codec import CORNERS, FrameStatus, default_matrix
 from firmware_py import EcuConfig, EcuState
 from firmware_py.laws import LawGains
-from sim_plant.cli.options import ControllerSpec
-from sim_plant.cli.sil import run_sil
 from sim_plant.closedloop import faults as F
 from sim_plant.closedloop.node import SensorModel
+from sim_plant.closedloop.session import run_sil
 from sim_plant.offline.metrics import rms
 from sim_plant.offline.runner import simulate
+from sim_plant.offline.spec import ControllerSpec
 from sim_plant.physics.roads import Harmonic
 
 M = default_matrix()

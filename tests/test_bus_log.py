@@ -7,8 +7,8 @@ import pytest
 
 from firmware_py.cli import main as ecu_main
 from firmware_py.laws import LawGains
-from sim_plant.cli.options import ControllerSpec
-from sim_plant.cli.sil import run_sil
+from sim_plant.closedloop.session import run_sil
+from sim_plant.offline.spec import ControllerSpec
 from sim_plant.physics.roads import Harmonic
 
 ROAD = Harmonic(0.02, 0.02, 1.5, 0.17)

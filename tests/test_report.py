@@ -95,12 +95,18 @@ def _load(out, name):
     return Trace.from_csv(str(out / "data" / f"{name}.csv"))
 
 
-def test_progress_one_line_per_case(report):
-    _, err, _, _ = report
+def test_progress_says_what_is_being_done_run_by_run(report):
+    _, err, meta, _ = report
     lines = err.strip().splitlines()
-    assert len(lines) == len(CASES) + 1
-    for case, line in zip(CASES, lines):
-        assert re.match(rf"\[\s*\d+\.\d s\] {case}: ", line), line
+    n_runs = sum(len(meta["cases"][c]["commands"]) for c in CASES)
+    assert re.match(rf"{n_runs} runs in {len(CASES)} cases \(\d+ closed-loop", lines[0]), lines[0]
+    runs = [ln for ln in lines if re.match(r"\[\s*\d+\.\d s\] run \d+/\d+ ", ln)]
+    assert len(runs) == n_runs
+    assert [int(re.search(r"run (\d+)/", ln)[1]) for ln in runs] == list(range(1, n_runs + 1))
+    assert all(re.search(r"; about (\d+ s|\d+ min \d\d s|\?) left$", ln) for ln in runs[:-1]), runs
+    assert runs[-1].endswith("; done")
+    case_lines = [ln for ln in lines if re.match(r"\[\s*\d+\.\d s\] [a-z]+: ", ln)]
+    assert [ln.split("] ")[1].split(":")[0] for ln in case_lines] == list(CASES)
     assert "wrote" in lines[-1]
 
 
@@ -204,23 +210,25 @@ def test_figures_are_real_pngs(report):
 
 def test_printed_commands_reproduce_the_runs(report, tmp_path):
     out, _, meta, _ = report
-    for cmd in meta["cases"]["harmonic"]["commands"]:
+    for cmd in meta["cases"]["harmonic"]["commands"] + meta["cases"]["pulse"]["commands"]:
         argv = shlex.split(cmd)
         assert argv[0] == "mr-sim"
         i = argv.index("--out")
         target = tmp_path / "again.csv"
-        rc, err = _run(argv[1 : i + 1] + [str(target)])
+        rc, err = _run(argv[1 : i + 1] + [str(target)] + argv[i + 2 :])
         assert rc == 0, err
         again, stored = Trace.from_csv(str(target)), Trace.from_csv(str(out / argv[i + 1]))
+        assert again.names == stored.names  # the data file's columns, in its order
         for name in stored.names:  # lockstep closed loop: the same numbers
             np.testing.assert_array_equal(again[name], stored[name], err_msg=f"{cmd}: {name}")
+        assert target.read_text() == (out / argv[i + 1]).read_text()
 
 
 def test_parallel_sweep_equals_serial(report, tmp_path):
     out = report[0]
     rc, err = _run(["report", "--out", str(tmp_path), "--quick", "--only", "sweep", "--jobs", "2"])
     assert rc == 0, err
-    assert len(err.strip().splitlines()) == 2
+    assert sum(": 4 runs (4 over the bus)" in ln for ln in err.splitlines()) == 1, err
     assert (tmp_path / "data" / "sweep.csv").read_text() == (out / "data" / "sweep.csv").read_text()
     assert not (tmp_path / "harmonic.png").exists()
 

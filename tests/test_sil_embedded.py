@@ -5,11 +5,11 @@ import pytest
 
 from firmware_py.laws import LawGains
 from sim_plant.cli.main import main
-from sim_plant.cli.options import ControllerSpec
-from sim_plant.cli.sil import run_sil
 from sim_plant.closedloop.node import SensorModel
+from sim_plant.closedloop.session import run_sil
 from sim_plant.offline.metrics import rms
 from sim_plant.offline.runner import simulate
+from sim_plant.offline.spec import ControllerSpec
 from sim_plant.physics.roads import Harmonic
 
 ROAD = Harmonic(0.02, 0.02, 1.5, 0.17)

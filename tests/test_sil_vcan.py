@@ -22,10 +22,10 @@ from can_dbc.codec import CornerVelocity, DamperCommand, FrameStatus, default_ma
 from can_dbc.e2e import CounterStatus, CounterTracker
 from firmware_py import EcuConfig
 from firmware_py.laws import LawGains, make_law
-from sim_plant.cli.options import ControllerSpec
-from sim_plant.cli.sil import ecu_config_for, lockstep_ecu_config, run_sil, spawn_ecu
+from sim_plant.closedloop.session import ecu_config_for, lockstep_ecu_config, run_sil, spawn_ecu
 from sim_plant.offline.metrics import rms
 from sim_plant.offline.runner import simulate
+from sim_plant.offline.spec import ControllerSpec
 from sim_plant.physics.roads import Harmonic
 
 pytestmark = pytest.mark.vcan

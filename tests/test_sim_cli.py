@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from sim_plant.cli.main import main
+from sim_plant.cli.main import build_parser, main
 from sim_plant.physics.trace import Trace
 
 REQUIRED = (
@@ -219,3 +219,55 @@ def test_usage_errors_are_one_line(capsys):
         assert exc.value.code == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "error:" in err, (argv, err)
+
+
+def test_sil_help_states_the_rate_it_runs_at(capsys):
+    from firmware_py import EcuConfig
+
+    with pytest.raises(SystemExit):
+        main(["sil", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    rate = EcuConfig().control_rate_hz
+    assert f"controller rate, Hz (default {rate:g})" in text
+    args = build_parser().parse_args(["sil"])
+    assert args.rate == rate
+
+
+def test_run_help_states_its_own_rate(capsys):
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default 1000)" in text and build_parser().parse_args(["run"]).rate == 1000.0
+
+
+def test_columns_writes_only_the_named_columns_with_t_first(tmp_path, capsys):
+    out = tmp_path / "few.csv"
+    rc, text, err = run_cli(["run", "--duration", "0.2", "--out", str(out), "--columns", "a_g,F_t1"], capsys)
+    assert rc == 0, err
+    assert out.read_text().splitlines()[0] == "t,a_g,F_t1"
+    assert "x 3 columns" in text
+
+
+@pytest.mark.parametrize("cols,needle", [("a_g,nope", "unknown column nope"), (",", "unknown column")])
+def test_an_unknown_column_is_a_one_line_error(tmp_path, cols, needle, capsys):
+    rc, _, err = run_cli(
+        ["run", "--duration", "0.1", "--out", str(tmp_path / "x.csv"), "--columns", cols], capsys
+    )
+    assert rc == 2 and err.count("\n") == 1 and needle in err, err
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_socketcan_without_the_interface_says_what_to_do_in_one_line(capsys):
+    rc, _, err = run_cli(["sil", "--bus", "socketcan", "--channel", "nocan9", "--duration", "0.1"], capsys)
+    assert rc == 2 and err.count("\n") == 1, err
+    assert "cannot open socketcan channel nocan9" in err
+    assert "scripts/with-vcan" in err and "--bus virtual" in err
+
+
+def test_the_console_scripts_point_at_callables():
+    from importlib.metadata import entry_points
+
+    scripts = {ep.name: ep for ep in entry_points(group="console_scripts") if ep.name in ("mr-sim", "mr-ecu")}
+    assert set(scripts) == {"mr-sim", "mr-ecu"}
+    for ep in scripts.values():
+        assert callable(ep.load()), ep.value

@@ -23,7 +23,7 @@ SUBCOMMAND_MODULES = (
     "sim_plant.cli.metrics",
     "sim_plant.cli.sweep",
     "sim_plant.cli.sil",
-    "sim_plant.report.build",
+    "sim_plant.cli.report",
 )
 
 PROG = "mr-sim"

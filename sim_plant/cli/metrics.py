@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 
+from sim_plant.cli.options import params_from_args
+from sim_plant.offline.metrics import summary
+from sim_plant.physics.trace import Trace
 
-def add_parser(subparsers) -> argparse.ArgumentParser:
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "metrics",
         help="metrics of a recorded run (CSV from mr-sim run --out)",
@@ -20,10 +24,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim_plant.cli.options import params_from_args
-    from sim_plant.offline.metrics import summary
-    from sim_plant.physics.trace import Trace
-
     if args.start is not None and args.end is not None and args.end <= args.start:
         raise ValueError(f"--end ({args.end}) must be after --start ({args.start})")
     trace = Trace.from_csv(args.csv)

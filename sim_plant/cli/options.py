@@ -2,21 +2,37 @@
 
 add_road_and_control_args(parser)      # adds the options
 road = road_from_args(args)            # a sim_plant.physics.roads object
-spec = controller_spec_from_args(args) # .suspension, .make() -> controller or None
+spec = controller_spec_from_args(args) # a sim_plant.offline.spec.ControllerSpec
 params = params_from_args(args)        # ParamSet (defaults, or --params FILE)
+
+The options are the fields of :class:`sim_plant.offline.spec.RoadSpec` and
+:class:`~sim_plant.offline.spec.ControllerSpec`; this module only parses them.
 """
 
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass
 
-from sim_plant.physics.params import ParamSet, load_params
-from sim_plant.physics.roads import Harmonic, Pulse, Sweep, default_delay_s, iso8608, load_profile_csv
+from firmware_py.laws import LawGains
+from sim_plant.offline.spec import CONTROLS, GAIN_OPTIONS, ROADS, ControllerSpec, RoadSpec
+from sim_plant.physics.params import ParamSet, default_params, load_params
+from sim_plant.physics.trace import Trace
 
-ROADS = ("harmonic", "pulse", "sweep", "iso8608", "profile")
-CONTROLS = ("passive", "skyhook", "onoff", "karnopp", "groundhook", "hybrid", "constant")
-KMH = 1 / 3.6
+__all__ = [
+    "CONTROLS",
+    "ROADS",
+    "ControllerSpec",
+    "RoadSpec",
+    "add_road_and_control_args",
+    "controller_spec_from_args",
+    "params_from_args",
+    "road_from_args",
+    "road_spec_from_args",
+    "select_columns",
+]
+
+#: Controller rate of ``mr-sim run`` when none is given, Hz.
+RUN_RATE_HZ = 1000.0
 
 
 def _positive(value: str) -> float:
@@ -39,8 +55,9 @@ def _nonneg(value: str) -> float:
     return v
 
 
-def add_road_and_control_args(parser: argparse.ArgumentParser) -> None:
-    """Road, control, simulation and output options (the same for run, sil, ...)."""
+def add_road_and_control_args(parser: argparse.ArgumentParser, rate_hz: float = RUN_RATE_HZ) -> None:
+    """Road, control, simulation and output options (the same for run, sil, ...); ``rate_hz``
+    is the default controller rate (the help text shows it)."""
     r = parser.add_argument_group("road")
     r.add_argument("--road", choices=ROADS, default="harmonic", help="road input (default harmonic)")
     r.add_argument("--amp-left", type=_nonneg, help="left amplitude, m (harmonic 0.02, pulse 0.02)")
@@ -77,7 +94,9 @@ def add_road_and_control_args(parser: argparse.ArgumentParser) -> None:
     c.add_argument("--c-sky", type=float, help="karnopp: sky-hook damping, N s/m")
     c.add_argument("--kd-ground", type=float, help="groundhook/hybrid gain")
     c.add_argument("--alpha", type=float, help="hybrid weight of skyhook, 0..1")
-    c.add_argument("--rate", type=_positive, default=1000.0, help="controller rate, Hz (default 1000)")
+    c.add_argument(
+        "--rate", type=_positive, default=rate_hz, help=f"controller rate, Hz (default {rate_hz:g})"
+    )
     s = parser.add_argument_group("simulation and output")
     s.add_argument("--duration", type=_positive, default=6.0, help="simulated time, s (default 6)")
     s.add_argument("--dt", type=_positive, help="integration step, s (default 0.25 ms, divides the period)")
@@ -86,81 +105,55 @@ def add_road_and_control_args(parser: argparse.ArgumentParser) -> None:
     s.add_argument(
         "--record-rate", type=_positive, default=1000.0, help="samples per second in --out (default 1000)"
     )
+    s.add_argument(
+        "--columns",
+        metavar="NAME[,NAME]",
+        help="columns to write to --out (default all; t always first), e.g. t,a_g,F_t1",
+    )
+
+
+def road_spec_from_args(args: argparse.Namespace) -> RoadSpec:
+    """The road the options describe, as a value."""
+    return RoadSpec(
+        kind=args.road,
+        amp_left_m=args.amp_left,
+        amp_right_m=args.amp_right,
+        freq_hz=args.freq,
+        speed_kmh=args.speed,
+        delay_s=args.delay,
+        w0_radps=args.w0,
+        mu=args.mu,
+        pulse_start_s=args.pulse_start,
+        sweep_amp_m=args.sweep_amp,
+        f_t_hz=args.f_t,
+        f_start_hz=args.f_start,
+        f_end_hz=args.f_end,
+        sweep_time_s=args.sweep_time,
+        road_class=args.road_class,
+        seed=args.seed,
+        right_scale=args.right_scale,
+        lr_correlation=args.lr_correlation,
+        file=args.file,
+    )
 
 
 def road_from_args(args: argparse.Namespace, params: ParamSet | None = None):
     """The road object the options describe."""
-    wheelbase = (params or params_from_args(args)).vehicle.wheelbase_m
-    random_like = args.road in ("iso8608", "profile")
-    speed_mps = (args.speed if args.speed is not None else (50.0 if random_like else 60.0)) * KMH
-    delay = args.delay if args.delay is not None else default_delay_s(speed_mps, wheelbase)
-    if args.road == "harmonic":
-        left = 0.02 if args.amp_left is None else args.amp_left
-        right = 0.02 if args.amp_right is None else args.amp_right
-        return Harmonic(left, right, args.freq, delay)
-    if args.road == "pulse":
-        left = 0.02 if args.amp_left is None else args.amp_left
-        right = 0.01 if args.amp_right is None else args.amp_right
-        return Pulse(left, right, args.w0, args.mu, delay, args.pulse_start)
-    if args.road == "sweep":
-        sweep_s = args.sweep_time if args.sweep_time is not None else args.duration
-        return Sweep(args.f_start, args.f_end, sweep_s, args.sweep_amp, args.f_t, delay)
-    if args.road == "iso8608":
-        return iso8608(
-            args.road_class,
-            speed_mps,
-            args.seed,
-            delay,
-            args.right_scale,
-            args.lr_correlation,
-            wheelbase_m=wheelbase,
-        )
-    if not args.file:
-        raise ValueError("--road profile needs --file FILE.csv")
-    return load_profile_csv(args.file, speed_mps, delay, wheelbase)
+    vehicle = (params or params_from_args(args)).vehicle
+    return road_spec_from_args(args).build(vehicle, args.duration)
 
 
-@dataclass(frozen=True)
-class ControllerSpec:
-    """Which law, with which gains, on which suspension."""
-
-    name: str
-    gains: object | None  # firmware_py.laws.LawGains, or None for passive
-
-    @property
-    def suspension(self) -> str:
-        return "passive" if self.name == "passive" else "mr"
-
-    def make(self):
-        """The controller callable (firmware_py.laws.make_law), or None for passive."""
-        if self.name == "passive":
-            return None
-        from firmware_py.laws import make_law
-
-        return make_law(self.name, self.gains)
-
-
-_GAIN_OPTIONS = {
-    "kd": "kd",
-    "m": "m",
-    "current": "constant_a",
-    "i_on": "i_on_a",
-    "i_off": "i_off_a",
-    "c_sky": "c_sky_nspm",
-    "kd_ground": "kd_ground",
-    "alpha": "alpha",
-}
+#: option dest -> LawGains field
+_GAIN_DESTS = {opt.removeprefix("--").replace("-", "_"): field for field, opt in GAIN_OPTIONS.items()}
 
 
 def controller_spec_from_args(args: argparse.Namespace) -> ControllerSpec:
     if args.control == "passive":
         return ControllerSpec("passive", None)
-    from firmware_py.laws import LawGains
-
     if args.control == "constant" and args.current is None:
         raise ValueError("--control constant needs --current A")
     changes = {
-        field: getattr(args, opt) for opt, field in _GAIN_OPTIONS.items() if getattr(args, opt) is not None
+        field: getattr(args, opt) for opt, field in _GAIN_DESTS.items() if getattr(args, opt) is not None
     }
     return ControllerSpec(args.control, LawGains().replace(**changes))
 
@@ -168,6 +161,18 @@ def controller_spec_from_args(args: argparse.Namespace) -> ControllerSpec:
 def params_from_args(args: argparse.Namespace) -> ParamSet:
     if getattr(args, "params", None):
         return load_params(args.params)
-    from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
+    return default_params()
 
-    return ParamSet(VehicleParams(), DamperParams(), DriverParams())
+
+def select_columns(trace: Trace, text: str | None) -> Trace:
+    """The trace with only the ``--columns`` it names (``t`` first), or all of it."""
+    if not text:
+        return trace
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    bad = [n for n in names if n not in trace]
+    if bad or not names:
+        raise ValueError(
+            f"--columns: unknown column {', '.join(bad) or repr(text)}; the trace has {', '.join(trace.names)}"
+        )
+    keep = ["t", *(n for n in names if n != "t")]
+    return Trace({n: trace[n] for n in keep}, dict(trace.meta))

@@ -10,10 +10,13 @@ from sim_plant.cli.options import (
     controller_spec_from_args,
     params_from_args,
     road_from_args,
+    select_columns,
 )
+from sim_plant.offline.metrics import summary
+from sim_plant.offline.runner import simulate
 
 
-def add_parser(subparsers) -> argparse.ArgumentParser:
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "run",
         help="simulate the car on a road with a control law",
@@ -25,9 +28,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim_plant.offline.metrics import summary
-    from sim_plant.offline.runner import simulate
-
     params = params_from_args(args)
     road = road_from_args(args, params)
     spec = controller_spec_from_args(args)
@@ -45,8 +45,9 @@ def run(args: argparse.Namespace) -> int:
         args.record_rate,
     )
     wall = time.perf_counter() - wall
+    out = select_columns(trace, args.columns)
     if args.out:
-        trace.to_csv(args.out)
+        out.to_csv(args.out)
     s = summary(trace, vehicle=params.vehicle)
     print(
         f"{args.road} road, {spec.name} ({spec.suspension}), {args.duration:g} s at {args.rate:g} Hz "
@@ -62,5 +63,5 @@ def run(args: argparse.Namespace) -> int:
         + (f"   T_ag {s['T_ag']:.4f}" if "T_ag" in s else "")
     )
     if args.out:
-        print(f"  wrote {len(trace)} rows x {len(trace.names)} columns to {args.out}")
+        print(f"  wrote {len(out)} rows x {len(out.names)} columns to {args.out}")
     return 0

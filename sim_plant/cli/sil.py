@@ -6,218 +6,38 @@
               --pace lockstep|realtime --log bus.log
 
 Same road, control and output options as ``mr-sim run``; the control options become the ECU's
-configuration. :func:`run_sil` is the same thing from Python.
+configuration. :func:`sim_plant.closedloop.session.run_sil` is the same thing from Python.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
-import sys
-import tempfile
-import time
-import uuid
-from dataclasses import dataclass
 
-import can
-
+from firmware_py import EcuConfig
 from sim_plant.cli.options import (
     add_road_and_control_args,
     controller_spec_from_args,
     params_from_args,
     road_from_args,
+    select_columns,
 )
 from sim_plant.closedloop import sil
-from sim_plant.closedloop.node import COMMAND_TIMEOUT_S, DamperDriver, PlantNode, SensorModel
-from sim_plant.offline.runner import step_grid
-from sim_plant.physics.plant import Plant
+from sim_plant.closedloop.faults import FaultInjector, parse_faults
+from sim_plant.closedloop.node import SensorModel
+from sim_plant.closedloop.session import BUSES, DEFAULT_RATE_HZ, ECU_MODES, run_sil
+from sim_plant.offline.metrics import summary
 
-BUSES = ("virtual", "socketcan")
-ECU_MODES = ("embedded", "spawn", "external")
-
-
-@dataclass
-class SilResult:
-    trace: object  # sim_plant.physics.trace.Trace
-    stats: sil.SilStats
-    ecu: object | None  # the embedded firmware_py.Ecu (None when the ECU ran elsewhere)
-    node: PlantNode
+__all__ = ["add_parser", "run", "run_sil"]
 
 
-def ecu_config_for(spec, rate_hz: float, base=None):
-    """The firmware configuration that a ``--control`` spec describes."""
-    from firmware_py import EcuConfig
-
-    if spec.name == "passive":
-        raise ValueError("--control passive needs no ECU: use `mr-sim run --control passive`")
-    cfg = base or EcuConfig()
-    return cfg.replace(law=spec.name, gains=spec.gains, control_rate_hz=float(rate_hz))
-
-
-#: Timer cycles (one period plus the margin apart) before a corner is stale, for an ECU process
-#: in lockstep with the plant: 250 is a second of plant pause at 500 Hz.
-LOCKSTEP_STALE_CYCLES = 250
-
-
-def lockstep_ecu_config(cfg):
-    """The configuration of an ECU process paced by a lockstep plant. In lockstep the plant, not
-    the wall clock, sets the pace, but the ECU process keeps its own wall clock: its back-up timer
-    is set to the longest the ECU allows (one period beyond the cycle), so that it rarely races
-    the plant, and a pause of the plant (a descheduled process, a slow guest) must not look like
-    silent sensors, so staleness takes LOCKSTEP_STALE_CYCLES timer cycles. Only the bench's timing
-    changes: the law, limits and validity checks are the configured ones."""
-    return cfg.replace(
-        backup_margin_s=cfg.period_s, stale_cycles=max(cfg.stale_cycles, LOCKSTEP_STALE_CYCLES)
-    )
-
-
-def spawn_ecu(
-    cfg, interface: str, channel: str, log_path: str | None = None, extra_env: dict | None = None
-) -> subprocess.Popen:
-    """Start ``mr-ecu run`` in its own process on the given bus."""
-    fd, path = tempfile.mkstemp(prefix="mr-ecu-", suffix=".toml")
-    with os.fdopen(fd, "w") as f:
-        f.write(cfg.to_toml())
-    cmd = [
-        sys.executable,
-        "-m",
-        "firmware_py.cli",
-        "run",
-        "--config",
-        path,
-        "--interface",
-        interface,
-        "--channel",
-        channel,
-    ]
-    if log_path:
-        cmd += ["--log", log_path]
-    env = dict(os.environ, **(extra_env or {}))
-    return subprocess.Popen(cmd, stdin=subprocess.DEVNULL, env=env)
-
-
-def wait_for_ecu(bus: can.BusABC, timeout_s: float = 20.0, clock=time.monotonic) -> bool:
-    """Block until the ECU shows up on the bus (any ECU frame), or the timeout passes."""
-    from can_dbc.codec import default_matrix
-
-    m = default_matrix()
-    ecu_ids = {m.frame_id("DMP_Command"), m.frame_id("ECU_Status")}
-    deadline = clock() + timeout_s
-    while (left := deadline - clock()) > 0:
-        msg = bus.recv(min(left, 0.5))
-        if msg is not None and msg.arbitration_id in ecu_ids:
-            return True
-    return False
-
-
-def run_sil(
-    road,
-    spec,
-    duration_s: float,
-    rate_hz: float = 500.0,
-    *,
-    params=None,
-    bus: str = "virtual",
-    channel: str | None = None,
-    ecu_mode: str | None = None,
-    pace: str = "lockstep",
-    log_path: str | None = None,
-    ecu_config=None,
-    sensor: SensorModel = SensorModel(),
-    command_timeout_s: float = COMMAND_TIMEOUT_S,
-    dt_s: float | None = None,
-    record_rate_hz: float | None = 1000.0,
-    injector=None,
-    lockstep_timeout_s: float = 0.5,
-    ecu_log_path: str | None = None,
-    on_cycle=None,
-) -> SilResult:
-    """Closed loop of the car and the firmware over a python-can bus; see the module doc."""
-    from sim_plant.physics.params import DamperParams, DriverParams, ParamSet, VehicleParams
-
-    params = params or ParamSet(VehicleParams(), DamperParams(), DriverParams())
-    if bus not in BUSES:
-        raise ValueError(f"--bus must be one of {', '.join(BUSES)}, got {bus!r}")
-    ecu_mode = ecu_mode or ("embedded" if bus == "virtual" else "spawn")
-    if ecu_mode not in ECU_MODES:
-        raise ValueError(f"--ecu must be one of {', '.join(ECU_MODES)}, got {ecu_mode!r}")
-    if bus == "virtual" and ecu_mode != "embedded":
-        raise ValueError("the virtual bus lives in this process: it takes only --ecu embedded")
-    if bus == "virtual" and pace != "lockstep":
-        raise ValueError("--pace realtime needs the ECU in its own process: use --bus socketcan")
-    cfg = ecu_config_for(spec, rate_hz, ecu_config)
-    dt_s, subs, rec_every, _ = step_grid(duration_s, rate_hz, dt_s, record_rate_hz)
-    plant = Plant(road, "mr", params.vehicle, params.damper, params.driver, dt_s, rec_every * dt_s)
-    node = PlantNode(plant, sensor, DamperDriver(command_timeout_s))
-    hooks = {}
-    if injector is not None:
-        hooks = {"bus_filter": injector.filter, "on_cycle": injector.on_cycle}
-    if on_cycle is not None:
-        inner = hooks.get("on_cycle")
-        hooks["on_cycle"] = on_cycle if inner is None else (lambda k: (inner(k), on_cycle(k)))
-
-    if bus == "virtual":
-        from firmware_py import Ecu
-
-        chan = channel or f"mr-sil-{uuid.uuid4().hex}"
-        with (
-            can.Bus(interface="virtual", channel=chan) as plant_bus,
-            can.Bus(interface="virtual", channel=chan) as ecu_bus,
-        ):
-            ecu = Ecu(cfg)
-            stats = sil.run(
-                node,
-                plant_bus,
-                duration_s,
-                rate_hz=rate_hz,
-                pace="lockstep",
-                ecu=sil.EmbeddedEcu(ecu, ecu_bus),
-                log_path=log_path,
-                **hooks,
-            )
-        return SilResult(plant.trace(), stats, ecu, node)
-
-    channel = channel or "vcan0"
-    if pace == "lockstep":
-        cfg = lockstep_ecu_config(cfg)
-    proc = None
-    with can.Bus(interface="socketcan", channel=channel, receive_own_messages=False) as plant_bus:
-        try:
-            if ecu_mode == "spawn":
-                proc = spawn_ecu(cfg, "socketcan", channel, ecu_log_path)
-            if not wait_for_ecu(plant_bus):
-                raise OSError(f"no ECU answered on {channel}")
-            stats = sil.run(
-                node,
-                plant_bus,
-                duration_s,
-                rate_hz=rate_hz,
-                pace=pace,
-                log_path=log_path,
-                lockstep_timeout_s=lockstep_timeout_s,
-                **hooks,
-            )
-        finally:
-            if proc is not None:
-                proc.terminate()
-                try:
-                    proc.wait(10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
-    return SilResult(plant.trace(), stats, None, node)
-
-
-def add_parser(subparsers) -> argparse.ArgumentParser:
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "sil",
         help="closed loop: the car and the firmware over CAN",
         description="Closed loop of the simulated car and the real firmware over CAN.",
         allow_abbrev=False,
     )
-    add_road_and_control_args(p)
-    p.set_defaults(rate=500.0)
+    add_road_and_control_args(p, rate_hz=DEFAULT_RATE_HZ)
     b = p.add_argument_group("bus")
     b.add_argument("--bus", choices=BUSES, default="virtual", help="python-can interface (default virtual)")
     b.add_argument("--channel", help="bus channel (socketcan default vcan0)")
@@ -246,7 +66,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _sensor_model(args) -> SensorModel:
+def _sensor_model(args: argparse.Namespace) -> SensorModel:
     text = args.sensor_kind
     kinds = [k.strip() for k in text.split(",")]
     if len(kinds) == 1:
@@ -267,20 +87,14 @@ def _sensor_model(args) -> SensorModel:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim_plant.offline.metrics import summary
-
     params = params_from_args(args)
     road = road_from_args(args, params)
     spec = controller_spec_from_args(args)
     base = None
     if args.ecu_config:
-        from firmware_py import EcuConfig
-
         base = EcuConfig.from_toml(args.ecu_config)
     injector = None
     if args.fault:
-        from sim_plant.closedloop.faults import FaultInjector, parse_faults
-
         injector = FaultInjector(parse_faults(args.fault), seed=args.seed)
     res = run_sil(
         road,
@@ -299,8 +113,9 @@ def run(args: argparse.Namespace) -> int:
         record_rate_hz=args.record_rate,
         injector=injector,
     )
+    out = select_columns(res.trace, args.columns)
     if args.out:
-        res.trace.to_csv(args.out)
+        out.to_csv(args.out)
     st = res.stats
     s = summary(res.trace, vehicle=params.vehicle)
     print(
@@ -315,5 +130,5 @@ def run(args: argparse.Namespace) -> int:
     if injector is not None:
         print(f"  faults: {injector.counters.summary()}")
     if args.out:
-        print(f"  wrote {len(res.trace)} rows to {args.out}")
+        print(f"  wrote {len(out)} rows x {len(out.names)} columns to {args.out}")
     return 0

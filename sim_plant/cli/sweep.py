@@ -7,8 +7,12 @@ import time
 
 import numpy as np
 
+from firmware_py.laws import LawGains, make_law
+from sim_plant.offline.sweep import frequency_sweep
+from sim_plant.physics.trace import Trace
 
-def add_parser(subparsers) -> argparse.ArgumentParser:
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "sweep",
         help="steady-state T_ag and DLC_i versus frequency (Eq. 6 input)",
@@ -28,10 +32,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from firmware_py.laws import LawGains, make_law
-    from sim_plant.offline.sweep import frequency_sweep
-    from sim_plant.physics.trace import Trace
-
     if not (0 < args.f_start < args.f_end) or args.n < 2:
         raise ValueError("need 0 < --f-start < --f-end and --n >= 2")
     freqs = np.geomspace(args.f_start, args.f_end, args.n)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import collections
 import types
 from dataclasses import fields
+from typing import Any
 
 import numba
 import numpy as np
@@ -32,18 +33,39 @@ from sim_plant.physics.model import (
     static_state,
 )
 from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
-from sim_plant.physics.plant import Plant, road_columns, steps_in
+from sim_plant.physics.plant import Plant, road_columns, steps_in, to_us
 from sim_plant.physics.trace import Trace
 
 #: numba stand-in for firmware_py.laws.LawGains (same field names, floats)
-LawGainsTuple = collections.namedtuple("LawGainsTuple", [f.name for f in fields(_laws.LawGains)])
+LawGainsTuple = collections.namedtuple(  # type: ignore[misc]
+    "LawGainsTuple", [f.name for f in fields(_laws.LawGains)]
+)
 
 CHUNK_S = 0.5  # road samples are generated this many seconds at a time
+DEFAULT_DT_US = to_us(DEFAULT_DT_S, "DEFAULT_DT_S")
 
 
-def _compile_laws():
-    """numba-compile each law of firmware_py.laws from its own code object; the laws call one
-    another by global name (hybrid), so they share a namespace where those names are compiled."""
+LAW_IDS = {name: k for k, name in enumerate(_laws.LAW_NAMES)}
+NO_LAW = -1
+
+# The law kernels: set by _compile_laws() on the first fused run, read by _law when numba
+# compiles it (a numba kernel reads its globals when it is compiled, not when it is defined).
+_sky: Any = None
+_onoff: Any = None
+_karnopp: Any = None
+_ground: Any = None
+_hybrid: Any = None
+_const: Any = None
+_LIMIT_JIT: Any = None
+
+
+def _compile_laws() -> None:
+    """numba-compile each law of firmware_py.laws from its own code object, once, on first use;
+    the laws call one another by global name (hybrid), so they share a namespace where those
+    names are compiled."""
+    global _sky, _onoff, _karnopp, _ground, _hybrid, _const, _LIMIT_JIT
+    if _LIMIT_JIT is not None:
+        return
     ns = dict(vars(_laws))
     compiled = {}
     for name in _laws.LAW_NAMES:
@@ -55,14 +77,9 @@ def _compile_laws():
     ns["limit_current"] = numba.njit(cache=True)(
         types.FunctionType(lim.__code__, ns, lim.__name__, lim.__defaults__)
     )
-    return compiled, ns["limit_current"]
-
-
-_LAW_JIT, _LIMIT_JIT = _compile_laws()
-_sky, _onoff, _karnopp = _LAW_JIT["skyhook"], _LAW_JIT["onoff"], _LAW_JIT["karnopp"]
-_ground, _hybrid, _const = _LAW_JIT["groundhook"], _LAW_JIT["hybrid"], _LAW_JIT["constant"]
-LAW_IDS = {name: k for k, name in enumerate(_laws.LAW_NAMES)}
-NO_LAW = -1
+    _sky, _onoff, _karnopp = compiled["skyhook"], compiled["onoff"], compiled["karnopp"]
+    _ground, _hybrid, _const = compiled["groundhook"], compiled["hybrid"], compiled["constant"]
+    _LIMIT_JIT = ns["limit_current"]
 
 
 @numba.njit(cache=True)
@@ -118,8 +135,9 @@ def _run_law_batch(X, step0, h, subs, n_ctrl, law_id, g, i_max, XR, P, rec_every
         )
 
 
-def gains_tuple(gains) -> LawGainsTuple:
-    return LawGainsTuple(*(float(getattr(gains, f)) for f in LawGainsTuple._fields))
+def gains_tuple(gains: _laws.LawGains) -> LawGainsTuple:
+    names: tuple[str, ...] = LawGainsTuple._fields
+    return LawGainsTuple(*(float(getattr(gains, name)) for name in names))
 
 
 def law_of(controller):
@@ -133,16 +151,25 @@ def law_of(controller):
     return None
 
 
-def step_grid(duration_s, rate_hz, dt_s, record_rate_hz):
+def step_grid(
+    duration_s: float, rate_hz: float, dt_s: float | None, record_rate_hz: float | None
+) -> tuple[float, int, int, int]:
     """(dt_s, steps per control period, steps per record, control periods) of a run: the same
-    grid for the offline run and the closed loop, so that the two integrate alike."""
+    grid for the offline run and the closed loop, so that the two integrate alike. The period,
+    the step and the record interval are whole microseconds; the run is the whole number of
+    control periods nearest to ``duration_s``. Without ``dt_s`` the step is the longest at most
+    DEFAULT_DT_S that divides the period."""
     if not rate_hz > 0:
         raise ValueError(f"controller rate must be > 0 Hz, got {rate_hz!r}")
     if not duration_s > 0:
         raise ValueError(f"duration must be > 0 s, got {duration_s!r}")
     period = 1.0 / rate_hz
     if dt_s is None:
-        dt_s = period / max(1, int(np.ceil(period / DEFAULT_DT_S - 1e-9)))
+        period_us = to_us(period, f"controller period (1/{rate_hz:g} Hz)")
+        subs = max(1, -(-period_us // DEFAULT_DT_US))
+        while period_us % subs:
+            subs += 1
+        dt_s = period / subs
     subs = steps_in(period, dt_s, "controller period")
     if subs < 1:
         raise ValueError("integration step is longer than the controller period")
@@ -234,8 +261,10 @@ def simulate_batch(
     X = np.stack([static_state(v, d, suspension) for v, d in zip(vehicles, dampers)])
     CMD = np.zeros((nb, 4))
     law = law_of(controller)
+    _compile_laws()
     chunk = max(1, int(round(CHUNK_S * rate_hz)))
-    parts, times = [], []
+    parts: list[np.ndarray] = []
+    times: list[np.ndarray] = []
     if 0 % rec_every == 0:  # sample at t = 0
         first = np.empty((nb, N_OUT))
         for b in range(nb):

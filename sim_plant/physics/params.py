@@ -154,12 +154,17 @@ class ParamSet(NamedTuple):
     driver: DriverParams
 
 
+def default_params() -> ParamSet:
+    """The paper's car: Ford Granada, CARRERA damper, ideal driver (every default)."""
+    return ParamSet(VehicleParams(), DamperParams(), DriverParams())
+
+
 _SECTIONS = {"vehicle": VehicleParams, "damper": DamperParams, "driver": DriverParams}
 
 
 def params_from_mapping(data: dict, base: ParamSet | None = None) -> ParamSet:
     """Apply ``{"vehicle": {...}, "damper": {...}, "driver": {...}}`` overrides onto ``base``."""
-    base = base or ParamSet(VehicleParams(), DamperParams(), DriverParams())
+    base = base or default_params()
     out = base._asdict()
     for section, values in data.items():
         if section not in _SECTIONS:

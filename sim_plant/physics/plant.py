@@ -5,13 +5,16 @@
     plant.advance(current_cmd_a, 1e-3)  # zero-order hold of the 4 commands for 1 ms
     plant.trace()                       # samples recorded so far (every record_dt_s)
 
-Time is kept as an integer count of steps (t_s = steps*dt_s) so runs are reproducible to the bit.
-Outputs at a sample instant are computed with the command held over the interval ending there.
+Time is kept as an integer count of steps (t_s = steps*dt_s) so runs are reproducible to the bit;
+the step and every interval are whole microseconds (:func:`to_us`), so that "a whole number of
+steps" is integer arithmetic. Outputs at a sample instant are computed with the command held
+over the interval ending there.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import math
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -34,15 +37,35 @@ class Sensors(NamedTuple):
     a_wheel_mps2: np.ndarray
 
 
+US_PER_S = 1_000_000
+#: How far from a whole microsecond a time in float seconds may be (its rounding error, many
+#: orders of magnitude above a double's at these times): the one tolerance of the plant clock.
+_US_ROUNDING = 1e-3
+
+
+def to_us(seconds: float, what: str = "time") -> int:
+    """``seconds`` as a whole number of microseconds, or ValueError if it is none."""
+    us_f = float(seconds) * US_PER_S
+    if not math.isfinite(us_f):
+        raise ValueError(f"{what} must be finite, got {seconds!r} s")
+    us = round(us_f)
+    if abs(us_f - us) > _US_ROUNDING:
+        raise ValueError(f"{what} {seconds!r} s is not a whole number of microseconds")
+    return us
+
+
 def steps_in(duration_s: float, dt_s: float, what: str = "duration") -> int:
-    """Whole number of steps dt_s in duration_s, or ValueError."""
-    n = int(round(duration_s / dt_s))
-    if n < 0 or abs(n * dt_s - duration_s) > 1e-6 * dt_s:
+    """Whole number of steps dt_s in duration_s (both whole microseconds), or ValueError."""
+    dt_us = to_us(dt_s, "integration step")
+    if dt_us <= 0:
+        raise ValueError(f"integration step must be at least 1 us, got {dt_s!r} s")
+    n, rest_us = divmod(to_us(duration_s, what), dt_us)
+    if n < 0 or rest_us:
         raise ValueError(f"{what} {duration_s!r} s is not a whole number of integration steps of {dt_s!r} s")
     return n
 
 
-def road_columns(road, t: np.ndarray) -> dict[str, np.ndarray]:
+def road_columns(road: Any, t: np.ndarray) -> dict[str, np.ndarray]:
     """v_r1..4 and a_r1..4 at times t."""
     cols = {}
     v, a = road.velocity(t), road.acceleration(t)
@@ -58,7 +81,7 @@ class Plant:
 
     def __init__(
         self,
-        road,
+        road: Any,
         suspension: str = "mr",
         vehicle: VehicleParams | None = None,
         damper: DamperParams | None = None,
@@ -74,6 +97,7 @@ class Plant:
         if not dt_s > 0:
             raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
         self.dt_s = float(dt_s)
+        self.dt_us = to_us(dt_s, "integration step")
         self._p = pack_params(self.vehicle, self.damper, self.driver, suspension)
         self._x = static_state(self.vehicle, self.damper, suspension)
         self._cmd = np.zeros(4)
@@ -89,6 +113,11 @@ class Plant:
     @property
     def t_s(self) -> float:
         return self._step * self.dt_s
+
+    @property
+    def t_us(self) -> int:
+        """The plant's time in whole microseconds (exact)."""
+        return self._step * self.dt_us
 
     @property
     def state(self) -> np.ndarray:
@@ -115,7 +144,7 @@ class Plant:
             out[_AU : _AU + 4].copy(),
         )
 
-    def advance(self, current_cmd_a, duration_s: float) -> None:
+    def advance(self, current_cmd_a: Any, duration_s: float) -> None:
         """Hold the four commanded currents for duration_s (a whole number of steps)."""
         cmd = np.asarray(current_cmd_a, dtype=float).reshape(-1)
         if cmd.shape != (4,):

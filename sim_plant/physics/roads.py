@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -192,9 +193,9 @@ class Profile:
     right_m: np.ndarray
     speed_mps: float
     rear_delay_s: float
-    d1: tuple = field(default=None, repr=False)
-    d2: tuple = field(default=None, repr=False)
-    d3: tuple = field(default=None, repr=False)
+    d1: Any = field(default=None, repr=False)
+    d2: Any = field(default=None, repr=False)
+    d3: Any = field(default=None, repr=False)
     periodic: bool = False
     x0_m: float = 0.0
 

@@ -1,28 +1,33 @@
-"""``mr-sim report``: the paper's Section 4 comparison of the MR and the passive car, end to end.
+"""The paper's Section 4 comparison of the MR and the passive car, end to end (``mr-sim report``).
 
-    mr-sim report --out DIR [--only harmonic,sweep] [--quick] [--jobs N]
+    paths = write_report("report", ["harmonic", "sweep"], Plan.make(quick=False), jobs=2)
 
 Five cases (see :mod:`sim_plant.report.cases`): harmonic, asymmetric, sweep, pulse, random.
 Every MR result is the closed loop with the real firmware (``firmware_py.Ecu``) over python-can's
 virtual bus, lockstep; the passive car runs offline. Writes ``DIR/<case>.png``,
 ``DIR/report.md``, ``DIR/report.html`` and the data every number was computed from,
-``DIR/data/*.csv`` and ``DIR/data/metrics.json``. One progress line per case on stderr.
+``DIR/data/*.csv`` and ``DIR/data/metrics.json``. Progress on stderr: one line per run with the
+elapsed time and an estimate of what remains (a bar on a terminal).
 """
 
 from __future__ import annotations
 
-import argparse
 import concurrent.futures as cf
 import json
 import multiprocessing
 import os
-import sys
 import time
+from collections.abc import Callable
+from typing import Any, TextIO
 
 import numpy as np
 
+from sim_plant.physics.params import VehicleParams
 from sim_plant.physics.trace import Trace
 from sim_plant.report import cases as rc
+from sim_plant.report import figures as figs  # matplotlib is imported before the workers fork
+from sim_plant.report import markdown as report_md
+from sim_plant.report.progress import Progress
 
 
 def parse_cases(text: str | None) -> list[str]:
@@ -38,29 +43,7 @@ def parse_cases(text: str | None) -> list[str]:
     return [c for c in rc.CASE_NAMES if c in asked]
 
 
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser(
-        "report",
-        help="the paper's MR-versus-passive analysis: figures, tables, report.md",
-        description="Run the paper's Section 4 cases (MR through the firmware over CAN, "
-        "passive offline) and write figures, CSV data and report.md/.html.",
-        allow_abbrev=False,
-    )
-    p.add_argument("--out", required=True, help="output directory (created)")
-    p.add_argument(
-        "--only", metavar="CASE[,CASE]", help=f"cases to run, from {','.join(rc.CASE_NAMES)} (default all)"
-    )
-    p.add_argument("--quick", action="store_true", help="short runs and few frequencies (for tests)")
-    p.add_argument(
-        "--jobs",
-        type=int,
-        default=min(2, os.cpu_count() or 1),
-        help="processes for the closed-loop runs (default 2)",
-    )
-    return p
-
-
-def _execute_to_csv(run: rc.Run, csv_path: str):
+def _execute_to_csv(run: rc.Run, csv_path: str) -> tuple[Trace, Any]:
     """Worker: one run, its CSV written here (in parallel), (trace, stats) returned."""
     trace, stats = rc.execute(run)
     trace.to_csv(csv_path)
@@ -70,12 +53,12 @@ def _execute_to_csv(run: rc.Run, csv_path: str):
 class _Serial:
     """The executor interface, running each task at once in this process (--jobs 1)."""
 
-    def submit(self, fn, *args):
-        fut = cf.Future()
+    def submit(self, fn: Callable[..., Any], *args: Any) -> cf.Future[Any]:
+        fut: cf.Future[Any] = cf.Future()
         fut.set_result(fn(*args))
         return fut
 
-    def shutdown(self, wait=True):
+    def shutdown(self, wait: bool = True) -> None:
         pass
 
 
@@ -83,31 +66,51 @@ class Reporter:
     """Runs the selected cases and collects everything the markdown and the figures need."""
 
     def __init__(
-        self, out_dir: str, cases: list[str], plan: rc.Plan, jobs: int, log=None, clock=time.perf_counter
+        self,
+        out_dir: str,
+        cases: list[str],
+        plan: rc.Plan,
+        jobs: int,
+        stream: TextIO | None = None,
+        bar: bool | None = None,
+        clock: Callable[[], float] = time.perf_counter,
     ):
         self.out_dir, self.cases, self.plan, self.jobs = out_dir, cases, plan, jobs
         self.data_dir = os.path.join(out_dir, "data")
-        self.log = log or (lambda line: print(line, file=sys.stderr, flush=True))
-        self.clock = clock
-        self.t0 = clock()
+        self.stream, self.bar, self.clock = stream, bar, clock
         self.results: dict[str, rc.CaseResult] = {}
-        self.runs: dict[str, list[rc.Run]] = {}
-        self.stats: dict[str, object] = {}
+        self.runs: dict[str, list[rc.Run]] = {c: rc.runs_for(c, plan) for c in cases}
+        self.stats: dict[str, Any] = {}
         self.figures: dict[str, str] = {}
+        mr = [r for c in cases for r in self.runs[c] if r.suspension == "mr"]
+        n_runs = sum(len(v) for v in self.runs.values())
+        #: the work is the closed loop's simulated time: that is where the report's time goes
+        self.progress = Progress(sum(r.duration_s for r in mr), n_runs, stream, bar, clock)
+
+    def log(self, line: str) -> None:
+        self.progress.write(line)
 
     def _csv(self, key: str) -> str:
         sub = "sweep" if key.startswith("sweep_") else ""
         name = key[len("sweep_") :] if sub else key
         return os.path.join(self.data_dir, sub, name + ".csv")
 
-    def run(self) -> dict:
-        from sim_plant.physics.params import VehicleParams
-        from sim_plant.report import figures as figs  # noqa: F401  (import matplotlib before the workers fork)
+    def _mr_done(self, run: rc.Run) -> Callable[[cf.Future[Any]], None]:
+        def done(fut: cf.Future[Any]) -> None:
+            if fut.exception() is None:
+                self.progress.done(f"{run.key} (closed loop, {run.duration_s:.3g} s)", run.duration_s)
 
+        return done
+
+    def run(self) -> dict[str, rc.CaseResult]:
         os.makedirs(os.path.join(self.data_dir, "sweep"), exist_ok=True)
         self.static_n = VehicleParams().static_tyre_load_n()[0]
-        plan = {c: rc.runs_for(c, self.plan) for c in self.cases}
-        self.runs = plan
+        plan = self.runs
+        n_mr = sum(r.suspension == "mr" for c in self.cases for r in plan[c])
+        self.log(
+            f"{sum(len(v) for v in plan.values())} runs in {len(self.cases)} cases ({n_mr} closed-loop over "
+            f"the bus, {self.jobs} at a time; the rest offline)"
+        )
         mr_runs = sorted(
             (r for c in self.cases for r in plan[c] if r.suspension == "mr"), key=lambda r: -r.duration_s
         )
@@ -117,14 +120,26 @@ class Reporter:
             else cf.ProcessPoolExecutor(self.jobs, mp_context=multiprocessing.get_context("fork"))
         )
         try:
-            futures = {r.key: pool.submit(_execute_to_csv, r, self._csv(r.key)) for r in mr_runs}
+            futures = {}
+            for r in mr_runs:
+                futures[r.key] = pool.submit(_execute_to_csv, r, self._csv(r.key))
+                futures[r.key].add_done_callback(self._mr_done(r))
             for c in self.cases:  # the offline work of each case here, while the workers run
-                passive, mr = {}, {}
+                passive: dict[str, Trace] = {}
+                mr: dict[str, Trace] = {}
                 for r in plan[c]:
                     if r.suspension == "passive":
                         passive[r.key], _ = rc.execute(r)
                         passive[r.key].to_csv(self._csv(r.key))
-                dense = rc.sweep_offline(self.plan) if c == "sweep" else None
+                        self.progress.done(f"{r.key} (offline)")
+                dense = None
+                if c == "sweep":
+                    t0 = self.clock()
+                    dense = rc.sweep_offline(self.plan)
+                    self.log(
+                        f"sweep: passive and offline MR curves, {len(self.plan.sweep_freqs()[1])} "
+                        f"frequencies each, in {self.clock() - t0:.1f} s"
+                    )
                 for r in plan[c]:
                     if r.suspension == "mr":
                         mr[r.key], self.stats[r.key] = futures[r.key].result()
@@ -133,9 +148,7 @@ class Reporter:
             pool.shutdown(wait=True)
         return self.results
 
-    def _finish(self, case: str, mr: dict, passive: dict, dense) -> None:
-        from sim_plant.report import figures as figs
-
+    def _finish(self, case: str, mr: dict[str, Trace], passive: dict[str, Trace], dense: Any) -> None:
         png = os.path.join(self.out_dir, f"{case}.png")
         if case in ("harmonic", "asymmetric"):
             names = ("a_g", "a_u1") if case == "harmonic" else ("a_theta", "a_phi")
@@ -154,7 +167,7 @@ class Reporter:
                 p,
                 m,
                 rc.PULSE_SIGNALS,
-                (0.0, min(3.0, float(m.t[-1]))),
+                onset_s=rc.PULSE_ONSET_S,
             )
         elif case == "random":
             p, m = passive["random_passive"], mr["random_mr"]
@@ -175,13 +188,11 @@ class Reporter:
         n_mr = sum(r.suspension == "mr" for r in self.runs[case])
         first = res.rows[0]
         self.log(
-            f"[{self.clock() - self.t0:6.1f} s] {case}: {len(self.runs[case])} runs ({n_mr} over the bus); "
+            f"[{self.progress.elapsed_s:6.1f} s] {case}: {len(self.runs[case])} runs ({n_mr} over the bus); "
             f"{first['label']}: passive {first['passive']:.4g}, MR {first['mr']:.4g} ({first['change_pct']:+.1f} %)"
         )
 
-    def _finish_sweep(self, mr: dict, dense, png: str) -> rc.CaseResult:
-        from sim_plant.report import figures as figs
-
+    def _finish_sweep(self, mr: dict[str, Trace], dense: Any, png: str) -> rc.CaseResult:
         freqs, dense_f = self.plan.sweep_freqs()
         keys = [r.key for r in self.runs["sweep"]]
         mr_w = rc.sweep_windows([mr[k] for k in keys], freqs, self.plan)
@@ -236,8 +247,8 @@ class Reporter:
             cols[f"{n}_passive"], cols[f"{n}_mr"] = pp[n], pm[n]
         Trace(cols).to_csv(os.path.join(self.data_dir, "random_psd.csv"))
 
-    def metrics_json(self) -> dict:
-        out = {}
+    def metrics_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
         for c, res in self.results.items():
             st = [self.stats[r.key] for r in self.runs[c] if r.suspension == "mr"]
             out[c] = {
@@ -258,38 +269,49 @@ class Reporter:
         return out
 
 
-def run(args: argparse.Namespace) -> int:
-    from sim_plant.report import markdown as report_md
-
-    cases = parse_cases(args.only)
-    if args.jobs < 1:
-        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
-    plan = rc.Plan.make(args.quick)
+def write_report(
+    out_dir: str,
+    cases: list[str] | None = None,
+    plan: rc.Plan | None = None,
+    jobs: int = 2,
+    command: str = "",
+    stream: TextIO | None = None,
+    bar: bool | None = None,
+) -> dict[str, str]:
+    """Run the cases and write the report into ``out_dir``; returns the paths written
+    (``report.md``, ``report.html``, ``metrics.json`` and each case's figure). ``command``: how it
+    was asked for, printed in the set-up."""
+    cases = list(rc.CASE_NAMES) if cases is None else cases
+    plan = plan or rc.Plan()
+    if jobs < 1:
+        raise ValueError(f"--jobs must be >= 1, got {jobs}")
     try:
-        os.makedirs(args.out, exist_ok=True)
+        os.makedirs(out_dir, exist_ok=True)
     except OSError as exc:
-        raise ValueError(f"cannot create {args.out}: {exc.strerror}") from None
+        raise ValueError(f"cannot create {out_dir}: {exc.strerror}") from None
     wall0 = time.perf_counter()
-    rep = Reporter(args.out, cases, plan, args.jobs)
-    rep.run()
+    rep = Reporter(out_dir, cases, plan, jobs, stream, bar)
+    try:
+        rep.run()
+    finally:
+        rep.progress.close()
     data = rep.metrics_json()
-    wall = time.perf_counter() - wall0
-    argv = (
-        ["mr-sim", "report", "--out", args.out]
-        + (["--only", ",".join(cases)] if args.only else [])
-        + (["--quick"] if args.quick else [])
-        + ["--jobs", str(args.jobs)]
-    )
-    meta = report_md.setup_info(plan, " ".join(argv), wall)
-    with open(os.path.join(args.out, "data", "metrics.json"), "w") as fh:
+    meta = report_md.setup_info(plan, command, time.perf_counter() - wall0)
+    paths = {
+        "report.md": os.path.join(out_dir, "report.md"),
+        "report.html": os.path.join(out_dir, "report.html"),
+        "metrics.json": os.path.join(out_dir, "data", "metrics.json"),
+        **{f"{c}.png": p for c, p in rep.figures.items()},
+    }
+    with open(paths["metrics.json"], "w") as fh:
         json.dump({"setup": meta, "cases": data}, fh, indent=1, default=float)
     md = report_md.render(rep.results, data, meta, plan)
-    with open(os.path.join(args.out, "report.md"), "w") as fh:
+    with open(paths["report.md"], "w") as fh:
         fh.write(md)
-    with open(os.path.join(args.out, "report.html"), "w") as fh:
+    with open(paths["report.html"], "w") as fh:
         fh.write(report_md.to_html(md, "MR versus passive suspension"))
     rep.log(
-        f"[{time.perf_counter() - wall0:6.1f} s] wrote {os.path.join(args.out, 'report.md')}, "
+        f"[{time.perf_counter() - wall0:6.1f} s] wrote {paths['report.md']}, "
         f"report.html, {len(rep.figures)} figures, data/"
     )
-    return 0
+    return paths

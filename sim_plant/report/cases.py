@@ -1,29 +1,37 @@
 """The five cases of the paper's Section 4: what is run, and the numbers taken from the runs.
 
-Every run is described by its ``mr-sim`` command-line options (:class:`Run`), so the report can
-print the exact command that reproduces it and the run itself is built from those same options.
-MR runs are the closed loop with the firmware over python-can's virtual bus (``mr-sim sil``);
-passive runs are offline (``mr-sim run --control passive``). The analysis functions are pure:
-traces in, a :class:`CaseResult` (table rows of plain floats) out.
+Every run is a typed value (:class:`Run`: a :class:`~sim_plant.offline.spec.RoadSpec`, a
+:class:`~sim_plant.offline.spec.ControllerSpec`, a duration); the report runs it through the
+library and prints ``Run.command()``, the ``mr-sim`` command that reproduces it (its CSV has the
+same columns as the report's data file). MR runs are the closed loop with the firmware over
+python-can's virtual bus (``mr-sim sil``); passive runs are offline (``mr-sim run --control
+passive``). The analysis functions are pure: traces in, a :class:`CaseResult` (table rows of
+plain floats) out.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from firmware_py.laws import LawGains
+from sim_plant.closedloop.session import run_sil
+from sim_plant.closedloop.sil import SilStats
 from sim_plant.offline import metrics
-from sim_plant.physics.roads import sweep_amplitude_m
+from sim_plant.offline.runner import simulate, simulate_batch
+from sim_plant.offline.spec import ControllerSpec, RoadSpec, _num
+from sim_plant.physics.params import default_params
+from sim_plant.physics.roads import sweep_amplitude_m, sweep_point
 from sim_plant.physics.trace import Trace
 
+#: The law of every MR run, with its gains: the one source of the report's gains (the set-up it
+#: prints, the closed-loop runs and the offline curve all read it).
+CONTROL = ControllerSpec("skyhook", LawGains(kd=3.0, m=2.0))
+PASSIVE = ControllerSpec("passive")
 RATE_HZ = 500.0
 RECORD_HZ = 1000.0
-KD, M_EXP = 3.0, 2.0
-CONTROL_ARGV = ("--control", "skyhook", "--kd", "3", "--m", "2", "--rate", "500")
-PASSIVE_ARGV = ("--control", "passive", "--rate", "500")
 KEEP_COLUMNS = (
     "t",
     "a_g",
@@ -44,87 +52,79 @@ KEEP_COLUMNS = (
 CASE_NAMES = ("harmonic", "asymmetric", "sweep", "pulse", "random")
 ROAD_CLASS = "C"
 RANDOM_SEED = 1
+#: Rear-wheel delay of the harmonic, sweep and pulse cases, s; of the random road (50 km/h), s.
+DELAY_S = 0.17
+RANDOM_DELAY_S = 0.199
+#: Eq. 6 of the sweep: a_m, m, and f_T, Hz.
+SWEEP_AMP_M = 0.01
+SWEEP_F_T_HZ = 1.3
 UNITS = {"a_g": "m/s^2", "a_u1": "m/s^2", "a_theta": "rad/s^2", "a_phi": "rad/s^2", "F_t1": "N"}
-
-
-def _num(x: float) -> str:
-    return repr(float(x)) if not float(x).is_integer() else str(int(x))
 
 
 @dataclass(frozen=True)
 class Run:
-    """One simulated run, as the options of ``mr-sim sil`` (MR) or ``mr-sim run`` (passive)."""
+    """One simulated run: road, controller (MR: firmware over the bus; passive: offline), length."""
 
     key: str  # file stem, e.g. "harmonic_mr"
-    road_argv: tuple[str, ...]
+    road: RoadSpec
+    control: ControllerSpec
     duration_s: float
-    suspension: str  # "mr": firmware over the bus; "passive": offline
+    rate_hz: float = RATE_HZ
+    record_rate_hz: float = RECORD_HZ
+
+    @property
+    def suspension(self) -> str:
+        return self.control.suspension
 
     def argv(self) -> list[str]:
-        ctrl = CONTROL_ARGV if self.suspension == "mr" else PASSIVE_ARGV
-        return [*self.road_argv, *ctrl, "--duration", _num(self.duration_s)]
+        """The ``mr-sim run``/``mr-sim sil`` options of this run."""
+        out = [*self.road.argv(), *self.control.argv(), "--rate", _num(self.rate_hz)]
+        out += ["--duration", _num(self.duration_s)]
+        if self.record_rate_hz != RECORD_HZ:
+            out += ["--record-rate", _num(self.record_rate_hz)]
+        return out
 
-    def command(self, csv_path: str | None = None) -> str:
+    def command(self, csv_path: str | None = None, columns: tuple[str, ...] = KEEP_COLUMNS) -> str:
+        """The command that reproduces the run; with ``csv_path``, it writes the report's columns."""
         head = (
             ["mr-sim", "sil", "--bus", "virtual", "--pace", "lockstep"]
             if self.suspension == "mr"
             else ["mr-sim", "run"]
         )
-        tail = ["--out", csv_path] if csv_path else []
+        tail = ["--out", csv_path, "--columns", ",".join(columns)] if csv_path else []
         return " ".join(head + self.argv() + tail)
 
 
-def _parser() -> argparse.ArgumentParser:
-    from sim_plant.cli.options import add_road_and_control_args
-
-    p = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
-    add_road_and_control_args(p)
-    return p
-
-
-def parse_run(run: Run) -> argparse.Namespace:
-    """The options of ``run`` as ``mr-sim`` parses them."""
-    return _parser().parse_args(run.argv())
-
-
-def execute(run: Run, columns=KEEP_COLUMNS):
-    """Run it (as the CLI would) and return (Trace with ``columns``, SilStats or None)."""
-    from sim_plant.cli.options import controller_spec_from_args, params_from_args, road_from_args
-
-    args = parse_run(run)
-    params = params_from_args(args)
-    road = road_from_args(args, params)
-    spec = controller_spec_from_args(args)
+def execute(run: Run, columns: tuple[str, ...] = KEEP_COLUMNS) -> tuple[Trace, SilStats | None]:
+    """Run it and return (Trace with ``columns``, SilStats for a closed-loop run, else None)."""
+    params = default_params()
+    road = run.road.build(params.vehicle, run.duration_s)
+    stats: SilStats | None = None
     if run.suspension == "mr":
-        from sim_plant.cli.sil import run_sil
-
         res = run_sil(
             road,
-            spec,
-            args.duration,
-            args.rate,
+            run.control,
+            run.duration_s,
+            run.rate_hz,
             params=params,
             bus="virtual",
             pace="lockstep",
-            record_rate_hz=args.record_rate,
+            record_rate_hz=run.record_rate_hz,
         )
         trace, stats = res.trace, res.stats
     else:
-        from sim_plant.offline.runner import simulate
-
         trace = simulate(
             road,
             None,
-            args.duration,
-            args.rate,
+            run.duration_s,
+            run.rate_hz,
             "passive",
             params.vehicle,
             params.damper,
             params.driver,
-            args.dt,
-            args.record_rate,
+            None,
+            run.record_rate_hz,
         )
-        stats = None
     return Trace({c: np.asarray(trace[c]) for c in columns}, dict(trace.meta)), stats
 
 
@@ -176,81 +176,62 @@ class Plan:
         return max(self.sweep_min_periods, int(math.ceil(self.sweep_measure_s * f_hz - 1e-9)))
 
 
-def harmonic_argv(left_m: float, right_m: float, f_hz: float, delay_s: float = 0.17) -> tuple[str, ...]:
-    return (
-        "--road",
-        "harmonic",
-        "--amp-left",
-        _num(left_m),
-        "--amp-right",
-        _num(right_m),
-        "--freq",
-        _num(f_hz),
-        "--delay",
-        _num(delay_s),
-    )
+def harmonic_road(left_m: float, right_m: float, f_hz: float, delay_s: float = DELAY_S) -> RoadSpec:
+    return RoadSpec("harmonic", amp_left_m=left_m, amp_right_m=right_m, freq_hz=f_hz, delay_s=delay_s)
 
 
 #: The pulse comes 0.5 s into the run, after the firmware has left its start-up state (it spends
 #: its first ten frames at the fail-safe current before it trusts its inputs).
 PULSE_ONSET_S = 0.5
-PULSE_ARGV = (
-    "--road",
+PULSE_ROAD = RoadSpec(
     "pulse",
-    "--amp-left",
-    "0.02",
-    "--amp-right",
-    "0.01",
-    "--w0",
-    "10.4",
-    "--mu",
-    "3",
-    "--delay",
-    "0.17",
-    "--pulse-start",
-    "0.5",
+    amp_left_m=0.02,
+    amp_right_m=0.01,
+    w0_radps=10.4,
+    mu=3.0,
+    delay_s=DELAY_S,
+    pulse_start_s=PULSE_ONSET_S,
 )
-RANDOM_ARGV = (
-    "--road",
+RANDOM_ROAD = RoadSpec(
     "iso8608",
-    "--class",
-    ROAD_CLASS,
-    "--speed",
-    "50",
-    "--delay",
-    "0.199",
-    "--right-scale",
-    "0.5",
-    "--seed",
-    str(RANDOM_SEED),
+    road_class=ROAD_CLASS,
+    speed_kmh=50.0,
+    delay_s=RANDOM_DELAY_S,
+    right_scale=0.5,
+    seed=RANDOM_SEED,
 )
+
+
+def sweep_road(f_hz: float) -> RoadSpec:
+    """One frequency of the Eq. 6 sweep, the same harmonic under all four wheels."""
+    a = float(sweep_amplitude_m(f_hz, SWEEP_AMP_M, SWEEP_F_T_HZ))
+    return harmonic_road(a, a, float(f_hz))
 
 
 def runs_for(case: str, plan: Plan) -> list[Run]:
     """The runs of one case (MR and passive)."""
     if case == "harmonic":
-        return _pair(case, harmonic_argv(0.02, 0.02, 1.5), plan.harmonic_s)
+        return _pair(case, harmonic_road(0.02, 0.02, 1.5), plan.harmonic_s)
     if case == "asymmetric":
-        return _pair(case, harmonic_argv(0.025, 0.005, 1.5), plan.harmonic_s)
+        return _pair(case, harmonic_road(0.025, 0.005, 1.5), plan.harmonic_s)
     if case == "pulse":
-        return _pair(case, PULSE_ARGV, plan.pulse_s)
+        return _pair(case, PULSE_ROAD, plan.pulse_s)
     if case == "random":
-        return _pair(case, RANDOM_ARGV, plan.random_s)
+        return _pair(case, RANDOM_ROAD, plan.random_s)
     if case == "sweep":
         freqs, _ = plan.sweep_freqs()
         out = []
         for k, f in enumerate(freqs):
-            a = float(sweep_amplitude_m(f))
             d = plan.sweep_settle_s + plan.sweep_periods(f) / f
-            out.append(Run(f"sweep_mr_{k:02d}", harmonic_argv(a, a, f), d, "mr"))
+            out.append(Run(f"sweep_mr_{k:02d}", sweep_road(f), CONTROL, d))
         return out
     raise ValueError(f"unknown case {case!r}; choose from {', '.join(CASE_NAMES)}")
 
 
-def _pair(case: str, argv, duration_s: float) -> list[Run]:
+def _pair(case: str, road: RoadSpec, duration_s: float) -> list[Run]:
     return [
-        Run(f"{case}_mr", tuple(argv), duration_s, "mr"),
-        Run(f"{case}_passive", tuple(argv), duration_s, "passive"),
+        Run(f"{case}_mr", road, CONTROL, duration_s),
+        Run(f"{case}_passive", road, PASSIVE, duration_s),
     ]
 
 
@@ -423,16 +404,12 @@ SWEEP_COLUMNS = ("t", "a_g", "a_r1", "F_t1")
 def sweep_offline(plan: Plan) -> tuple[list[Trace], list[Trace]]:
     """Steady-state windows on the dense grid: the passive car, and the MR car with the same
     skyhook law evaluated offline (fused, no bus), one batched call each."""
-    from firmware_py.laws import LawGains, make_law
-    from sim_plant.offline.runner import simulate_batch
-    from sim_plant.physics.roads import sweep_point
-
     _, dense = plan.sweep_freqs()
     duration = plan.sweep_settle_s + max(plan.sweep_periods(f) / f for f in dense)
     duration = math.ceil(duration * RATE_HZ) / RATE_HZ
-    roads = [sweep_point(f, 0.01, 1.3, 0.17) for f in dense]
+    roads = [sweep_point(f, SWEEP_AMP_M, SWEEP_F_T_HZ, DELAY_S) for f in dense]
     out = []
-    for ctrl, susp in ((None, "passive"), (make_law("skyhook", LawGains(kd=KD, m=M_EXP)), "mr")):
+    for ctrl, susp in ((None, "passive"), (CONTROL.make(), "mr")):
         traces = simulate_batch(
             roads, ctrl, duration, RATE_HZ, susp, record_rate_hz=RECORD_HZ, columns=list(SWEEP_COLUMNS)
         )

@@ -14,7 +14,13 @@ import re
 import subprocess
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
+import firmware_py
+from firmware_py import EcuConfig
+from sim_plant.closedloop.session import ecu_config_for
+from sim_plant.physics.integrator import DEFAULT_DT_S
+from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
 from sim_plant.report import cases as rc
 
 TITLES = {
@@ -51,17 +57,11 @@ def _git_commit() -> str:
         return "unknown"
 
 
-def setup_info(plan: rc.Plan, command: str, wall_s: float) -> dict:
-    """What the runs were made with (vehicle, damper, law, loop, machine), as plain values."""
-    import firmware_py
-    from firmware_py import EcuConfig
-    from firmware_py.laws import LawGains
-    from sim_plant.cli.options import ControllerSpec
-    from sim_plant.cli.sil import ecu_config_for
-    from sim_plant.physics.integrator import DEFAULT_DT_S
-    from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
-
-    cfg = ecu_config_for(ControllerSpec("skyhook", LawGains(kd=rc.KD, m=rc.M_EXP)), rc.RATE_HZ, EcuConfig())
+def setup_info(plan: rc.Plan, command: str, wall_s: float) -> dict[str, Any]:
+    """What the runs were made with (vehicle, damper, law, loop, machine), as plain values; the
+    law and its gains are read from the ECU configuration the closed-loop runs use."""
+    cfg = ecu_config_for(rc.CONTROL, rc.RATE_HZ, EcuConfig())
+    assert cfg.gains is not None
     return {
         "vehicle": asdict(VehicleParams()),
         "damper": asdict(DamperParams()),
@@ -295,10 +295,17 @@ NOTES = {
 }
 
 
-def render(results: dict, data: dict, meta: dict, plan: rc.Plan) -> str:
-    """The whole report.md."""
-    from sim_plant.physics.params import VehicleParams
+def summary_table(cl: dict[str, list[dict[str, str]]]) -> list[str]:
+    """Every claim of the paper, case by case, beside the measurement and the verdict."""
+    lines = ["| case | the paper reports | measured here | verdict |", "|---|---|---|---|"]
+    for case in rc.CASE_NAMES:
+        for c in cl.get(case, []):
+            lines.append(f"| {case} | {c['claim']} | {c['measured']} | {c['verdict']} |")
+    return lines
 
+
+def render(results: dict[str, Any], data: dict[str, Any], meta: dict[str, Any], plan: rc.Plan) -> str:
+    """The whole report.md."""
     lines = [
         "# MR versus passive full-vehicle suspension: the paper's Section 4, with the firmware in the loop",
         "",
@@ -307,8 +314,9 @@ def render(results: dict, data: dict, meta: dict, plan: rc.Plan) -> str:
         "solver and sampling: the verdicts say where this implementation of the same equations agrees.",
         "",
     ]
-    lines += _setup_lines(meta)
     cl = claims(results)
+    lines += ["## Summary", "", *summary_table(cl), ""]
+    lines += _setup_lines(meta)
     static = VehicleParams().static_tyre_load_n()[0]
     _, dense = plan.sweep_freqs()
     for case in rc.CASE_NAMES:
@@ -351,7 +359,12 @@ def render(results: dict, data: dict, meta: dict, plan: rc.Plan) -> str:
         ]
         lines += ["| the paper reports | measured here | verdict |", "|---|---|---|"]
         lines += [f"| {c['claim']} | {c['measured']} | {c['verdict']} |" for c in cl.get(case, [])]
-        lines += ["", "Reproduce:", "", "```"]
+        lines += [
+            "",
+            "Reproduce (each command writes the columns of the report's data file named in --out):",
+            "",
+            "```",
+        ]
         if case == "sweep":
             lines.append(f"mr-sim report --out DIR --only sweep{' --quick' if plan.quick else ''}")
             lines.append("# one frequency, e.g. the first: " + d["commands"][0])
@@ -373,7 +386,9 @@ def _inline(text: str) -> str:
 
 def to_html(md: str, title: str) -> str:
     """HTML for the markdown that :func:`render` writes."""
-    body, para, i = [], [], 0
+    body: list[str] = []
+    para: list[str] = []
+    i = 0
     lines = md.splitlines()
 
     def flush():
