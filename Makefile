@@ -5,32 +5,49 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# mypy over these packages in `make typecheck` (and so in `make test`); can_dbc and firmware_py are
+# configured strict in pyproject.toml and join the list once they pass.
+TYPECHECK ?= sim_plant
 
-.PHONY: demo test test-fast lint bench clean
+.PHONY: demo test test-fast lint typecheck bench docs-check clean
 
 $(STAMP): pyproject.toml
+	@echo "Setting up $(VENV): pip install -e '.[sim,dev]' (numpy, scipy, numba, matplotlib, test tools);"
+	@echo "  a few minutes on a fresh machine, quiet while it downloads and builds."
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[sim,dev]'
 	touch $(STAMP)
+	@echo "$(VENV) is ready."
 
+# One progress line per run (a bar on a terminal), then report/report.md and its figures.
 demo: $(STAMP)
+	@echo "Running the paper's five cases (MR through the firmware over CAN, passive offline) into report/"
 	$(BIN)/mr-sim report --out report
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-# Lint, then the host tests (all but the SocketCAN tests), then the vcan-marked tests on a real vcan0.
-test: $(STAMP) lint
+typecheck: $(STAMP)
+	$(BIN)/mypy $(TYPECHECK)
+
+# The docs' measured figures against the code (test counts, bus load, the report's numbers).
+docs-check: $(STAMP)
+	$(BIN)/python scripts/check_docs.py
+
+# Lint and types, then the host tests (all but the SocketCAN tests), then the vcan-marked tests
+# on a real vcan0.
+test: $(STAMP) lint typecheck
 	$(BIN)/python -m pytest -q -m "not vcan"
 	scripts/with-vcan $(BIN)/python -m pytest -q -m vcan
 
+# The quick loop: neither the SocketCAN tests nor the slow ones.
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not vcan"
+	$(BIN)/python -m pytest -q -m "not vcan and not slow"
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
 clean:
-	rm -rf $(VENV) report build *.egg-info
+	rm -rf $(VENV) report build dist *.egg-info run.csv sil.csv bus.log .mypy_cache .ruff_cache

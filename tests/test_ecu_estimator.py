@@ -110,6 +110,7 @@ def drive_accel(ecu: Ecu, feed: SensorFeed, seconds: float, f_hz: float, bias=(0
     return est_b, est_w, times, t
 
 
+@pytest.mark.slow
 def test_ecu_accel_corners_track_the_motion():
     ecu = Ecu(EcuConfig(input_kinds=("accel",) * 4))
     feed = SensorFeed()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import can
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -127,6 +128,7 @@ cycles = st.lists(
 )
 
 
+@pytest.mark.slow
 @FUZZ
 @given(configs, cycles)
 def test_control_path_with_valid_frames_keeps_the_range(cfg, steps):

@@ -116,6 +116,7 @@ def test_commands_lost_at_a_high_rate_driver_follows_the_timeout_rule():
 # --- sensor quality, stuck sensors, delay and reordering -----------------------------------------
 
 
+@pytest.mark.slow
 def test_sensor_noise_and_bias_cost_and_range():
     noisy = SensorModel(velocity_noise_mps=0.02, velocity_bias_mps=0.01, seed=5)
     res, probe = run((), RMS_END_S, sensor=noisy)
@@ -128,6 +129,7 @@ def test_sensor_noise_and_bias_cost_and_range():
     setpoints_in_range(probe)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("body,wheel", [(None, None), (0.0, 0.0), (0.4, 0.0)])
 def test_stuck_sensor_with_valid_e2e_is_not_detected_known_limit(body, wheel):
     """A sensor that keeps sending a plausible constant with good CRC and counter is used: the ECU
@@ -151,6 +153,7 @@ def test_stuck_sensor_with_valid_e2e_is_not_detected_known_limit(body, wheel):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay_s", [0.002, 0.010, 0.030])
 def test_delayed_sensor_frames_are_used_late_not_rejected(delay_s):
     res, probe = run([F.Delay(delay_s=delay_s, frames=VEL_NAMES)], RMS_END_S)
@@ -164,6 +167,7 @@ def test_delayed_sensor_frames_are_used_late_not_rejected(delay_s):
     setpoints_in_range(probe)
 
 
+@pytest.mark.slow
 def test_reordered_sensor_frames():
     res, probe = run([F.Reorder(probability=0.3, frames=VEL_NAMES)], RMS_END_S, seed=2)
     r = rms_after_settling(res.trace)
@@ -223,6 +227,7 @@ spec_st = st.one_of(
 )
 
 
+@pytest.mark.slow
 @settings(
     derandomize=True,
     max_examples=50,

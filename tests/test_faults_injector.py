@@ -60,6 +60,7 @@ def key(m: can.Message):
     return (m.arbitration_id, bytes(m.data), m.is_error_frame)
 
 
+@pytest.mark.slow
 def test_drop_random_rate_within_3_sigma_and_reproducible():
     rate, n = 0.1, 20_000
     inj = FaultInjector([DropRandom(rate)], seed=7)

@@ -34,6 +34,7 @@ from sim_plant.closedloop import faults as F
 # --- invalid frames: dropped, counted by reason, never used ------------------------------------
 
 
+@pytest.mark.slow
 def test_unknown_ids_error_frames_and_foreign_frames_are_counted_and_change_nothing():
     clean, p0 = run((), 1.0)
     junk = [
@@ -159,6 +160,7 @@ def test_an_ecu_that_hears_nothing_still_commands_the_failsafe_current():
 # --- random frame loss: MR against passive ------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_ten_percent_sensor_frame_loss_still_beats_passive():
     res, _ = run([F.DropRandom(rate=0.1, frames=VEL_NAMES)], RMS_END_S, seed=1)
     lossy, clean, passive = rms_after_settling(res.trace), clean_rms(), passive_rms()

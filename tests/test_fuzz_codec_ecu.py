@@ -14,6 +14,7 @@ import random
 from dataclasses import dataclass
 
 import can
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -333,6 +334,7 @@ def check_tick(frames, counter_before: int) -> int:
     return d.counter
 
 
+@pytest.mark.slow
 @settings(FUZZ, max_examples=140)
 @given(configs, sensor_kinds, mixes, st.integers(0, 2**32 - 1))
 def test_well_formed_traffic_with_extremes_junk_and_odd_time(cfg, kinds, mix, seed):
@@ -358,6 +360,7 @@ def _skyhook_raw(vb: float, vw: float) -> int:
 small_v = st.floats(-0.3, 0.3)
 
 
+@pytest.mark.slow
 @settings(FUZZ, max_examples=150)
 @given(
     st.lists(

@@ -5,9 +5,12 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_wheel_ships_the_dbc_and_finds_it_outside_the_checkout(tmp_path):
     r = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp_path), str(ROOT)],
@@ -19,6 +22,11 @@ def test_wheel_ships_the_dbc_and_finds_it_outside_the_checkout(tmp_path):
     (wheel,) = tmp_path.glob("mr_suspension-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert "can_dbc/mr_suspension.dbc" in names and "firmware_py/deploy/mr-ecu.service" in names
+    for package in ("can_dbc", "firmware_py", "sim_plant"):  # typed for the users' type checkers
+        assert f"{package}/py.typed" in names
+    (eps,) = [n for n in names if n.endswith(".dist-info/entry_points.txt")]
+    scripts = zipfile.ZipFile(wheel).read(eps).decode()
+    assert "mr-sim = sim_plant.cli.main:main" in scripts and "mr-ecu = firmware_py.cli:main" in scripts
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
     code = (

@@ -20,6 +20,9 @@ from sim_plant.physics.params import VehicleParams
 from sim_plant.physics.trace import Trace
 from sim_plant.report.markdown import TITLES
 
+#: every test here uses the --quick report the module fixture runs (about half a minute)
+pytestmark = pytest.mark.slow
+
 CASES = ("harmonic", "asymmetric", "sweep", "pulse", "random")
 STATIC_FL_N = VehicleParams().static_tyre_load_n()[0]
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -26,6 +26,7 @@ def test_lockstep_on_the_virtual_bus_is_deterministic():
     assert np.array_equal(a.trace.a_g, b.trace.a_g) and np.array_equal(a.trace.i_1, b.trace.i_1)
 
 
+@pytest.mark.slow
 def test_accelerometer_corners_close_the_loop_and_beat_passive():
     """The ECU integrates the corner accelerometers (band-limited) into velocities."""
     acc = run_sil(ROAD, SKYHOOK, 8.0, 500.0, sensor=SensorModel(kinds=("accel",) * 4))
