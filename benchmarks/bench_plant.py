@@ -17,15 +17,17 @@ import os
 import platform
 import time
 
+import numba
 import numpy as np
 
 from firmware_py.laws import make_law
+from sim_plant.offline.metrics import peak, psd, settling_time
 from sim_plant.offline.runner import simulate
 from sim_plant.offline.sweep import frequency_sweep
 from sim_plant.physics.integrator import DEFAULT_DT_S, rk4_reference_step
 from sim_plant.physics.model import pack_params, static_state
 from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
-from sim_plant.physics.roads import Harmonic, iso8608
+from sim_plant.physics.roads import Harmonic, Pulse, iso8608
 
 
 def rms(x):
@@ -49,7 +51,6 @@ def main() -> None:
     if args.paper:
         paper_comparison()
         return
-    import numba
 
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, "
@@ -136,8 +137,6 @@ def main() -> None:
 
 def paper_comparison() -> None:
     """The cases of the paper's Section 4, passive against MR skyhook (docs/model.md table)."""
-    from sim_plant.offline.metrics import peak, psd, settling_time
-    from sim_plant.physics.roads import Pulse
 
     sky = make_law("skyhook")
     cars = (("passive", None, "passive"), ("MR skyhook", sky, "mr"))

@@ -21,6 +21,11 @@ import time
 
 import can
 
+from firmware_py.laws import LawGains
+from sim_plant.closedloop.session import run_sil
+from sim_plant.offline.spec import ControllerSpec
+from sim_plant.physics.roads import Harmonic
+
 ECHO = r"""
 import can, sys
 bus = can.Bus(interface="socketcan", channel=sys.argv[1])
@@ -65,11 +70,6 @@ def main() -> int:
     ap.add_argument("--vcan", help="SocketCAN channel for the vcan figures (e.g. vcan0)")
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
     args = ap.parse_args()
-
-    from firmware_py.laws import LawGains
-    from sim_plant.closedloop.session import run_sil
-    from sim_plant.offline.spec import ControllerSpec
-    from sim_plant.physics.roads import Harmonic
 
     road, spec = Harmonic(0.02, 0.02, 1.5, 0.17), ControllerSpec("skyhook", LawGains())
     print(

@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from firmware_py.laws import LawGains, make_law
 from sim_plant.offline.runner import simulate
 from sim_plant.physics.model import N_STATE, derivative, pack_params, static_state
 from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
@@ -165,7 +166,6 @@ def test_transmissibility_matches_matrix_model(f_hz):
 
 @pytest.mark.parametrize("current_a", [0.0, 0.5])
 def test_damper_dissipates_energy_over_a_cycle(current_a):
-    from firmware_py.laws import LawGains, make_law
 
     ctl = make_law("constant", LawGains(constant_a=current_a))
     tr = simulate(Harmonic(0.02, 0.02, 1.5, 0.17), ctl, 6.0, 1000.0, suspension="mr")

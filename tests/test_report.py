@@ -11,6 +11,7 @@ import math
 import re
 import shlex
 
+import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
@@ -196,7 +197,6 @@ def test_sweep_points_and_peak_equal_metrics_of_windows(report):
 
 
 def test_figures_are_real_pngs(report):
-    import matplotlib.image as mpimg
 
     out = report[0]
     for case in CASES:

@@ -179,10 +179,6 @@ def test_bad_road_parameters():
 
 
 def test_pulse_onset_shifts_the_whole_pulse():
-    import numpy as np
-
-    from sim_plant.physics.roads import Pulse
-
     t = np.linspace(0.0, 1.0, 501)
     late, now = Pulse(start_s=0.5), Pulse()
     for f in ("displacement", "velocity", "acceleration"):

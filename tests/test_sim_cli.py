@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from importlib.metadata import entry_points
 
 import numpy as np
 import pytest
 
+from firmware_py import EcuConfig
 from sim_plant.cli.main import build_parser, main
 from sim_plant.physics.trace import Trace
 
@@ -222,7 +224,6 @@ def test_usage_errors_are_one_line(capsys):
 
 
 def test_sil_help_states_the_rate_it_runs_at(capsys):
-    from firmware_py import EcuConfig
 
     with pytest.raises(SystemExit):
         main(["sil", "--help"])
@@ -265,7 +266,6 @@ def test_socketcan_without_the_interface_says_what_to_do_in_one_line(capsys):
 
 
 def test_the_console_scripts_point_at_callables():
-    from importlib.metadata import entry_points
 
     scripts = {ep.name: ep for ep in entry_points(group="console_scripts") if ep.name in ("mr-sim", "mr-ecu")}
     assert set(scripts) == {"mr-sim", "mr-ecu"}

@@ -19,6 +19,8 @@ import time
 from collections.abc import Callable
 from typing import Any, TextIO
 
+from tqdm import tqdm
+
 
 def fmt_duration(seconds: float) -> str:
     """``42 s``, ``3 min 05 s``; ``?`` for a time not known yet."""
@@ -38,10 +40,6 @@ def remaining_s(elapsed_s: float, work_done: float, work_total: float) -> float:
 
 
 def _bar_for(stream: TextIO, total: float) -> Any:
-    try:
-        from tqdm import tqdm
-    except ImportError:  # the bar is a convenience; lines are printed without it
-        return None
     return tqdm(total=total, file=stream, unit="s sim", dynamic_ncols=True, bar_format=_BAR_FORMAT)
 
 
