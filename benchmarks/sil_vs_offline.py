@@ -4,7 +4,7 @@
     scripts/with-vcan .venv/bin/python benchmarks/sil_vs_offline.py socketcan [--channel vcan0]
 
 Body acceleration RMS of the closed loop (the firmware over the bus, lockstep) beside the same
-law run offline (no bus), on the harmonic (from 3 s) and the pulse road. Prints figures only.
+law run offline (no bus), on the harmonic (over the second half of the run) and the pulse road. Prints figures only.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from sim_plant.physics.roads import Harmonic, Pulse
 
 RATE_HZ = 500.0
 CASES = (
-    ("harmonic", Harmonic(0.02, 0.02, 1.5, 0.17), 3.0),
+    ("harmonic", Harmonic(0.02, 0.02, 1.5, 0.17), 0.5),  # RMS from this share of the run on
     ("pulse", Pulse(0.02, 0.01, 10.4, 3.0, 0.17), 0.0),
 )
 
@@ -34,7 +34,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=6.0, help="simulated seconds per run (default 6)")
     args = ap.parse_args(argv)
     spec = ControllerSpec("skyhook", LawGains())
-    for name, road, t0 in CASES:
+    for name, road, share in CASES:
+        t0 = share * args.duration  # the harmonic from 3 s of the default 6 s: steady state
         res = run_sil(road, spec, args.duration, RATE_HZ, bus=args.bus, channel=args.channel)
         off = simulate(road, spec.make(), args.duration, RATE_HZ, "mr")
         a, b = rms(res.trace.a_g[res.trace.t >= t0]), rms(off.a_g[off.t >= t0])

@@ -33,7 +33,7 @@ from sim_plant.physics.model import (
     static_state,
 )
 from sim_plant.physics.params import DamperParams, DriverParams, VehicleParams
-from sim_plant.physics.plant import Plant, road_columns, steps_in, to_us
+from sim_plant.physics.plant import Plant, road_columns, steps_in, to_ns
 from sim_plant.physics.trace import Trace
 
 #: numba stand-in for firmware_py.laws.LawGains (same field names, floats)
@@ -42,7 +42,7 @@ LawGainsTuple = collections.namedtuple(  # type: ignore[misc]
 )
 
 CHUNK_S = 0.5  # road samples are generated this many seconds at a time
-DEFAULT_DT_US = to_us(DEFAULT_DT_S, "DEFAULT_DT_S")
+DEFAULT_DT_NS = to_ns(DEFAULT_DT_S, "DEFAULT_DT_S")
 
 
 LAW_IDS = {name: k for k, name in enumerate(_laws.LAW_NAMES)}
@@ -156,18 +156,18 @@ def step_grid(
 ) -> tuple[float, int, int, int]:
     """(dt_s, steps per control period, steps per record, control periods) of a run: the same
     grid for the offline run and the closed loop, so that the two integrate alike. The period,
-    the step and the record interval are whole microseconds; the run is the whole number of
+    the step and the record interval are whole nanoseconds; the run is the whole number of
     control periods nearest to ``duration_s``. Without ``dt_s`` the step is the longest at most
-    DEFAULT_DT_S that divides the period."""
+    DEFAULT_DT_S that is a whole number of nanoseconds dividing the period."""
     if not rate_hz > 0:
         raise ValueError(f"controller rate must be > 0 Hz, got {rate_hz!r}")
     if not duration_s > 0:
         raise ValueError(f"duration must be > 0 s, got {duration_s!r}")
     period = 1.0 / rate_hz
     if dt_s is None:
-        period_us = to_us(period, f"controller period (1/{rate_hz:g} Hz)")
-        subs = max(1, -(-period_us // DEFAULT_DT_US))
-        while period_us % subs:
+        period_ns = to_ns(period, f"controller period (1/{rate_hz:g} Hz)")
+        subs = max(1, -(-period_ns // DEFAULT_DT_NS))
+        while period_ns % subs:
             subs += 1
         dt_s = period / subs
     subs = steps_in(period, dt_s, "controller period")

@@ -6,8 +6,9 @@
     plant.trace()                       # samples recorded so far (every record_dt_s)
 
 Time is kept as an integer count of steps (t_s = steps*dt_s) so runs are reproducible to the bit;
-the step and every interval are whole microseconds (:func:`to_us`), so that "a whole number of
-steps" is integer arithmetic. Outputs at a sample instant are computed with the command held
+the step and every interval are whole nanoseconds (:func:`to_ns`), so that "a whole number of
+steps" is integer arithmetic (nanoseconds, not microseconds: a convergence reference steps by
+1/64 ms = 15.625 us). Outputs at a sample instant are computed with the command held
 over the interval ending there.
 """
 
@@ -37,30 +38,30 @@ class Sensors(NamedTuple):
     a_wheel_mps2: np.ndarray
 
 
-US_PER_S = 1_000_000
-#: How far from a whole microsecond a time in float seconds may be (its rounding error, many
-#: orders of magnitude above a double's at these times): the one tolerance of the plant clock.
-_US_ROUNDING = 1e-3
+NS_PER_S = 1_000_000_000
+#: How far from a whole nanosecond a time in float seconds may be: the rounding error of a double
+#: times 1e9, below 2e-3 ns for times up to 10^4 s. The one tolerance of the plant clock.
+_NS_ROUNDING = 1e-2
 
 
-def to_us(seconds: float, what: str = "time") -> int:
-    """``seconds`` as a whole number of microseconds, or ValueError if it is none."""
-    us_f = float(seconds) * US_PER_S
-    if not math.isfinite(us_f):
+def to_ns(seconds: float, what: str = "time") -> int:
+    """``seconds`` as a whole number of nanoseconds, or ValueError if it is none."""
+    ns_f = float(seconds) * NS_PER_S
+    if not math.isfinite(ns_f):
         raise ValueError(f"{what} must be finite, got {seconds!r} s")
-    us = round(us_f)
-    if abs(us_f - us) > _US_ROUNDING:
-        raise ValueError(f"{what} {seconds!r} s is not a whole number of microseconds")
-    return us
+    ns = round(ns_f)
+    if abs(ns_f - ns) > _NS_ROUNDING:
+        raise ValueError(f"{what} {seconds!r} s is not a whole number of nanoseconds")
+    return ns
 
 
 def steps_in(duration_s: float, dt_s: float, what: str = "duration") -> int:
-    """Whole number of steps dt_s in duration_s (both whole microseconds), or ValueError."""
-    dt_us = to_us(dt_s, "integration step")
-    if dt_us <= 0:
-        raise ValueError(f"integration step must be at least 1 us, got {dt_s!r} s")
-    n, rest_us = divmod(to_us(duration_s, what), dt_us)
-    if n < 0 or rest_us:
+    """Whole number of steps dt_s in duration_s (both whole nanoseconds), or ValueError."""
+    dt_ns = to_ns(dt_s, "integration step")
+    if dt_ns <= 0:
+        raise ValueError(f"integration step must be at least 1 ns, got {dt_s!r} s")
+    n, rest_ns = divmod(to_ns(duration_s, what), dt_ns)
+    if n < 0 or rest_ns:
         raise ValueError(f"{what} {duration_s!r} s is not a whole number of integration steps of {dt_s!r} s")
     return n
 
@@ -97,7 +98,7 @@ class Plant:
         if not dt_s > 0:
             raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
         self.dt_s = float(dt_s)
-        self.dt_us = to_us(dt_s, "integration step")
+        self.dt_ns = to_ns(dt_s, "integration step")
         self._p = pack_params(self.vehicle, self.damper, self.driver, suspension)
         self._x = static_state(self.vehicle, self.damper, suspension)
         self._cmd = np.zeros(4)
@@ -115,9 +116,9 @@ class Plant:
         return self._step * self.dt_s
 
     @property
-    def t_us(self) -> int:
-        """The plant's time in whole microseconds (exact)."""
-        return self._step * self.dt_us
+    def t_ns(self) -> int:
+        """The plant's time in whole nanoseconds (exact)."""
+        return self._step * self.dt_ns
 
     @property
     def state(self) -> np.ndarray:
