@@ -102,17 +102,47 @@ METRIC_FACTS = (
 )
 
 
-def _busload() -> tuple[str, ...]:
+def _load(bitrate_bps: int | None = None, rate_hz: float | None = None) -> Any:
     from can_dbc.busload import compute
     from can_dbc.codec import default_matrix
 
-    return (f"{compute(default_matrix().db).load * 100:.1f}",)
+    return compute(default_matrix().db, bitrate_bps, rate_hz)
+
+
+def _busload() -> tuple[str, ...]:
+    return (f"{_load().load * 100:.1f}",)
+
+
+def _cycle_budget() -> tuple[str, ...]:
+    """Bits of one control cycle, their share of the bus, and the whole load (the DBC's rate)."""
+    load = _load()
+    cycle = [m for m in load.messages if m.counted and m.rate_hz == load.control_rate_hz]
+    bits = sum(m.bits for m in cycle)
+    share = bits * load.control_rate_hz / load.bitrate_bps * 100
+    return str(bits), f"{share:.1f}", f"{load.load * 100:.1f}"
+
+
+def _fast_loop() -> tuple[str, ...]:
+    return f"{_load(500_000, 1000.0).load * 100:.0f}", f"{_load(1_000_000, 1000.0).load * 100:.0f}"
 
 
 #: Figures quoted in prose, derived from the DBC.
 DBC_FACTS = (
     Fact("docs/deploy.md", r"worst-case load is ([\d.]+) %", lambda m: _busload(), "bus load at 500 Hz"),
     Fact("docs/deploy.md", r"mr-ecu busload\s+# ([\d.]+) %", lambda m: _busload(), "bus load at 500 Hz"),
+    Fact(
+        "docs/can-matrix.md",
+        r"one cycle is (\d+) bits: at 500 Hz that is ([\d.]+) % of 500 kbit/s, and the slower status "
+        r"frames bring it to ([\d.]+) %",
+        lambda m: _cycle_budget(),
+        "bits of a control cycle, their share and the whole load",
+    ),
+    Fact(
+        "docs/can-matrix.md",
+        r"A 1 kHz loop would need (\d+) % of 500 kbit/s; it fits on a 1 Mbit/s bus \((\d+) %\)",
+        lambda m: _fast_loop(),
+        "bus load of a 1 kHz loop at 500 kbit/s and 1 Mbit/s",
+    ),
 )
 
 

@@ -51,13 +51,14 @@ def test_a_sentence_that_is_gone_is_reported():
     assert "is gone" in check_docs.check_fact(fact, METRICS, "nothing quoted here")[0]
 
 
-def test_the_bus_load_quoted_is_the_dbc_s():
-    (load,) = check_docs._busload()
-    for fact in check_docs.DBC_FACTS:
-        assert check_docs.check_fact(fact, METRICS) == []
-        assert check_docs.check_fact(
-            fact, METRICS, f"worst-case load is 1{load} % mr-ecu busload # 9{load} %"
-        )
+@pytest.mark.parametrize("fact", check_docs.DBC_FACTS, ids=lambda f: f.what)
+def test_the_bus_load_quoted_is_the_dbc_s(fact):
+    text = " ".join((ROOT / fact.doc).read_text().split())
+    assert check_docs.check_fact(fact, METRICS, text) == []
+    last = fact.values(METRICS)[-1]
+    stale = text.replace(f"{last} %", f"9{last} %")
+    problems = check_docs.check_fact(fact, METRICS, stale)
+    assert problems and "is gone" not in problems[0], f"{fact.what}: a changed figure went unnoticed"
 
 
 def test_an_edited_summary_table_is_found():
