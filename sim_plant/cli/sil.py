@@ -27,7 +27,7 @@ from sim_plant.closedloop.node import SensorModel
 from sim_plant.closedloop.session import BUSES, DEFAULT_RATE_HZ, ECU_MODES, run_sil
 from sim_plant.offline.metrics import summary
 
-__all__ = ["add_parser", "run", "run_sil"]
+__all__ = ["add_parser", "run"]
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
