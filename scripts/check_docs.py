@@ -320,11 +320,13 @@ def collected(marker: str) -> int:
 
 
 def check_test_counts() -> list[str]:
-    text = (ROOT / "docs" / "performance.md").read_text()
+    text = " ".join((ROOT / "docs" / "performance.md").read_text().split())
     problems = []
     for marker, pattern in (
         ("not vcan", r"host suite \((\d+) tests\)"),
         ("vcan", r"SocketCAN suite \((\d+) tests"),
+        ("not vcan and not slow", r'-m "not vcan and not slow"` \((\d+) tests\)'),
+        ("slow and not vcan", r"the (\d+) tests marked `slow`"),
     ):
         n = collected(marker)
         found = re.findall(pattern, text)
