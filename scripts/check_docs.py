@@ -173,8 +173,9 @@ def cli_options() -> dict[str, dict[str, set[str]]]:
     from firmware_py import cli as ecu_cli
     from sim_plant.cli.main import build_parser
 
+    make_ecu_parser = getattr(ecu_cli, "build_parser", None) or ecu_cli._parser
     out = {}
-    for prog, parser in (("mr-sim", build_parser()), ("mr-ecu", ecu_cli._parser())):
+    for prog, parser in (("mr-sim", build_parser()), ("mr-ecu", make_ecu_parser())):
         top = {o for a in parser._actions for o in a.option_strings}
         subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
         by_sub = {
