@@ -5,11 +5,11 @@ import pytest
 
 from firmware_py.laws import LawGains
 from sim_plant.cli.main import main
-from sim_plant.cli.options import ControllerSpec
-from sim_plant.cli.sil import run_sil
 from sim_plant.closedloop.node import SensorModel
+from sim_plant.closedloop.session import run_sil
 from sim_plant.offline.metrics import rms
 from sim_plant.offline.runner import simulate
+from sim_plant.offline.spec import ControllerSpec
 from sim_plant.physics.roads import Harmonic
 
 ROAD = Harmonic(0.02, 0.02, 1.5, 0.17)
@@ -26,6 +26,7 @@ def test_lockstep_on_the_virtual_bus_is_deterministic():
     assert np.array_equal(a.trace.a_g, b.trace.a_g) and np.array_equal(a.trace.i_1, b.trace.i_1)
 
 
+@pytest.mark.slow
 def test_accelerometer_corners_close_the_loop_and_beat_passive():
     """The ECU integrates the corner accelerometers (band-limited) into velocities."""
     acc = run_sil(ROAD, SKYHOOK, 8.0, 500.0, sensor=SensorModel(kinds=("accel",) * 4))

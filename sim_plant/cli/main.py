@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import sys
 
 __all__ = ["main", "build_parser"]
@@ -23,7 +24,7 @@ SUBCOMMAND_MODULES = (
     "sim_plant.cli.metrics",
     "sim_plant.cli.sweep",
     "sim_plant.cli.sil",
-    "sim_plant.report.build",
+    "sim_plant.cli.report",
 )
 
 PROG = "mr-sim"
@@ -95,8 +96,6 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args._run(args) or 0)
     except BrokenPipeError:  # the reader went away (e.g. `| head`): not an error of ours
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except KeyboardInterrupt:

@@ -5,13 +5,17 @@
     plant.advance(current_cmd_a, 1e-3)  # zero-order hold of the 4 commands for 1 ms
     plant.trace()                       # samples recorded so far (every record_dt_s)
 
-Time is kept as an integer count of steps (t_s = steps*dt_s) so runs are reproducible to the bit.
-Outputs at a sample instant are computed with the command held over the interval ending there.
+Time is kept as an integer count of steps (t_s = steps*dt_s) so runs are reproducible to the bit;
+the step and every interval are whole nanoseconds (:func:`to_ns`), so that "a whole number of
+steps" is integer arithmetic (nanoseconds, not microseconds: a convergence reference steps by
+1/64 ms = 15.625 us). Outputs at a sample instant are computed with the command held
+over the interval ending there.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import math
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -34,15 +38,35 @@ class Sensors(NamedTuple):
     a_wheel_mps2: np.ndarray
 
 
+NS_PER_S = 1_000_000_000
+#: How far from a whole nanosecond a time in float seconds may be: the rounding error of a double
+#: times 1e9, below 2e-3 ns for times up to 10^4 s. The one tolerance of the plant clock.
+_NS_ROUNDING = 1e-2
+
+
+def to_ns(seconds: float, what: str = "time") -> int:
+    """``seconds`` as a whole number of nanoseconds, or ValueError if it is none."""
+    ns_f = float(seconds) * NS_PER_S
+    if not math.isfinite(ns_f):
+        raise ValueError(f"{what} must be finite, got {seconds!r} s")
+    ns = round(ns_f)
+    if abs(ns_f - ns) > _NS_ROUNDING:
+        raise ValueError(f"{what} {seconds!r} s is not a whole number of nanoseconds")
+    return ns
+
+
 def steps_in(duration_s: float, dt_s: float, what: str = "duration") -> int:
-    """Whole number of steps dt_s in duration_s, or ValueError."""
-    n = int(round(duration_s / dt_s))
-    if n < 0 or abs(n * dt_s - duration_s) > 1e-6 * dt_s:
+    """Whole number of steps dt_s in duration_s (both whole nanoseconds), or ValueError."""
+    dt_ns = to_ns(dt_s, "integration step")
+    if dt_ns <= 0:
+        raise ValueError(f"integration step must be at least 1 ns, got {dt_s!r} s")
+    n, rest_ns = divmod(to_ns(duration_s, what), dt_ns)
+    if n < 0 or rest_ns:
         raise ValueError(f"{what} {duration_s!r} s is not a whole number of integration steps of {dt_s!r} s")
     return n
 
 
-def road_columns(road, t: np.ndarray) -> dict[str, np.ndarray]:
+def road_columns(road: Any, t: np.ndarray) -> dict[str, np.ndarray]:
     """v_r1..4 and a_r1..4 at times t."""
     cols = {}
     v, a = road.velocity(t), road.acceleration(t)
@@ -58,7 +82,7 @@ class Plant:
 
     def __init__(
         self,
-        road,
+        road: Any,
         suspension: str = "mr",
         vehicle: VehicleParams | None = None,
         damper: DamperParams | None = None,
@@ -74,6 +98,7 @@ class Plant:
         if not dt_s > 0:
             raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
         self.dt_s = float(dt_s)
+        self.dt_ns = to_ns(dt_s, "integration step")
         self._p = pack_params(self.vehicle, self.damper, self.driver, suspension)
         self._x = static_state(self.vehicle, self.damper, suspension)
         self._cmd = np.zeros(4)
@@ -89,6 +114,11 @@ class Plant:
     @property
     def t_s(self) -> float:
         return self._step * self.dt_s
+
+    @property
+    def t_ns(self) -> int:
+        """The plant's time in whole nanoseconds (exact)."""
+        return self._step * self.dt_ns
 
     @property
     def state(self) -> np.ndarray:
@@ -120,7 +150,7 @@ class Plant:
         sees it): what a driver measures."""
         return self._outputs_now()[_I["i_1"] : _I["i_1"] + 4].copy()
 
-    def advance(self, current_cmd_a, duration_s: float) -> None:
+    def advance(self, current_cmd_a: Any, duration_s: float) -> None:
         """Hold the four commanded currents for duration_s (a whole number of steps)."""
         cmd = np.asarray(current_cmd_a, dtype=float).reshape(-1)
         if cmd.shape != (4,):
