@@ -19,9 +19,8 @@ import sys
 
 from can_dbc.codec import default_matrix
 from firmware_py import actuator as A
-from sim_plant.cli.options import controller_spec_from_args, params_from_args, road_from_args
-from sim_plant.cli.sil import run_sil
-from sim_plant.physics.params import DriverParams, ParamSet
+from sim_plant.closedloop.session import run_sil
+from sim_plant.physics.params import DriverParams, ParamSet, default_params
 from sim_plant.report import cases
 
 KEYS = (
@@ -93,16 +92,15 @@ def main(argv=None) -> int:
     )
     for case in args.cases.split(","):
         for run in (r for r in cases.runs_for(case, plan) if r.suspension == "mr"):
-            a = cases.parse_run(run)
-            params = params_from_args(a)
+            params = default_params()
             if args.tau:
                 params = ParamSet(params.vehicle, params.damper, DriverParams(time_constant_s=args.tau))
             margin = Margin()
             res = run_sil(
-                road_from_args(a, params),
-                controller_spec_from_args(a),
-                a.duration,
-                a.rate,
+                run.road.build(params.vehicle, run.duration_s),
+                run.control,
+                run.duration_s,
+                run.rate_hz,
                 params=params,
                 injector=margin,
                 record_rate_hz=None,
@@ -111,7 +109,7 @@ def main(argv=None) -> int:
             onsets = {k: getattr(c, k) for k in KEYS if getattr(c, k)}
             raised += bool(onsets)
             print(
-                f"{run.key:16s} {a.duration:6.2f} {c.status_frames:10d} {c.faults_frames:10d} "
+                f"{run.key:16s} {run.duration_s:6.2f} {c.status_frames:10d} {c.faults_frames:10d} "
                 f"{1e3 * margin.worst_a['start']:21.1f} / {1e3 * margin.worst_a['run']:5.1f} mA  {onsets or 'none'}"
             )
     print(f"tolerance {1e3 * A.CURRENT_TOLERANCE_A:.0f} mA; runs with an actuator fault: {raised}")

@@ -28,11 +28,11 @@ from can_dbc.codec import CORNERS
 from firmware_py import EcuState
 from firmware_py import actuator as A
 from firmware_py.laws import LawGains
-from sim_plant.cli.options import ControllerSpec
-from sim_plant.cli.sil import run_sil
 from sim_plant.closedloop import faults as F
+from sim_plant.closedloop.session import run_sil
 from sim_plant.offline.metrics import rms
-from sim_plant.physics.params import DamperParams, DriverParams, ParamSet, VehicleParams
+from sim_plant.offline.spec import ControllerSpec
+from sim_plant.physics.params import DamperParams, DriverParams, ParamSet, VehicleParams, default_params
 from sim_plant.report import cases
 
 START_S = 0.55
@@ -294,15 +294,12 @@ def test_lost_driver_frames_are_failsafe_within_their_bound_and_recover_when_the
 def test_the_report_cases_raise_no_actuator_fault(case):
     plan = cases.Plan.make(quick=True)
     run_ = next(r for r in cases.runs_for(case, plan) if r.suspension == "mr")
-    args = cases.parse_run(run_)
-    from sim_plant.cli.options import controller_spec_from_args, params_from_args, road_from_args
-
-    params = params_from_args(args)
+    params = default_params()
     res, probe = run_probe(
-        (), args.duration, controller_spec_from_args(args), params, road_from_args(args, params)
+        (), run_.duration_s, run_.control, params, run_.road.build(params.vehicle, run_.duration_s)
     )
     no_actuator_fault_ever(res, probe)
-    print(f"\n{case} ({args.duration:g} s, fault-free): no actuator fault, {res.ecu.actuator_counters}")
+    print(f"\n{case} ({run_.duration_s:g} s, fault-free): no actuator fault, {res.ecu.actuator_counters}")
 
 
 @pytest.mark.parametrize("tau_s", [0.002, 0.005])

@@ -11,9 +11,9 @@ import pytest
 from can_dbc.codec import FrameStatus, default_matrix
 from firmware_py import EcuState
 from firmware_py.laws import LawGains
-from sim_plant.cli.options import ControllerSpec
-from sim_plant.cli.sil import run_sil
 from sim_plant.closedloop import faults as F
+from sim_plant.closedloop.session import run_sil
+from sim_plant.offline.spec import ControllerSpec
 from sim_plant.physics.roads import Harmonic
 
 pytestmark = pytest.mark.vcan
