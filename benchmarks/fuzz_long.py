@@ -66,7 +66,7 @@ class Episode:
             input_kinds=tuple(rng.choice(("velocity", "accel", "auto")) for _ in range(4)),
             auto_prefer=rng.choice(("velocity", "accel")),
             failsafe_current_a=rng.uniform(0.0, 0.5),
-            stale_cycles=rng.randint(1, 20),
+            sensor_timeout_ms=2.0 * rng.randint(1, 8),
             recovery_frames=rng.randint(1, 20),
             startup_timeout_s=rng.uniform(0.0, 3.0),
         )

@@ -57,7 +57,8 @@ class CornerAccel:
 class DamperCommand:
     currents_a: Quad
     mode: int
-    input_counter: int = 15  # alive counter of the last sensor frame used; 15 = none
+    #: alive counter of the last sensor frame used; None = none yet, sent as the DBC's NoInput value
+    input_counter: int | None = None
 
 
 @dataclass(frozen=True)
@@ -148,7 +149,7 @@ def _cmd_from(name, s):
 def _cmd_to(v: DamperCommand):
     d = {f"CurrentSetpoint{c}_A": v.currents_a[k] for k, c in enumerate(CORNERS)}
     d["EcuMode"] = v.mode
-    d["InputCounterEcho"] = v.input_counter
+    d["InputCounterEcho"] = v.input_counter  # None: filled in by Matrix.encode (NoInput)
     return "DMP_Command", d
 
 
@@ -342,6 +343,10 @@ class Matrix:
                 f"{where}: message {missing[0]} is missing"
                 + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else "")
             )
+        try:
+            self.no_input_counter  # noqa: B018 - the sentinel a command before any input carries
+        except KeyError as exc:
+            raise ValueError(f"{where}: {exc.args[0]} (the sentinel of a command before any input)") from None
         for value in _SAMPLES:
             name = _TO[type(value)](value)[0]
             try:
@@ -383,6 +388,27 @@ class Matrix:
         choices = self.signal(message_name, signal_name).choices or {}
         return {str(text): int(raw) for raw, text in choices.items()}
 
+    def attribute(self, name: str, attribute: str):
+        """The value of a message attribute of the DBC (its BA_DEF_DEF_ default when the
+        message does not set it), None when the DBC does not define the attribute."""
+        msg = self._by_name[name].message
+        attrs = msg.dbc.attributes if msg.dbc else {}
+        if attribute in attrs:
+            return attrs[attribute].value
+        defn = self.db.dbc.attribute_definitions.get(attribute) if self.db.dbc else None
+        return None if defn is None else defn.default_value
+
+    def rx_timeout_s(self, name: str) -> float | None:
+        """The receiver's timeout of a message (attribute MrRxTimeoutTime, ms): for DMP_Command,
+        the time after which the damper driver falls to 0 A. None when the DBC gives none."""
+        ms = self.attribute(name, "MrRxTimeoutTime")
+        return int(ms) / 1000.0 if ms else None
+
+    @property
+    def no_input_counter(self) -> int:
+        """InputCounterEcho of a command computed before any sensor frame was accepted (NoInput)."""
+        return self.value_of("DMP_Command", "InputCounterEcho", "NoInput")
+
     def cycle_time_s(self, name: str) -> float | None:
         ms = self._by_name[name].message.cycle_time
         return ms / 1000.0 if ms else None
@@ -395,6 +421,8 @@ class Matrix:
         must limit its outputs before encoding (a wrapped raw value would be worse)."""
         name, signals = _TO[type(value)](value)
         entry = self._by_name[name]
+        if signals.get("InputCounterEcho", 0) is None:
+            signals["InputCounterEcho"] = self.no_input_counter
         signals["Crc"] = 0
         signals["AliveCounter"] = counter % e2e.COUNTER_MODULO
         for sig, lo, hi in entry.limits:

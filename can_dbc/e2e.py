@@ -78,21 +78,44 @@ def check_counter(last: int | None, new: int, max_delta: int = 1) -> CounterStat
 
 
 class CounterTracker:
-    """Last alive counter seen per frame ID, for a receiver.
+    """Last alive counter seen per frame ID, for a receiver: the one counter policy of the project.
 
     A repeated counter is rejected and leaves the tracker as it was; a skipped counter is
     rejected but re-synchronises, so that the next consecutive frame is accepted again.
+
+    Re-synchronisation after a silence: with ``resync_after_us`` set, a frame that comes
+    ``resync_after_us`` or more after the previous frame of its ID given to :meth:`update`
+    (accepted or not) counts as INITIAL, as E2E receivers do after a timeout: during the
+    silence the sender's counter may have wrapped to any value (15 lost frames look like a
+    repeat). A sender repeating a frozen counter is never silent, so it stays rejected. Times
+    are integer microseconds; a frame without a time (``now_us`` None) neither starts nor ends
+    a silence.
     """
 
-    __slots__ = ("max_delta", "_last")
+    __slots__ = ("max_delta", "resync_after_us", "_last", "_seen_us")
 
-    def __init__(self, max_delta: int = 1) -> None:
+    def __init__(self, max_delta: int = 1, resync_after_us: int | None = None) -> None:
         if not 1 <= max_delta < COUNTER_MODULO:
             raise ValueError(f"max_delta must be in 1..{COUNTER_MODULO - 1}, got {max_delta}")
+        if resync_after_us is not None and resync_after_us <= 0:
+            raise ValueError(f"resync_after_us must be > 0, got {resync_after_us}")
         self.max_delta = max_delta
+        self.resync_after_us = resync_after_us
         self._last: dict[int, int] = {}
+        self._seen_us: dict[int, int] = {}
 
-    def update(self, frame_id: int, counter: int) -> CounterStatus:
+    def silent(self, frame_id: int, now_us: int | None) -> bool:
+        """The ID has been silent for ``resync_after_us`` or more before ``now_us``."""
+        if self.resync_after_us is None or now_us is None:
+            return False
+        seen = self._seen_us.get(frame_id)
+        return seen is not None and now_us - seen >= self.resync_after_us
+
+    def update(self, frame_id: int, counter: int, now_us: int | None = None) -> CounterStatus:
+        if self.silent(frame_id, now_us):
+            self._last.pop(frame_id, None)
+        if now_us is not None:
+            self._seen_us[frame_id] = now_us
         status = check_counter(self._last.get(frame_id), counter, self.max_delta)
         if status in (CounterStatus.OK, CounterStatus.INITIAL, CounterStatus.SKIPPED):
             self._last[frame_id] = counter
@@ -102,5 +125,7 @@ class CounterTracker:
         """Drop the history (of one frame ID, or all): the next frame counts as INITIAL."""
         if frame_id is None:
             self._last.clear()
+            self._seen_us.clear()
         else:
             self._last.pop(frame_id, None)
+            self._seen_us.pop(frame_id, None)

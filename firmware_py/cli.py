@@ -70,12 +70,19 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _config(path: Path | None) -> EcuConfig:
-    if path is None:
-        return EcuConfig()
+    """The configuration, checked against the CAN matrix the ECU will run with (``--dbc``); the
+    warnings of allowed overrides go to stderr, one line each."""
+    from can_dbc.codec import default_matrix
+
+    where = path if path is not None else "built-in defaults"
     try:
-        return EcuConfig.from_toml(path)
+        cfg = EcuConfig() if path is None else EcuConfig.from_toml(path)
+        warnings = cfg.validate_for(default_matrix())
     except ConfigError as exc:
-        raise CliError(f"{path}: {exc}") from None
+        raise CliError(f"{where}: {exc}") from None
+    for w in warnings:
+        print(f"{PROG}: warning: {where}: {w}", file=sys.stderr)
+    return cfg
 
 
 def _suffix(path: Path, what: str) -> str:
@@ -105,7 +112,8 @@ def cmd_check_config(args) -> int:
     g = cfg.gains
     print(
         f"{args.file}: ok: law {cfg.law} (kd {g.kd:g}, m {g.m:g}), {cfg.control_rate_hz:g} Hz, fail-safe "
-        f"{cfg.failsafe_current_a:g} A, stale after {cfg.stale_cycles} cycles, recovery {cfg.recovery_frames} "
+        f"{cfg.failsafe_current_a:g} A, sensor timeout {cfg.sensor_timeout_ms:g} ms (fail-safe within "
+        f"{cfg.sensor_fault_time_ms():g} ms), recovery {cfg.recovery_frames} "
         f"frames, inputs {'/'.join(cfg.input_kinds)}, bus load {load.load * 100:.1f} %"
     )
     return 0

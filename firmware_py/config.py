@@ -7,11 +7,19 @@ TOML layout (every key optional; see ``firmware_py/deploy/ecu.toml``)::
 
     [control]   law, rate_hz, backup_margin_s, slew_rate_a_per_s, and the gains of
                 firmware_py.laws.LawGains (kd, m, i_on_a, i_off_a, c_sky_nspm, ...)
-    [safety]    failsafe_current_a, stale_cycles, recovery_frames, startup_timeout_s
+                rate_override (true: a control rate other than the DBC's command cycle, with a warning)
+    [safety]    failsafe_current_a, sensor_timeout_ms, intrusion_hold_ms, recovery_frames,
+                startup_timeout_s, bench_timing (true: timeouts beyond the driver's, for a lockstep
+                test bench only, with a warning)
     [inputs]    kind ("velocity" | "accel" | "auto", all corners), prefer, accel_highpass_hz,
-                max_counter_jump (1: a skipped alive counter drops the frame; 2..14 accept jumps),
+                max_counter_jump (1: a skipped alive counter drops the frame; 2..3 accept jumps),
                 and a sub-table [inputs.corners] with FL/FR/RL/RR = kind per corner
     [bus]       interface, channel, bitrate (used by ``mr-ecu run`` unless given on the command line)
+
+Checks that need the CAN matrix (the control rate against DMP_Command's cycle, the sensor timeout
+against the driver's command timeout, the law's output over the velocity signals' range, the slew
+step) are :meth:`EcuConfig.validate_for`, run by ``Ecu`` against its own matrix. The bounds and
+their reasons are in docs/safety.md.
 """
 
 from __future__ import annotations
@@ -32,8 +40,17 @@ INPUT_KINDS = ("velocity", "accel", "auto")
 
 #: Default fail-safe coil current: a moderately stiff damper (see docs/firmware.md).
 FAILSAFE_CURRENT_A = 0.25
-#: Control cycles without a valid frame after which a corner is stale (opendbc: 10 periods).
-STALE_CYCLES = 10
+#: Time without a valid frame after which a sensor is lost (its fault-tolerant time, with one
+#: cycle of reaction, stays under the driver's 20 ms command timeout: docs/safety.md).
+SENSOR_TIMEOUT_MS = 12.0
+#: How long a corner stays invalid after the last evidence of a second sender on its sensor IDs.
+INTRUSION_HOLD_MS = 1000.0
+INTRUSION_HOLD_MIN_MS, INTRUSION_HOLD_MAX_MS = 10.0, 60_000.0
+#: Longest sensor timeout of a lockstep test bench (``safety.bench_timing``): never on a vehicle.
+BENCH_TIMEOUT_MAX_MS = 10_000.0
+#: Largest alive-counter step accepted: a random counter (a corrupted or injected frame that
+#: passes the CRC) is taken with probability jump/14, and jump - 1 lost frames go unnoticed.
+MAX_COUNTER_JUMP = 3
 #: Consecutive good frames a corner needs to be used again (and to leave Startup).
 RECOVERY_FRAMES = 10
 #: Longest time spent in Startup waiting for every corner.
@@ -45,12 +62,22 @@ RATE_MIN_HZ, RATE_MAX_HZ = 1.0, 2000.0
 GAIN_EXPONENT_MAX = 10.0
 
 
+#: Largest configuration file read (a TOML file of this project is a few hundred bytes).
+MAX_FILE_BYTES = 1 << 20
+
+
 class ConfigError(ValueError):
     """A configuration value is missing, of the wrong type or out of range (one line)."""
 
 
+def to_us(x_s: float) -> int:
+    """A finite duration or time in seconds as whole microseconds."""
+    return round(x_s * 1e6)
+
+
 def dbc_control_rate_hz() -> float:
-    """Control rate fixed by the CAN matrix: 1 / cycle time of DMP_Command."""
+    """Control rate fixed by the process's CAN matrix: 1 / cycle time of DMP_Command (the default;
+    :meth:`EcuConfig.validate_for` checks the rate against the ECU's own matrix)."""
     from can_dbc.codec import default_matrix
 
     return 1.0 / default_matrix().cycle_time_s("DMP_Command")
@@ -82,7 +109,10 @@ class EcuConfig:
     gather_window_s: float | None = None
     slew_rate_a_per_s: float = 0.0  # 0 = no slew limit
     failsafe_current_a: float = FAILSAFE_CURRENT_A
-    stale_cycles: int = STALE_CYCLES
+    #: fault-tolerant time of a lost or invalid sensor: no valid frame for this long -> stale
+    sensor_timeout_ms: float = SENSOR_TIMEOUT_MS
+    #: a corner with evidence of a second sender stays invalid this long after the last evidence
+    intrusion_hold_ms: float = INTRUSION_HOLD_MS
     recovery_frames: int = RECOVERY_FRAMES
     startup_timeout_s: float = STARTUP_TIMEOUT_S
     input_kinds: tuple[str, str, str, str] = ("auto", "auto", "auto", "auto")
@@ -92,6 +122,10 @@ class EcuConfig:
     #: costs the next one; 2 lets a frame after one lost frame through, and so on
     max_counter_jump: int = 1
     bus: BusConfig = field(default_factory=BusConfig)
+    #: allow a control rate other than the DBC's command cycle (a warning, see :meth:`validate_for`)
+    rate_override: bool = False
+    #: allow timeouts beyond the driver's (a lockstep test bench paced by a simulated plant)
+    bench_timing: bool = False
 
     def __post_init__(self) -> None:
         errors = list(_check(self))
@@ -107,20 +141,58 @@ class EcuConfig:
         """The effective gather window, s (see ``Ecu.cycle_due``)."""
         return self.period_s / 2 if self.gather_window_s is None else self.gather_window_s
 
+    # -- the same durations as whole microseconds, the unit of the core's time --------------------
+    @property
+    def period_us(self) -> int:
+        return to_us(self.period_s)
+
+    @property
+    def backup_margin_us(self) -> int:
+        return to_us(self.backup_margin_s)
+
+    @property
+    def gather_window_us(self) -> int:
+        return to_us(self.gather_window)
+
+    @property
+    def sensor_timeout_us(self) -> int:
+        return to_us(self.sensor_timeout_ms / 1e3)
+
+    @property
+    def intrusion_hold_us(self) -> int:
+        return to_us(self.intrusion_hold_ms / 1e3)
+
+    @property
+    def startup_timeout_us(self) -> int:
+        return to_us(self.startup_timeout_s)
+
+    def sensor_fault_time_ms(self) -> float:
+        """Longest time from a sensor's last valid frame to the fail-safe current on its corner:
+        the timeout, then at most one back-up timer cycle (period + margin) until the next cycle."""
+        return self.sensor_timeout_ms + (self.period_us + self.backup_margin_us) / 1e3
+
+    def validate_for(self, matrix) -> tuple[str, ...]:
+        """The checks that need the CAN matrix (``matrix``: the ``Matrix`` the ECU runs with).
+        Raises :class:`ConfigError` naming the field; returns the warnings of allowed overrides."""
+        errors, warnings = _check_matrix(self, matrix)
+        if errors:
+            raise ConfigError("; ".join(errors))
+        return tuple(warnings)
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> EcuConfig:
         return cls(**_parse(data))
 
     @classmethod
     def from_toml(cls, path: str | Path) -> EcuConfig:
+        """Read a TOML file. Whatever the file holds (binary, not UTF-8, nested too deeply, too
+        large), the only exception is a one-line :class:`ConfigError`."""
         try:
             with open(path, "rb") as f:
-                data = tomllib.load(f)
+                raw = f.read(MAX_FILE_BYTES + 1)
         except OSError as exc:
             raise ConfigError(f"cannot read {path}: {exc.strerror or exc}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"invalid TOML: {exc}") from None
-        return cls.from_dict(data)
+        return cls.from_dict(parse_toml_text(raw))
 
     def replace(self, **changes: Any) -> EcuConfig:
         values = {f.name: getattr(self, f.name) for f in fields(self)}
@@ -133,6 +205,7 @@ class EcuConfig:
         ctl = [
             f"law = {q(self.law)}",
             f"rate_hz = {self.control_rate_hz!r}",
+            f"rate_override = {str(self.rate_override).lower()}",
             f"backup_margin_s = {self.backup_margin_s!r}",
             f"slew_rate_a_per_s = {self.slew_rate_a_per_s!r}",
         ]
@@ -144,7 +217,9 @@ class EcuConfig:
             *ctl,
             "[safety]",
             f"failsafe_current_a = {self.failsafe_current_a!r}",
-            f"stale_cycles = {self.stale_cycles}",
+            f"sensor_timeout_ms = {self.sensor_timeout_ms!r}",
+            f"intrusion_hold_ms = {self.intrusion_hold_ms!r}",
+            f"bench_timing = {str(self.bench_timing).lower()}",
             f"recovery_frames = {self.recovery_frames}",
             f"startup_timeout_s = {self.startup_timeout_s!r}",
             "[inputs]",
@@ -163,11 +238,50 @@ class EcuConfig:
 
 _GAIN_NAMES = tuple(f.name for f in fields(LawGains))
 _SECTIONS = {
-    "control": {"law", "rate_hz", "backup_margin_s", "gather_window_s", "slew_rate_a_per_s", *_GAIN_NAMES},
-    "safety": {"failsafe_current_a", "stale_cycles", "recovery_frames", "startup_timeout_s"},
+    "control": {
+        "law",
+        "rate_hz",
+        "rate_override",
+        "backup_margin_s",
+        "gather_window_s",
+        "slew_rate_a_per_s",
+        *_GAIN_NAMES,
+    },
+    "safety": {
+        "failsafe_current_a",
+        "sensor_timeout_ms",
+        "intrusion_hold_ms",
+        "bench_timing",
+        "recovery_frames",
+        "startup_timeout_s",
+    },
     "inputs": {"kind", "prefer", "accel_highpass_hz", "max_counter_jump", "corners"},
     "bus": {"interface", "channel", "bitrate"},
 }
+
+
+#: Keys of earlier versions -> what replaced them.
+_RENAMED = {"safety.stale_cycles": "safety.sensor_timeout_ms (a time in ms, no longer a cycle count)"}
+
+
+def parse_toml_text(raw: bytes) -> dict[str, Any]:
+    """The TOML document in ``raw`` as a dict, or a one-line :class:`ConfigError` saying why not."""
+    if len(raw) > MAX_FILE_BYTES:
+        raise ConfigError(f"file too large (over {MAX_FILE_BYTES} bytes): not a configuration")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"not UTF-8 text (byte {exc.start}): not a TOML configuration") from None
+    if "\x00" in text:
+        raise ConfigError("binary data (a NUL character): not a TOML configuration")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"invalid TOML: {str(exc).splitlines()[0]}") from None
+    except RecursionError:
+        raise ConfigError("invalid TOML: nested too deeply") from None
+    except (ValueError, TypeError, MemoryError) as exc:  # tomllib's own limits on odd input
+        raise ConfigError(f"invalid TOML: {type(exc).__name__}") from None
 
 
 def _table(data: Any, path: str) -> dict[str, Any]:
@@ -177,8 +291,16 @@ def _table(data: Any, path: str) -> dict[str, Any]:
     for key in data:
         if key not in allowed:
             where = f"{path}.{key}" if path else key
+            if where in _RENAMED:
+                raise ConfigError(f"{where}: replaced by {_RENAMED[where]}")
             raise ConfigError(f"{where}: unknown key (allowed: {', '.join(sorted(allowed))})")
     return data
+
+
+def _bool(v: Any, path: str) -> bool:
+    if not isinstance(v, bool):
+        raise ConfigError(f"{path}: must be true or false, got {v!r}")
+    return v
 
 
 def _num(v: Any, path: str) -> float:
@@ -199,6 +321,12 @@ def _str(v: Any, path: str) -> str:
     return v
 
 
+def _channel(v: Any) -> str:
+    if isinstance(v, bool) or not isinstance(v, (str, int)):
+        raise ConfigError(f"bus.channel: must be a string or a number, got {v!r}")
+    return str(v)
+
+
 def _parse(data: dict[str, Any]) -> dict[str, Any]:
     root = _table(data, "")
     ctl = _table(root.get("control", {}), "control")
@@ -216,13 +344,17 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
     ):
         if key in ctl:
             out[name] = _num(ctl[key], f"control.{key}")
+    if "rate_override" in ctl:
+        out["rate_override"] = _bool(ctl["rate_override"], "control.rate_override")
+    if "bench_timing" in saf:
+        out["bench_timing"] = _bool(saf["bench_timing"], "safety.bench_timing")
     gains = {g: _num(ctl[g], f"control.{g}") for g in _GAIN_NAMES if g in ctl}
     if gains:
         out["gains"] = LawGains().replace(**gains)
-    for key in ("failsafe_current_a", "startup_timeout_s"):
+    for key in ("failsafe_current_a", "startup_timeout_s", "sensor_timeout_ms", "intrusion_hold_ms"):
         if key in saf:
             out[key] = _num(saf[key], f"safety.{key}")
-    for key in ("stale_cycles", "recovery_frames"):
+    for key in ("recovery_frames",):
         if key in saf:
             out[key] = _int(saf[key], f"safety.{key}")
     kind = _str(inp.get("kind", "auto"), "inputs.kind")
@@ -238,7 +370,7 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
         out["max_counter_jump"] = _int(inp["max_counter_jump"], "inputs.max_counter_jump")
     out["bus"] = BusConfig(
         interface=_str(bus["interface"], "bus.interface") if "interface" in bus else None,
-        channel=str(bus["channel"]) if "channel" in bus else None,
+        channel=_channel(bus["channel"]) if "channel" in bus else None,
         bitrate=_int(bus["bitrate"], "bus.bitrate") if "bitrate" in bus else None,
     )
     return out
@@ -257,18 +389,23 @@ def _range(name: str, x: float, lo: float | None = None, hi: float | None = None
     return None
 
 
-def _check(c: EcuConfig):
-    """Yield one message per invalid field (TOML names)."""
-    from can_dbc.codec import default_matrix
+def _flag(name: str, v: Any):
+    return None if isinstance(v, bool) else f"{name}: must be true or false, got {v!r}"
 
+
+def _check(c: EcuConfig):
+    """Yield one message per invalid field (TOML names); the checks that need no CAN matrix."""
     if c.law not in LAW_NAMES:
         yield f"control.law: must be one of {', '.join(LAW_NAMES)}, got {c.law!r}"
     if (
         isinstance(c.max_counter_jump, bool)
         or not isinstance(c.max_counter_jump, int)
-        or not 1 <= c.max_counter_jump <= 14
+        or not 1 <= c.max_counter_jump <= MAX_COUNTER_JUMP
     ):
-        yield f"inputs.max_counter_jump: must be a whole number 1..14, got {c.max_counter_jump!r}"
+        yield (
+            f"inputs.max_counter_jump: must be a whole number 1..{MAX_COUNTER_JUMP}, "
+            f"got {c.max_counter_jump!r}"
+        )
     g = c.gains
     checks = [
         _range("control.rate_hz", c.control_rate_hz, RATE_MIN_HZ, RATE_MAX_HZ),
@@ -284,6 +421,10 @@ def _check(c: EcuConfig):
         _range("control.c_max_nspm", g.c_max_nspm, 0.0),
         _range("safety.failsafe_current_a", c.failsafe_current_a, 0.0, I_MAX_A),
         _range("safety.startup_timeout_s", c.startup_timeout_s, 0.0, 600.0),
+        _range("safety.sensor_timeout_ms", c.sensor_timeout_ms, 0.0, BENCH_TIMEOUT_MAX_MS, lo_open=True),
+        _range("safety.intrusion_hold_ms", c.intrusion_hold_ms, INTRUSION_HOLD_MIN_MS, INTRUSION_HOLD_MAX_MS),
+        _flag("control.rate_override", c.rate_override),
+        _flag("safety.bench_timing", c.bench_timing),
     ]
     yield from (e for e in checks if e)
     if math.isfinite(g.c_max_nspm) and math.isfinite(g.c_min_nspm) and g.c_max_nspm <= g.c_min_nspm:
@@ -297,29 +438,19 @@ def _check(c: EcuConfig):
             e = _range("control.gather_window_s", c.gather_window_s, 0.0, c.period_s)
             if e:
                 yield e
-        lsb = default_matrix().signal("DMP_Command", "CurrentSetpointFL_A").scale
-        min_slew = lsb * c.control_rate_hz
         e = _range("control.slew_rate_a_per_s", c.slew_rate_a_per_s, 0.0)
         if e:
             yield e
-        elif 0.0 < c.slew_rate_a_per_s < min_slew:
-            yield (
-                f"control.slew_rate_a_per_s: must be 0 (off) or >= {min_slew:g} (one {lsb:g} A step "
-                f"per cycle), got {c.slew_rate_a_per_s:g}"
-            )
         e = _range(
             "inputs.accel_highpass_hz", c.accel_highpass_hz, 0.0, c.control_rate_hz / 20.0, lo_open=True
         )
         if e:
             yield e
-    for name, v, lo in (
-        ("safety.stale_cycles", c.stale_cycles, 1),
-        ("safety.recovery_frames", c.recovery_frames, 1),
-    ):
-        if isinstance(v, bool) or not isinstance(v, int):
-            yield f"{name}: must be an integer, got {v!r}"
-        elif not lo <= v <= 100_000:
-            yield f"{name}: must be in {lo}..100000, got {v}"
+    v = c.recovery_frames
+    if isinstance(v, bool) or not isinstance(v, int):
+        yield f"safety.recovery_frames: must be an integer, got {v!r}"
+    elif not 1 <= v <= 100_000:
+        yield f"safety.recovery_frames: must be in 1..100000, got {v}"
     if len(c.input_kinds) != 4:
         yield f"inputs.corners: need 4 corner kinds, got {len(c.input_kinds)}"
     for corner, kind in zip(CORNERS, c.input_kinds):
@@ -329,3 +460,110 @@ def _check(c: EcuConfig):
         yield f"inputs.prefer: must be velocity or accel, got {c.auto_prefer!r}"
     if c.bus.bitrate is not None and not 10_000 <= c.bus.bitrate <= 1_000_000:
         yield f"bus.bitrate: must be in 10000..1000000, got {c.bus.bitrate}"
+
+
+#: Gains each law reads, the first named in a message about its output.
+LAW_GAINS = {
+    "skyhook": ("kd", "m"),
+    "onoff": ("i_on_a", "i_off_a"),
+    "karnopp": ("c_sky_nspm", "c_min_nspm", "c_max_nspm"),
+    "groundhook": ("kd_ground", "m"),
+    "hybrid": ("kd", "kd_ground", "m", "alpha"),
+    "constant": ("constant_a",),
+}
+#: Velocity signals of the sensor frames: the law's output must be finite over their whole range.
+_VELOCITY_SIGNALS = (("SNS_FL_Velocity", "BodyVelocity_mps"), ("SNS_FL_Velocity", "WheelVelocity_mps"))
+#: The sensor frames whose cycle time bounds the sensor timeout from below.
+SENSOR_MESSAGES = tuple(f"SNS_{c}_{k}" for c in CORNERS for k in ("Velocity", "Accel"))
+
+
+def law_probe_points(matrix) -> list[tuple[float, float]]:
+    """(v_body, v_wheel) pairs the law is evaluated at: every combination of each velocity
+    signal's DBC minimum, maximum, zero and one LSB either side of zero."""
+    axes = []
+    for msg, sig in _VELOCITY_SIGNALS:
+        s = matrix.signal(msg, sig)
+        axes.append(sorted({s.minimum, s.maximum, 0.0, s.scale, -s.scale}))
+    return [(b, w) for b in axes[0] for w in axes[1]]
+
+
+def _law_output_error(c: EcuConfig, matrix) -> str | None:
+    from .laws import law_function
+
+    law = law_function(c.law)
+    for vb, vw in law_probe_points(matrix):
+        try:
+            out = float(law(vb, vw, c.gains))
+            bad = not math.isfinite(out)
+        except (ArithmeticError, ValueError, TypeError):
+            bad = True
+        if bad:
+            names = LAW_GAINS[c.law]
+            given = ", ".join(f"{n} {getattr(c.gains, n):g}" for n in names)
+            return (
+                f"control.{names[0]}: the {c.law} law's output is not finite at the DBC's velocity "
+                f"limits (body {vb:g} m/s, wheel {vw:g} m/s) with {given}"
+            )
+    return None
+
+
+def _check_matrix(c: EcuConfig, matrix) -> tuple[list[str], list[str]]:
+    """(errors, warnings) of the checks against the CAN matrix the ECU runs with."""
+    errors: list[str] = []
+    warnings: list[str] = []
+    cmd_cycle_s = matrix.cycle_time_s("DMP_Command")
+    if cmd_cycle_s and to_us(c.period_s) != to_us(cmd_cycle_s):
+        dbc_hz = 1.0 / cmd_cycle_s
+        if c.rate_override:
+            warnings.append(
+                f"control.rate_hz: {c.control_rate_hz:g} Hz is not the DBC's command rate {dbc_hz:g} Hz "
+                f"(DMP_Command every {cmd_cycle_s * 1e3:g} ms): allowed by control.rate_override"
+            )
+        else:
+            errors.append(
+                f"control.rate_hz: must be the DBC's command rate {dbc_hz:g} Hz (DMP_Command every "
+                f"{cmd_cycle_s * 1e3:g} ms), got {c.control_rate_hz:g}; control.rate_override = true "
+                f"allows another rate"
+            )
+    lsb = matrix.signal("DMP_Command", "CurrentSetpointFL_A").scale
+    min_slew = lsb * c.control_rate_hz
+    if 0.0 < c.slew_rate_a_per_s < min_slew:
+        errors.append(
+            f"control.slew_rate_a_per_s: must be 0 (off) or >= {min_slew:g} (one {lsb:g} A step "
+            f"per cycle), got {c.slew_rate_a_per_s:g}"
+        )
+    i_max = matrix.signal("DMP_Command", "CurrentSetpointFL_A").maximum
+    if c.failsafe_current_a > i_max:
+        errors.append(f"safety.failsafe_current_a: must be <= {i_max:g} (the DBC's setpoint maximum)")
+    drv_s = matrix.rx_timeout_s("DMP_Command")
+    sensor_cycles = [matrix.cycle_time_s(n) for n in SENSOR_MESSAGES]
+    lo_ms = max((x for x in sensor_cycles if x), default=0.0) * 1e3
+    if drv_s is None:
+        errors.append(
+            "safety.sensor_timeout_ms: the CAN matrix gives no command timeout of the damper driver "
+            "(attribute MrRxTimeoutTime of DMP_Command), so no bound can be checked"
+        )
+    else:
+        reaction_ms = (c.period_us + c.backup_margin_us) / 1e3
+        hi_ms = drv_s * 1e3 - reaction_ms
+        x = c.sensor_timeout_ms
+        if not lo_ms <= x <= (BENCH_TIMEOUT_MAX_MS if c.bench_timing else hi_ms):
+            if c.bench_timing:
+                errors.append(
+                    f"safety.sensor_timeout_ms: must be in {lo_ms:g}..{BENCH_TIMEOUT_MAX_MS:g}, got {x:g}"
+                )
+            else:
+                errors.append(
+                    f"safety.sensor_timeout_ms: must be in {lo_ms:g}..{hi_ms:g} (the sensor cycle up to "
+                    f"the driver's {drv_s * 1e3:g} ms command timeout less one cycle of reaction, "
+                    f"{reaction_ms:g} ms), got {x:g}"
+                )
+        elif x > hi_ms:
+            warnings.append(
+                f"safety.sensor_timeout_ms: {x:g} ms, beyond the driver's {drv_s * 1e3:g} ms command timeout "
+                f"less one cycle: allowed by safety.bench_timing (a test bench, never a vehicle)"
+            )
+    e = _law_output_error(c, matrix)
+    if e:
+        errors.append(e)
+    return errors, warnings

@@ -5,21 +5,30 @@
     if ecu.cycle_due(now):      # the shell's trigger rule (sensor frames in, or the back-up timer)
         frames = ecu.tick(now)  # one control cycle: DMP_Command, plus ECU_Status when due
 
-One :meth:`Ecu.tick` is one control cycle: staleness is counted in ticks, the command frame goes
-out on every tick, the status frame at its DBC cycle time (in ``now``). State machine:
+One :meth:`Ecu.tick` is one control cycle: the command frame goes out on every tick, the status
+frames at their DBC cycle time. Time comes in as float seconds and is converted once, at the edge,
+to integer microseconds (``trigger.time_us``): every bound inside is a comparison of integers.
+Each fault reaction has a time bound (docs/safety.md): a sensor without a valid frame for
+``sensor_timeout_ms`` is lost, and its corner gets the fail-safe current at the next cycle.
+State machine:
 
 - Startup: fail-safe current on every corner until every corner is healthy (a run of
   ``recovery_frames`` good frames), or ``startup_timeout_s`` has passed since the first tick;
 - Running: every corner healthy, the law on each corner;
 - Degraded: some corners healthy (law), the others at the fail-safe current;
 - FailSafe: no corner healthy, or an internal fault (a non-finite or failing law output), or
-  forced by the tester; every corner at the fail-safe current. An internal fault clears after
-  ``recovery_frames`` fault-free cycles, a tester-forced one only on ReleaseFailSafe.
+  another sender of the ECU's own frames on the bus (a second ECU), or forced by the tester; every
+  corner at the fail-safe current. An internal fault clears after ``recovery_frames`` fault-free
+  cycles, a second ECU ``intrusion_hold_ms`` after its last frame, a tester-forced fail-safe only
+  through :meth:`Ecu.release_failsafe` (the authenticated diagnostic interface; TST_Command may
+  only move towards safety: its ReleaseFailSafe and ResetCounters are refused and counted).
+
+A corner whose sensor IDs show evidence of a second sender (:mod:`firmware_py.intrusion`) is
+invalid (fail-safe current) until ``intrusion_hold_ms`` after the last evidence.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from types import MappingProxyType
 
@@ -38,15 +47,16 @@ from can_dbc.codec import (
 
 from . import trigger
 from . import validity as V
-from .config import EcuConfig
+from .config import EcuConfig, to_us
+from .intrusion import SenderMonitor
 from .laws import law_function
 from .output import OutputLimits, setpoint_raw
-from .states import LAW_CODES, SENSOR_STATUS_USABLE, EcuCounters, EcuState, TesterCommand
+from .states import LAW_CODES, EcuCounters, EcuState, TesterCommand, usable_sensor_status
 
 __all__ = ["Ecu", "EcuCounters", "EcuState", "LAW_CODES", "TesterCommand"]
 
-#: InputCounterEcho before any sensor frame was accepted.
-NO_INPUT_COUNTER = 15
+#: Tester commands TST_Command may carry out: only towards safety (the others are refused).
+_TST_ALLOWED = frozenset((TesterCommand.NONE, TesterCommand.FORCE_FAILSAFE))
 
 
 #: BusState label of the DBC -> fault key of :attr:`Ecu.active_faults`.
@@ -79,40 +89,54 @@ class Ecu:
     ) -> None:
         self.config = cfg = config if config is not None else EcuConfig()
         self.matrix = m = matrix if matrix is not None else default_matrix()
+        #: warnings of allowed overrides (control.rate_override, safety.bench_timing)
+        self.warnings: tuple[str, ...] = cfg.validate_for(m)  # ConfigError against this matrix
         self._law = law if law is not None else _bind(law_function(cfg.law), cfg.gains)
         self.limits = OutputLimits.from_signal(
             m.signal("DMP_Command", "CurrentSetpointFL_A"), cfg.slew_rate_a_per_s, cfg.control_rate_hz
         )
         self._fs_raw = self.limits.raw_of(cfg.failsafe_current_a)
-        self._status_period_s = m.cycle_time_s("ECU_Status") or 0.1
-        self._own_ids = {m.frame_id("DMP_Command"), m.frame_id("ECU_Status")}
+        self._period_us = cfg.period_us
+        self._margin_us = cfg.backup_margin_us
+        self._timeout_us = cfg.sensor_timeout_us
+        self._hold_us = cfg.intrusion_hold_us
+        self._status_period_us = to_us(m.cycle_time_s("ECU_Status") or 0.1)
+        self._own_ids = {m.frame_id("DMP_Command"), m.frame_id("ECU_Status"), m.frame_id("ECU_Faults")}
         self._tst_id = m.frame_id("TST_Command")
+        self._status_usable = usable_sensor_status(m)
+        self._status_saturated = m.value_of("SNS_FL_Velocity", "SensorStatus", "Saturated")
+        self._no_input = m.no_input_counter
         self._corners = tuple(V.Corner(i, k, cfg.auto_prefer, cfg) for i, k in enumerate(cfg.input_kinds))
         self._source_of_id: dict[int, tuple[V.Corner, str]] = {}
+        sensor_cycle_us: dict[int, int] = {}
         for c in self._corners:
             for kind, suffix in (("velocity", "Velocity"), ("accel", "Accel")):
-                self._source_of_id[m.frame_id(f"SNS_{CORNERS[c.index]}_{suffix}")] = (c, kind)
-        self._tracker = e2e.CounterTracker(self.config.max_counter_jump)
+                name = f"SNS_{CORNERS[c.index]}_{suffix}"
+                self._source_of_id[m.frame_id(name)] = (c, kind)
+                sensor_cycle_us[m.frame_id(name)] = to_us(m.cycle_time_s(name) or 0.0)
+        # after a silence as long as the sensor timeout the sender's counter may have wrapped
+        self._tracker = e2e.CounterTracker(cfg.max_counter_jump, resync_after_us=self._timeout_us)
+        self._senders = SenderMonitor(sensor_cycle_us)
         self._state = EcuState.STARTUP
         self._left_startup = False
-        self._t_start: float | None = None
-        self._last_cycle_s: float | None = None
-        self._next_status_s: float | None = None
+        self._t_start_us: int | None = None
+        self._last_cycle_us: int | None = None
+        self._next_status_us: int | None = None
         self._raw = [self._fs_raw] * 4
         self._cmd_counter = 0
         self._status_counter = 0
-        self._input_counter = NO_INPUT_COUNTER
+        self._input_counter = self._no_input
         self._forced = False
         self._fault_active = False
         self._fault_latched = False
         self._fault_free_run = 0
+        self._second_ecu_until_us: int | None = None
+        self._second_ecu = False  # as of the last cycle
         self._reset_counts()
         self._cycles = 0
         self._tester_requests = 0
-        self._heard_cycle: dict[int, int] = {}  # frame ID -> cycle in which a frame of it last came
         self._faults_counter = 0
-        fault_codes = m.value_table("ECU_Faults", "CornerFaultFL")
-        self._fault_code = fault_codes  # CornerFault label -> raw value, from the DBC
+        self._fault_code = m.value_table("ECU_Faults", "CornerFaultFL")  # CornerFault label -> raw
         self._bus_code = m.value_table("ECU_Faults", "BusState")
         self._bus_state = self._bus_code["Ok"]
         self._missed_cycles = 0
@@ -128,6 +152,9 @@ class Ecu:
         self._saturated = 0
         self._last_cycle_time_s: float | None = None
         self._max_cycle_time_s = 0.0
+        self._tester_refused = 0
+        self._second_sender_events = 0
+        self._second_ecu_frames = 0
         for c in getattr(self, "_corners", ()):
             c.rejected.clear()
             c.ignored = 0
@@ -148,13 +175,13 @@ class Ecu:
     def handle(self, msg, now: float) -> None:
         """Check one received frame and take it in (or count why not). Never raises."""
         try:
-            self._handle(msg, now)
+            self._handle(msg, trigger.time_us(now))
         except Exception:  # a defect, not an input: count it and fall back to fail-safe
             self._handler_errors += 1
             self._fault_active = self._fault_latched = True
             self._fault_free_run = 0
 
-    def _handle(self, msg, now: float) -> None:
+    def _handle(self, msg, now_us: int | None) -> None:
         dec = self.matrix.decode_message(msg)
         status = dec.status
         if status is not FrameStatus.OK:
@@ -179,32 +206,32 @@ class Ecu:
                 corner.ignored += 1
                 self._ignore(V.IGNORED_OTHER_KIND)
                 return
-            if not self._counter_ok(frame_id, dec.counter, corner, src):
+            st = self._tracker.update(frame_id, dec.counter, now_us)
+            counter_ok = st is e2e.CounterStatus.OK or st is e2e.CounterStatus.INITIAL
+            if self._senders.observe(frame_id, now_us, counter_ok):  # before the frame is used
+                self._second_sender(corner, now_us)
+                if counter_ok:  # else counted under its counter's reason just below
+                    self._reject(V.SECOND_SENDER, corner, src)
+                    return
+            if not self._counter_ok(st, corner, src):
                 return
-            if value.sensor_status not in SENSOR_STATUS_USABLE:
+            if value.sensor_status not in self._status_usable:
                 self._reject(V.SENSOR_NOT_OK, corner, src)
                 return
-            if value.sensor_status == 2:
+            if value.sensor_status == self._status_saturated:
                 self._saturated += 1
-            self._accept(corner, src, value, now)
+            self._accept(corner, src, value, now_us)
             self._input_counter = dec.counter
         elif frame_id == self._tst_id:
-            if self._counter_ok(frame_id, dec.counter, None, None, allow_skip=True):
+            st = self._tracker.update(frame_id, dec.counter, now_us)
+            if self._counter_ok(st, None, None, allow_skip=True):
                 self._tester(value)
         elif frame_id in self._own_ids:
-            self._ignore(V.IGNORED_OWN_ID)
+            self._second_ecu_frame(now_us)
         else:
             self._ignore(V.IGNORED_NOT_INPUT)
 
-    def _counter_ok(self, frame_id: int, counter: int, corner, src, allow_skip: bool = False) -> bool:
-        last_heard = self._heard_cycle.get(frame_id)
-        self._heard_cycle[frame_id] = self._cycles
-        if last_heard is not None and self._cycles - last_heard >= self.config.stale_cycles:
-            # after a silence (no frame at all, valid or not) the sender's counter may have wrapped
-            # to any value (15 lost frames look like a repeat): re-synchronise on this frame, as E2E
-            # receivers do after a timeout. A sender repeating a frozen counter is not silent.
-            self._tracker.forget(frame_id)
-        st = self._tracker.update(frame_id, counter)
+    def _counter_ok(self, st: e2e.CounterStatus, corner, src, allow_skip: bool = False) -> bool:
         if st is e2e.CounterStatus.REPEATED:
             self._reject(V.REPEATED_COUNTER, corner, src)
             return False
@@ -216,13 +243,40 @@ class Ecu:
             return False
         return True
 
-    def _accept(self, corner: V.Corner, src: V.Source, value, now: float) -> None:
+    def _second_sender(self, corner: V.Corner, now_us: int | None) -> None:
+        """Evidence of a second sender on a sensor ID of ``corner``: the corner is invalid until
+        ``intrusion_hold_ms`` after the last evidence, then needs a run of good frames again."""
+        self._second_sender_events += 1
+        corner.intrusion_until_us = self._hold_end(now_us)
+        for s in corner.sources.values():
+            s.usable = False
+            s.good_run = 0
+
+    def _second_ecu_frame(self, now_us: int | None) -> None:
+        """A frame with one of the ECU's own IDs came from the bus: another sender of them."""
+        self._second_ecu_frames += 1
+        self._second_ecu_until_us = self._hold_end(now_us)
+
+    def _hold_end(self, now_us: int | None) -> int:
+        t = now_us if now_us is not None else self._last_cycle_us
+        return (t if t is not None else 0) + self._hold_us
+
+    def _held(self, until_us: int | None, now_us: int | None) -> bool:
+        """A hold (second sender, second ECU) still on at ``now_us``; a cycle without a time keeps
+        it; a clock that went back shortens it to one hold from now, never extends it."""
+        if until_us is None:
+            return False
+        if now_us is None:
+            return True
+        return now_us < until_us
+
+    def _accept(self, corner: V.Corner, src: V.Source, value, now_us: int | None) -> None:
         if type(value) is CornerVelocity:
             src.body_mps = value.body_velocity_mps
             src.wheel_mps = value.wheel_velocity_mps
         elif type(value) is CornerAccel:
             eb, ew = src.est_body, src.est_wheel
-            if src.missed_cycles >= self.config.stale_cycles and src.good_run == 0:
+            if src.stale and src.good_run == 0:
                 # cold start of the integrator: from the last velocity frame if there is one
                 vel = corner.sources.get("velocity")
                 known = vel is not None and vel.frames > 0
@@ -233,18 +287,23 @@ class Ecu:
         src.fresh = True
         src.good_run += 1
         src.frames += 1
-        if now == now:  # NaN time: the frame counts, its time is not recorded
-            src.last_valid_time_s = now
+        src.last_valid_us = now_us  # None (no time): the next cycle's time
 
     def _tester(self, req) -> None:
+        """TST_Command is not authenticated (E2E P01 protects against faults, not against a
+        sender): it may only move the ECU towards safety. ReleaseFailSafe and ResetCounters are
+        refused and counted; the diagnostic interface calls :meth:`release_failsafe` and
+        :meth:`reset_counters` after security access."""
         self._tester_requests += 1
-        cmd = req.command
-        if cmd == TesterCommand.RESET_COUNTERS:
-            self.reset_counters()
-        elif cmd == TesterCommand.FORCE_FAILSAFE:
+        try:
+            cmd = TesterCommand(req.command)
+        except ValueError:
+            cmd = None
+        if cmd not in _TST_ALLOWED:
+            self._tester_refused += 1
+            return
+        if cmd == TesterCommand.FORCE_FAILSAFE:
             self.force_failsafe()
-        elif cmd == TesterCommand.RELEASE_FAILSAFE:
-            self.release_failsafe()
 
     # --- tester functions (TST_Command today; the diagnostic interface calls these) -----------
     def force_failsafe(self) -> None:
@@ -264,26 +323,27 @@ class Ecu:
     def cycle_due(self, now: float) -> bool:
         """Trigger rule of the shell (:mod:`firmware_py.trigger`): every corner that is not stale
         has a fresh frame within the gather window, or the back-up timer has run out."""
-        cfg = self.config
         return trigger.cycle_due(
             (c.sources.values() for c in self._corners),
-            self._last_cycle_s,
-            now,
-            period_s=cfg.period_s,
-            margin_s=cfg.backup_margin_s,
-            stale_cycles=cfg.stale_cycles,
-            gather_window_s=cfg.gather_window,
+            self._last_cycle_us,
+            trigger.time_us(now),
+            period_us=self._period_us,
+            margin_us=self._margin_us,
+            gather_window_us=self.config.gather_window_us,
         )
 
     def timer_due(self, now: float) -> bool:
         """The back-up timer has run out: period + margin have passed since the last cycle."""
-        return trigger.timer_due(self._last_cycle_s, now, self.config.period_s, self.config.backup_margin_s)
+        now_us = trigger.time_us(now)
+        return now_us is not None and trigger.timer_due(
+            self._last_cycle_us, now_us, self._period_us, self._margin_us
+        )
 
     def next_deadline_s(self) -> float | None:
         """Time the back-up timer runs out (None before the first cycle: due at once)."""
-        if self._last_cycle_s is None:
+        if self._last_cycle_us is None:
             return None
-        return self._last_cycle_s + self.config.period_s + self.config.backup_margin_s
+        return (self._last_cycle_us + self._period_us + self._margin_us) / 1e6
 
     def record_cycle_time(self, duration_s: float) -> None:
         """The shell's measured compute time of a cycle; over one period counts as an overrun."""
@@ -308,31 +368,43 @@ class Ecu:
 
     def _tick(self, now: float) -> list:
         cfg = self.config
-        finite_now = now == now and now not in (math.inf, -math.inf)
+        now_us = trigger.time_us(now)
         self._cycles += 1
-        if finite_now:
-            if self._t_start is None or now < self._t_start:
-                self._t_start = now
-            self._last_cycle_s = now
+        if now_us is not None:
+            if self._t_start_us is None or now_us < self._t_start_us:
+                self._t_start_us = now_us
+            self._last_cycle_us = now_us
         healthy = 0
         for c in self._corners:
             c.active = None
+            if c.intrusion_until_us is not None and now_us is not None:
+                if c.intrusion_until_us - now_us > self._hold_us:  # the clock went back
+                    c.intrusion_until_us = now_us + self._hold_us
+                elif now_us >= c.intrusion_until_us:
+                    c.intrusion_until_us = None
+            held = c.intrusion_until_us is not None
             for kind in c.order:
                 s = c.sources[kind]
-                s.end_cycle(cfg.stale_cycles, cfg.recovery_frames)
-                if c.active is None and s.usable:
+                s.end_cycle(now_us, self._timeout_us, cfg.recovery_frames)
+                if c.active is None and s.usable and not held:
                     c.active = s
             healthy += c.active is not None
+        until = self._second_ecu_until_us
+        if until is not None and now_us is not None and until - now_us > self._hold_us:
+            until = self._second_ecu_until_us = now_us + self._hold_us
+        self._second_ecu = self._held(until, now_us)
+        if not self._second_ecu:
+            self._second_ecu_until_us = None
         # state without the internal fault
-        if self._forced:
+        if self._forced or self._second_ecu:
             base = EcuState.FAILSAFE
         elif (
             not self._left_startup
             and healthy < 4
             and not (
-                finite_now
-                and self._t_start is not None
-                and trigger.us(now - self._t_start) >= trigger.us(cfg.startup_timeout_s)
+                now_us is not None
+                and self._t_start_us is not None
+                and now_us - self._t_start_us >= cfg.startup_timeout_us
             )
         ):
             base = EcuState.STARTUP
@@ -371,13 +443,13 @@ class Ecu:
         self._state = base
         self._raw = raw
         out = [self._command_message(now)]
-        if finite_now and self._status_due(now):
+        if now_us is not None and self._status_due(now_us):
             out.append(self._status_message(now))
             out.append(self._faults_message(now))
         return out
 
-    def _status_due(self, now: float) -> bool:
-        due, self._next_status_s = trigger.periodic_due(self._next_status_s, self._status_period_s, now)
+    def _status_due(self, now_us: int) -> bool:
+        due, self._next_status_us = trigger.periodic_due(self._next_status_us, self._status_period_us, now_us)
         return due
 
     # --- output -------------------------------------------------------------------------------
@@ -407,6 +479,8 @@ class Ecu:
 
     def _corner_fault(self, c: V.Corner) -> int:
         """CornerFault value (DBC value table) of the fault that holds corner ``c``, 0 when none."""
+        if c.intrusion_until_us is not None:
+            return self._fault_code["SecondSender"]
         if self._stale(c):
             return self._fault_code["SensorLost"]
         if c.active is None:
@@ -417,13 +491,19 @@ class Ecu:
         fl = EcuFaults(
             self._bus_state,
             tuple(self._corner_fault(c) for c in self._corners),  # type: ignore[arg-type]
-            False,
+            self._second_ecu,
             False,
             self._missed_cycles,
         )
         msg = self.matrix.message_for(fl, self._faults_counter, now)
         self._faults_counter = e2e.next_counter(self._faults_counter)
         return msg
+
+    def is_own_output(self, msg) -> bool:
+        """``msg`` carries one of the ECU's own IDs and is marked as sent (``is_rx`` False): in a
+        log, this ECU's output. On a live bus (vcan marks frames of other processes on the host as
+        not received too) every such frame is another sender's: :meth:`handle` takes it as one."""
+        return getattr(msg, "is_rx", True) is False and getattr(msg, "arbitration_id", None) in self._own_ids
 
     # --- what the shell tells the core --------------------------------------------------------
     def note_bus_state(self, code: int) -> None:
@@ -443,7 +523,9 @@ class Ecu:
         out: set[str] = set()
         for c in self._corners:
             name = CORNERS[c.index]
-            if self._stale(c):
+            if c.intrusion_until_us is not None:
+                out.add(f"second_sender:{name}")
+            elif self._stale(c):
                 out.add(f"sensor_lost:{name}")
             elif c.active is None and self._left_startup:
                 out.add(f"sensor_invalid:{name}")
@@ -451,6 +533,8 @@ class Ecu:
             out.add("internal_fault")
         if self._forced:
             out.add("tester_failsafe")
+        if self._second_ecu:
+            out.add("second_ecu")
         for label, key in _BUS_FAULT_KEYS.items():
             if self._bus_state == self._bus_code.get(label):
                 out.add(key)
@@ -472,8 +556,7 @@ class Ecu:
 
     # --- read-only state ----------------------------------------------------------------------
     def _stale(self, c: V.Corner) -> bool:
-        n = self.config.stale_cycles
-        return all(s.missed_cycles >= n for s in c.sources.values())
+        return all(s.stale for s in c.sources.values())
 
     @property
     def state(self) -> EcuState:
@@ -498,7 +581,6 @@ class Ecu:
 
     @property
     def corners(self) -> tuple[V.CornerStatus, ...]:
-        n = self.config.stale_cycles
         out = []
         for c in self._corners:
             times = [s.last_valid_time_s for s in c.sources.values() if s.last_valid_time_s is not None]
@@ -513,7 +595,7 @@ class Ecu:
                     max(times) if times else None,
                     V.frozen_counts(c.rejected),
                     c.ignored,
-                    tuple(V.source_status(s, n) for s in c.sources.values()),
+                    tuple(V.source_status(s) for s in c.sources.values()),
                     a.body_mps if a else 0.0,
                     a.wheel_mps if a else 0.0,
                 )
@@ -534,4 +616,7 @@ class Ecu:
             self._saturated,
             self._last_cycle_time_s,
             self._max_cycle_time_s,
+            self._second_sender_events,
+            self._second_ecu_frames,
+            self._tester_refused,
         )

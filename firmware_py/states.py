@@ -1,4 +1,8 @@
-"""Enumerations and read-only records of the ECU (values as the DBC defines them)."""
+"""Enumerations and read-only records of the ECU (values as the DBC defines them).
+
+The enumerations mirror value tables of the DBC (EcuState, TesterCommand, ControlLaw); a test
+checks that every name and value agrees with the loaded matrix. Values the core compares inputs
+with are read from the matrix (:func:`usable_sensor_status`)."""
 
 from __future__ import annotations
 
@@ -27,8 +31,16 @@ class TesterCommand(enum.IntEnum):
 
 #: ControlLaw value of the DBC for each law name (same order as laws.LAW_NAMES).
 LAW_CODES = {name: code for code, name in enumerate(LAW_NAMES)}
-#: Sensor status values accepted: Ok, Saturated (the value is at its limit but has the right sign).
-SENSOR_STATUS_USABLE = frozenset((0, 2))
+#: SensorStatus labels of the DBC whose frames are used: Ok, and Saturated (the value is at its
+#: limit but has the right sign).
+SENSOR_STATUS_USABLE_LABELS = ("Ok", "Saturated")
+
+
+def usable_sensor_status(matrix) -> frozenset[int]:
+    """The SensorStatus values (from the matrix's value table) whose frames the ECU uses."""
+    return frozenset(
+        matrix.value_of("SNS_FL_Velocity", "SensorStatus", label) for label in SENSOR_STATUS_USABLE_LABELS
+    )
 
 
 @dataclass(frozen=True)
@@ -44,3 +56,6 @@ class EcuCounters:
     saturated_frames: int
     last_cycle_time_s: float | None
     max_cycle_time_s: float
+    second_sender_events: int = 0  # evidence of a second sender on a sensor ID (firmware_py.intrusion)
+    second_ecu_frames: int = 0  # frames with the ECU's own IDs received from the bus
+    tester_refused: int = 0  # TST_Command requests refused (ReleaseFailSafe, ResetCounters)

@@ -5,13 +5,13 @@ A cycle is due when every corner that is not stale has a fresh frame since the l
 received within the gather window before ``now`` (the cycle's sensor frames have all arrived),
 or when the back-up timer (period + margin after the last cycle) has run out.
 
-Durations are compared in whole microseconds (:func:`us`), so the decisions do not depend on
-the clock's epoch: a monotonic clock live and a log's wall-clock stamps in a replay decide alike.
+Times are integer microseconds (the core converts the shell's float seconds once, with
+:func:`time_us`), so the decisions need no epsilon and do not depend on the clock's epoch: a
+monotonic clock live and a log's wall-clock stamps in a replay decide alike.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 
 
@@ -22,47 +22,68 @@ def us(dt: float):
     return round(x) if x - x == 0.0 else x  # inf and NaN (also from overflow) pass through
 
 
-def timer_due(last_cycle_s: float | None, now: float, period_s: float, margin_s: float) -> bool:
+#: Largest time the core takes in (about 285 years in microseconds): beyond it, not a time.
+TIME_MAX_US = 1 << 53
+
+
+def time_us(t_s: float) -> int | None:
+    """A time from the shell in seconds as whole microseconds, once at the edge of the core;
+    None for a value that is not a usable time (NaN, infinite, beyond :data:`TIME_MAX_US`)."""
+    try:
+        x = t_s * 1e6
+    except TypeError:
+        return None
+    if not -TIME_MAX_US < x < TIME_MAX_US:  # also NaN
+        return None
+    return round(x)
+
+
+def timer_due(last_cycle_us: int | None, now_us: int, period_us: int, margin_us: int) -> bool:
     """The back-up timer has run out: period + margin have passed since the last cycle."""
-    return last_cycle_s is not None and us(now - last_cycle_s) >= us(period_s + margin_s)
+    return last_cycle_us is not None and now_us - last_cycle_us >= period_us + margin_us
 
 
 def cycle_due(
     corner_sources: Iterable,
-    last_cycle_s: float | None,
-    now: float,
+    last_cycle_us: int | None,
+    now_us: int | None,
     *,
-    period_s: float,
-    margin_s: float,
-    stale_cycles: int,
-    gather_window_s: float,
+    period_us: int,
+    margin_us: int,
+    gather_window_us: int,
 ) -> bool:
-    """The trigger rule. ``corner_sources``: per corner, its sensor sources (``validity.Source``)."""
-    if last_cycle_s is None or not now == now or us(now - last_cycle_s) < 0:
-        return True  # before the first cycle, on a NaN time, or when time went backwards
-    if timer_due(last_cycle_s, now, period_s, margin_s):
+    """The trigger rule, in integer microseconds. ``corner_sources``: per corner, its sensor
+    sources (``validity.Source``); a source counts while it is not stale or has a fresh frame."""
+    if last_cycle_us is None or now_us is None or now_us < last_cycle_us:
+        return True  # before the first cycle, without a usable time, or when time went backwards
+    if timer_due(last_cycle_us, now_us, period_us, margin_us):
         return True
-    window_us = us(gather_window_s) if gather_window_s > 0 else math.inf
+    window_us = gather_window_us if gather_window_us > 0 else None
     waiting = False
     for sources in corner_sources:
-        live = [s for s in sources if s.missed_cycles < stale_cycles or s.fresh]
+        live = [s for s in sources if not s.stale or s.fresh]
         if live:
-            newest = max((s.last_valid_time_s for s in live if s.fresh), default=None)
+            newest = max(
+                (s.last_valid_us for s in live if s.fresh and s.last_valid_us is not None), default=None
+            )
             # a corner whose fresh frame is older than the gather window belongs to an earlier
             # burst (left over from a timer cycle): wait for its next frame, which re-aligns the
             # cycle with the sensors instead of running every later cycle one frame behind
-            if newest is None or us(now - newest) > window_us:
+            fresh_untimed = any(s.fresh and s.last_valid_us is None for s in live)
+            if newest is None and not fresh_untimed:
+                return False
+            if newest is not None and window_us is not None and now_us - newest > window_us:
                 return False
             waiting = True
     return waiting
 
 
-def periodic_due(next_s: float | None, period_s: float, now: float) -> tuple[bool, float | None]:
-    """A frame sent every ``period_s`` (the ECU_Status): (due now?, the next due time). The first
+def periodic_due(next_us: int | None, period_us: int, now_us: int) -> tuple[bool, int | None]:
+    """A frame sent every ``period_us`` (the ECU_Status): (due now?, the next due time). The first
     call is due; a late call keeps the schedule unless more than a period was missed; time going
     backwards restarts it."""
-    if next_s is None or us(next_s - now) > us(period_s):
-        return True, now + period_s
-    if us(now - next_s) >= 0:
-        return True, (next_s + period_s if us(now - next_s) < us(period_s) else now + period_s)
-    return False, next_s
+    if next_us is None or next_us - now_us > period_us:
+        return True, now_us + period_us
+    if now_us >= next_us:
+        return True, (next_us + period_us if now_us - next_us < period_us else now_us + period_us)
+    return False, next_us

@@ -3,10 +3,12 @@
 A *source* is one sensor frame of one corner (SNS_xx_Velocity or SNS_xx_Accel). It is
 
 - *fresh* when a valid frame arrived since the last control cycle;
-- *stale* after ``stale_cycles`` control cycles in a row without a valid frame;
-- *usable* with hysteresis: it stops being usable when it goes stale, and becomes usable
-  again only after ``recovery_frames`` consecutive good frames (any dropped frame restarts
-  the run). Every source starts stale and unusable: leaving Startup takes the same run.
+- *stale* at a control cycle ``sensor_timeout_us`` or more (integer microseconds) after its
+  last valid frame; at a cycle without a usable time, unless it has a frame of that cycle;
+- *usable* with hysteresis: it stops being usable when it goes stale (or reports a sensor
+  fault, or its ID shows a second sender), and becomes usable again only after
+  ``recovery_frames`` consecutive good frames (any dropped frame restarts the run). Every
+  source starts stale and unusable: leaving Startup takes the same run.
 
 A corner is *healthy* when one of its allowed sources is usable; the one it uses (the
 *active* source) is the first usable one in its order of preference.
@@ -32,6 +34,7 @@ REPEATED_COUNTER = "repeated_counter"
 SKIPPED_COUNTER = "skipped_counter"
 OUT_OF_RANGE = "out_of_range"
 SENSOR_NOT_OK = "sensor_not_ok"  # SensorStatus Initialising or Fault
+SECOND_SENDER = "second_sender"  # a frame of an ID with evidence of two senders (firmware_py.intrusion)
 REJECT_REASONS = (
     UNKNOWN_ID,
     NOT_DATA,
@@ -42,6 +45,7 @@ REJECT_REASONS = (
     SKIPPED_COUNTER,
     OUT_OF_RANGE,
     SENSOR_NOT_OK,
+    SECOND_SENDER,
 )
 
 REASON_OF_STATUS = {
@@ -68,10 +72,11 @@ class Source:
     __slots__ = (
         "kind",
         "fresh",
+        "stale",
         "missed_cycles",
         "good_run",
         "usable",
-        "last_valid_time_s",
+        "last_valid_us",
         "body_mps",
         "wheel_mps",
         "est_body",
@@ -79,13 +84,14 @@ class Source:
         "frames",
     )
 
-    def __init__(self, kind: str, stale_cycles: int, estimator_args: tuple[float, float] | None) -> None:
+    def __init__(self, kind: str, estimator_args: tuple[float, float] | None) -> None:
         self.kind = kind
         self.fresh = False
-        self.missed_cycles = stale_cycles  # starts stale
+        self.stale = True  # starts stale
+        self.missed_cycles = 0  # control cycles since the last valid frame (for the status view)
         self.good_run = 0
         self.usable = False
-        self.last_valid_time_s: float | None = None
+        self.last_valid_us: int | None = None  # None: never, or a frame without a time
         self.body_mps = 0.0
         self.wheel_mps = 0.0
         self.frames = 0  # valid frames accepted
@@ -95,14 +101,27 @@ class Source:
         else:
             self.est_body = self.est_wheel = None
 
-    def end_cycle(self, stale_cycles: int, recovery_frames: int) -> None:
-        """Control-cycle bookkeeping: freshness, staleness, usability hysteresis."""
+    @property
+    def last_valid_time_s(self) -> float | None:
+        return None if self.last_valid_us is None else self.last_valid_us / 1e6
+
+    def end_cycle(self, now_us: int | None, timeout_us: int, recovery_frames: int) -> None:
+        """Control-cycle bookkeeping at ``now_us`` (None: the cycle has no usable time):
+        freshness, staleness, usability hysteresis."""
         if self.fresh:
             self.fresh = False
             self.missed_cycles = 0
+            if self.last_valid_us is None:  # the frame came without a time: the cycle's time
+                self.last_valid_us = now_us
         elif self.missed_cycles < MISSED_CAP:
             self.missed_cycles += 1
-        if self.missed_cycles >= stale_cycles:
+        if now_us is None:  # no time to measure the silence by: only a frame of this cycle counts
+            self.stale = self.missed_cycles > 0
+        else:
+            if self.last_valid_us is not None and self.last_valid_us > now_us:
+                self.last_valid_us = now_us  # the clock went back: the timeout restarts, never extends
+            self.stale = self.last_valid_us is None or now_us - self.last_valid_us >= timeout_us
+        if self.stale:
             self.usable = False
             self.good_run = 0
         elif not self.usable and self.good_run >= recovery_frames:
@@ -128,7 +147,7 @@ class CornerStatus:
     input_kind: str  # configured: velocity, accel or auto
     active_kind: str | None  # the source in use; None when the corner is not healthy
     healthy: bool
-    stale: bool  # no allowed source has had a valid frame within stale_cycles
+    stale: bool  # no allowed source has had a valid frame within the sensor timeout
     last_valid_time_s: float | None
     rejected: Mapping[str, int]  # dropped frames of this corner by reason
     ignored: int  # valid frames of a kind this corner is not configured for
@@ -137,10 +156,10 @@ class CornerStatus:
     wheel_velocity_mps: float
 
 
-def source_status(s: Source, stale_cycles: int) -> SourceStatus:
+def source_status(s: Source) -> SourceStatus:
     return SourceStatus(
         s.kind,
-        s.missed_cycles >= stale_cycles,
+        s.stale,
         s.usable,
         s.missed_cycles,
         s.good_run,
@@ -165,6 +184,7 @@ class Corner:
         "rejected",
         "invalid_since_status",
         "ignored",
+        "intrusion_until_us",
     )
 
     def __init__(self, index: int, input_kind: str, prefer: str, cfg) -> None:
@@ -175,8 +195,9 @@ class Corner:
         else:
             self.order = (input_kind,)
         est = (cfg.accel_highpass_hz, cfg.period_s)
-        self.sources = {k: Source(k, cfg.stale_cycles, est if k == "accel" else None) for k in self.order}
+        self.sources = {k: Source(k, est if k == "accel" else None) for k in self.order}
         self.active: Source | None = None
         self.rejected: dict[str, int] = {}
         self.invalid_since_status = False
         self.ignored = 0
+        self.intrusion_until_us: int | None = None  # second-sender hold: invalid until this time

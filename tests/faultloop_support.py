@@ -37,10 +37,10 @@ ROAD = Harmonic(amp_left_m=0.02, amp_right_m=0.02, freq_hz=1.5, rear_delay_s=0.1
 SETTLE_S = 2.0  # RMS windows start here: whole periods of 1.5 Hz up to the end
 RMS_END_S = 6.0
 EPS = 1e-9
-#: A silent corner is counted stale after stale_cycles cycles; while the ECU waits for it, cycles
-#: come from the back-up timer (period + margin apart), and the last one may be taken off the bus
-#: up to one period later in lockstep.
-STALE_BOUND_S = CFG.stale_cycles * (PERIOD_S + CFG.backup_margin_s) + PERIOD_S
+#: A silent corner is stale from sensor_timeout_ms after its last frame, at the next cycle; while
+#: the ECU waits for it, cycles come from the back-up timer (period + margin apart), and the last
+#: one may be taken off the bus up to one period later in lockstep.
+STALE_BOUND_S = CFG.sensor_fault_time_ms() / 1e3 + PERIOD_S
 
 
 # --- the probe --------------------------------------------------------------------------------

@@ -42,11 +42,12 @@ def test_full_toml(tmp_path):
 [control]
 law = "hybrid"
 rate_hz = 250
+rate_override = true
 alpha = 0.5
 slew_rate_a_per_s = 50.0
 [safety]
 failsafe_current_a = 0.3
-stale_cycles = 5
+sensor_timeout_ms = 5.5
 recovery_frames = 3
 [inputs]
 kind = "velocity"
@@ -57,7 +58,9 @@ RR = "accel"
         )
     )
     assert (c.law, c.control_rate_hz, c.gains.alpha, c.slew_rate_a_per_s) == ("hybrid", 250.0, 0.5, 50.0)
-    assert (c.failsafe_current_a, c.stale_cycles, c.recovery_frames) == (0.3, 5, 3)
+    assert (c.failsafe_current_a, c.sensor_timeout_ms, c.recovery_frames) == (0.3, 5.5, 3)
+    assert c.sensor_timeout_us == 5500 and c.rate_override
+    assert c.validate_for(default_matrix())[0].startswith("control.rate_hz: 250 Hz is not the DBC's")
     assert c.input_kinds == ("velocity", "velocity", "velocity", "accel")
     assert c.period_s == pytest.approx(0.004)
 
@@ -77,7 +80,12 @@ BAD = [
     ("[control]\nkd = nan", "control.kd: must be a finite number, got nan"),
     ("[control]\nkdd = 1", "control.kdd: unknown key"),
     ("[safety]\nfailsafe_current_a = 0.6", "safety.failsafe_current_a: must be <= 0.5, got 0.6"),
-    ("[safety]\nstale_cycles = 0", "safety.stale_cycles: must be in 1..100000, got 0"),
+    ("[safety]\nstale_cycles = 10", "safety.stale_cycles: replaced by safety.sensor_timeout_ms"),
+    ("[safety]\nsensor_timeout_ms = 0", "safety.sensor_timeout_ms: must be > 0, got 0"),
+    ("[safety]\nsensor_timeout_ms = 18", "safety.sensor_timeout_ms: must be in 2..17.5 (the sensor cycle"),
+    ("[safety]\nsensor_timeout_ms = 1.999", "safety.sensor_timeout_ms: must be in 2..17.5"),
+    ("[safety]\nbench_timing = 1", "safety.bench_timing: must be true or false, got 1"),
+    ("[control]\nrate_hz = 250", "control.rate_hz: must be the DBC's command rate 500 Hz"),
     ("[safety]\nrecovery_frames = 2.5", "safety.recovery_frames: must be an integer, got 2.5"),
     ("[inputs]\nkind = 'gyro'", "inputs.kind: must be one of velocity, accel, auto, got 'gyro'"),
     ("[inputs.corners]\nXX = 'accel'", "inputs.corners.XX: unknown key"),
@@ -94,7 +102,7 @@ BAD = [
 @pytest.mark.parametrize("text,message", BAD)
 def test_bad_config_names_field_and_reason(tmp_path, text, message):
     with pytest.raises(ConfigError) as exc:
-        EcuConfig.from_toml(write(tmp_path, text))
+        EcuConfig.from_toml(write(tmp_path, text)).validate_for(default_matrix())
     assert str(exc.value).startswith(message)
     assert "\n" not in str(exc.value)
 
@@ -105,8 +113,8 @@ def test_missing_file(tmp_path):
 
 
 def test_constructor_validates_too():
-    with pytest.raises(ConfigError, match="safety.stale_cycles"):
-        EcuConfig(stale_cycles=-3)
+    with pytest.raises(ConfigError, match="safety.sensor_timeout_ms"):
+        EcuConfig(sensor_timeout_ms=-3)
     with pytest.raises(ConfigError, match=r"control.backup_margin_s: must be <= 0.002"):
         EcuConfig(backup_margin_s=0.01)
 
@@ -123,7 +131,10 @@ def test_to_toml_reads_back_as_the_same_configuration(tmp_path):
         gather_window_s=0.0015,
         slew_rate_a_per_s=10.0,
         failsafe_current_a=0.3,
-        stale_cycles=7,
+        sensor_timeout_ms=7.25,
+        intrusion_hold_ms=500.0,
+        rate_override=True,
+        bench_timing=True,
         recovery_frames=4,
         startup_timeout_s=1.5,
         input_kinds=("velocity", "accel", "auto", "auto"),

@@ -144,16 +144,21 @@ def test_dropped_sensor_frames_are_counted_by_reason(make, reason):
     assert ecu.corners[0].rejected == {reason: 1}
     assert ecu.corners[1].rejected == {}
     ecu.tick(t)
-    assert ecu.state is EcuState.RUNNING
+    # a valid copy of a frame right after it is a replay: evidence of a second sender on FL
+    replay = reason == "repeated_counter"
+    assert ecu.state is (EcuState.DEGRADED if replay else EcuState.RUNNING)
+    assert ("second_sender:FL" in ecu.active_faults) is replay
+    assert ecu.counters.second_sender_events == int(replay)
     assert ecu.corners[0].sources[0].good_run == 0  # the run of good frames restarts
 
 
 def test_skipped_counter_is_dropped_then_resynchronises():
     ecu, feed, t = running_ecu()
     feed.velocity(0, 0.2, 0.0, t)  # one frame lost on the bus
-    ecu.handle(feed.velocity(0, 0.2, 0.0, t), t)
-    ecu.handle(feed.velocity(0, 0.2, 0.0, t), t)
+    ecu.handle(feed.velocity(0, 0.2, 0.0, t + DT), t + DT)
+    ecu.handle(feed.velocity(0, 0.2, 0.0, t + 2 * DT), t + 2 * DT)
     assert ecu.counters.rejected == {"skipped_counter": 1}
+    assert ecu.counters.second_sender_events == 0  # one sender: its frames a cycle apart
     assert ecu.corners[0].sources[0].good_run == 1
 
 
@@ -189,9 +194,24 @@ def test_valid_frames_the_ecu_does_not_use():
     ecu, feed, t = running_ecu(input_kinds=("velocity",) * 4)
     ecu.handle(feed.accel(0, 1.0, 1.0, t), t)
     ecu.handle(M.message_for(DriverStatus((0.1,) * 4, 12.0, 1), 0), t)
-    ecu.handle(ecu.tick(t)[0], t)  # our own DMP_Command echoed back
-    assert dict(ecu.counters.ignored) == {"other_kind": 1, "not_input": 1, "own_id": 1}
+    assert dict(ecu.counters.ignored) == {"other_kind": 1, "not_input": 1}
     assert ecu.counters.rejected_total == 0 and ecu.corners[0].ignored == 1
+
+
+def test_a_frame_with_the_ecus_own_id_from_the_bus_is_a_second_ecu():
+    """DMP_Command or ECU_Status received: another ECU (or a stale instance) drives the same
+    dampers. Reported (second_ecu, SecondEcu), counted, and the ECU holds FailSafe meanwhile: two
+    instances that both follow this rule command only the fail-safe current."""
+    ecu, feed, t = running_ecu(input_kinds=("velocity",) * 4)
+    other = ecu.tick(t)  # frames as another instance sends them
+    ecu.handle(other[0], t)
+    t, frames = feed.drive(ecu, 1, t + DT, body_mps=(0.2,) * 4)
+    assert "second_ecu" in ecu.active_faults and ecu.state is EcuState.FAILSAFE
+    assert commands(M, frames)[0].currents_a == (0.25,) * 4
+    assert ecu.counters.second_ecu_frames == 1
+    assert ecu.is_own_output(other[0]) is False  # received (is_rx True): not this ECU's own output
+    other[0].is_rx = False
+    assert ecu.is_own_output(other[0])
 
 
 def tst_frame(counter: int, cmd: Cmd) -> can.Message:
@@ -207,11 +227,17 @@ def test_tester_force_release_and_reset():
     assert all(c.mode == EcuState.FAILSAFE and c.currents_a == (0.25,) * 4 for c in commands(M, frames))
     ecu.handle(tst_frame(0, Cmd.RELEASE_FAILSAFE), t)  # replayed counter: dropped
     assert ecu.tester_failsafe and ecu.counters.rejected["repeated_counter"] == 1
-    ecu.handle(tst_frame(2, Cmd.RELEASE_FAILSAFE), t)  # a skip is accepted for event frames
+    ecu.handle(tst_frame(2, Cmd.RELEASE_FAILSAFE), t)  # a skip is accepted for event frames...
+    t, frames = feed.drive(ecu, 1, t, body_mps=(0.2,) * 4)
+    assert ecu.state is EcuState.FAILSAFE  # ...but TST_Command may only move towards safety
+    assert ecu.counters.tester_refused == 1
+    ecu.release_failsafe()  # the diagnostic interface, after security access
     t, frames = feed.drive(ecu, 1, t, body_mps=(0.2,) * 4)
     assert ecu.state is EcuState.RUNNING and commands(M, frames)[0].currents_a == pytest.approx((0.12,) * 4)
     assert ecu.counters.rejected_total == 2
-    ecu.handle(tst_frame(3, Cmd.RESET_COUNTERS), t)
+    ecu.handle(tst_frame(3, Cmd.RESET_COUNTERS), t)  # refused on TST_Command
+    assert ecu.counters.rejected_total == 2 and ecu.counters.tester_refused == 2
+    ecu.reset_counters()
     assert ecu.counters.rejected_total == 0 and ecu.counters.tester_requests == 3
 
 

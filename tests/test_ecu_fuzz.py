@@ -67,7 +67,7 @@ configs = st.builds(
         input_kinds=kinds,
         failsafe_current_a=fs,
         recovery_frames=2,
-        stale_cycles=3,
+        sensor_timeout_ms=6.0,
     ),
     st.sampled_from(LAW_NAMES),
     st.sampled_from((0.0, 5.0)),

@@ -11,13 +11,15 @@ from firmware_py.testing import SensorFeed, commands
 
 M = default_matrix()
 LSB = M.signal("DMP_Command", "CurrentSetpointFL_A").scale
-N_STALE = 10
+CFG = EcuConfig()
+PERIOD_US = CFG.period_us
+TIMEOUT_US = CFG.sensor_timeout_us
+N_STALE = TIMEOUT_US // PERIOD_US  # cycles of 2 ms without a frame that reach the default timeout
 N_RECOVER = 10
 S, R, D, F = EcuState.STARTUP, EcuState.RUNNING, EcuState.DEGRADED, EcuState.FAILSAFE
 
 
 def make(law=None, **cfg) -> tuple[Ecu, SensorFeed, float]:
-    cfg.setdefault("stale_cycles", N_STALE)
     cfg.setdefault("recovery_frames", N_RECOVER)
     ecu = Ecu(EcuConfig(**cfg), law=law)
     feed = SensorFeed()
@@ -30,7 +32,47 @@ def sent(ecu: Ecu, frames) -> tuple[float, ...]:
     return commands(M, frames)[-1].currents_a
 
 
-# --- staleness: n-1, n, n+1 cycles without a valid frame ------------------------------------
+# --- staleness: one microsecond before, at and after the sensor timeout ------------------------
+
+
+def tick_at(ecu: Ecu, feed: SensorFeed, t_us: int, corners=(1, 2, 3)) -> list:
+    t = t_us / 1e6
+    for msg in feed.velocity_frames((0.2,) * 4, (0.0,) * 4, t, corners):
+        ecu.handle(msg, t)
+    return ecu.tick(t)
+
+
+@pytest.mark.parametrize(
+    "after_us,stale", [(TIMEOUT_US - 1, False), (TIMEOUT_US, True), (TIMEOUT_US + 1, True)]
+)
+def test_a_silent_corner_is_stale_from_exactly_its_timeout(after_us, stale):
+    """The timeout is a comparison of whole microseconds: 1 us before it the corner is used, at
+    it and after it the corner gets the fail-safe current in that very cycle."""
+    ecu, feed, t = make()
+    last_us = round((t - CFG.period_s) * 1e6)  # FL's last frame
+    for k in range(1, N_STALE):
+        tick_at(ecu, feed, last_us + k * PERIOD_US)
+    frames = tick_at(ecu, feed, last_us + after_us)
+    assert ecu.corners[0].stale is stale
+    assert ("sensor_lost:FL" in ecu.active_faults) is stale
+    assert sent(ecu, frames)[0] == pytest.approx(0.25 if stale else 0.12, abs=LSB / 2)
+
+
+@pytest.mark.parametrize("timeout_ms", [2.0, 2.001, 17.5])
+def test_the_timeout_holds_at_any_configured_value(timeout_ms):
+    ecu, feed, t = make(sensor_timeout_ms=timeout_ms)
+    last_us = round((t - CFG.period_s) * 1e6)
+    bound_us = ecu.config.sensor_timeout_us
+    for k in range(1, -(-bound_us // PERIOD_US)):
+        if k * PERIOD_US < bound_us - 1:
+            tick_at(ecu, feed, last_us + k * PERIOD_US)
+    tick_at(ecu, feed, last_us + bound_us - 1)
+    assert not ecu.corners[0].stale and ecu.state is R
+    tick_at(ecu, feed, last_us + bound_us)
+    assert ecu.corners[0].stale and ecu.state is D
+
+
+# --- staleness in cycles of 2 ms: n-1, n, n+1 cycles without a valid frame ----------------------
 
 
 @pytest.mark.parametrize("silent,stale", [(N_STALE - 1, False), (N_STALE, True), (N_STALE + 1, True)])
@@ -50,9 +92,9 @@ def test_all_corners_stale_is_failsafe(silent, state):
     assert commands(M, frames)[-1].mode == state
 
 
-@pytest.mark.parametrize("stale_cycles", [1, 3, 25])
+@pytest.mark.parametrize("stale_cycles", [1, 3, 8])
 def test_stale_cycles_is_configurable(stale_cycles):
-    ecu, feed, t = make(stale_cycles=stale_cycles)
+    ecu, feed, t = make(sensor_timeout_ms=2.0 * stale_cycles)
     t, _ = feed.drive(ecu, stale_cycles - 1, t, corners=(1, 2, 3))
     assert ecu.state is R
     feed.drive(ecu, 1, t, corners=(1, 2, 3))
@@ -64,7 +106,7 @@ def test_stale_cycles_is_configurable(stale_cycles):
 
 def stale_corner0(**cfg):
     ecu, feed, t = make(**cfg)
-    t, _ = feed.drive(ecu, ecu.config.stale_cycles, t, body_mps=(0.2,) * 4, corners=(1, 2, 3))
+    t, _ = feed.drive(ecu, N_STALE, t, body_mps=(0.2,) * 4, corners=(1, 2, 3))
     assert ecu.state is D
     return ecu, feed, t
 
@@ -217,6 +259,9 @@ def test_state_machine_walk():
     run(1)  # forced -> FailSafe
     run(N_STALE, corners=(0,))  # still FailSafe while forced, whatever the corners do
     ecu.handle(M.message_for(DiagnosticRequest(int(Cmd.RELEASE_FAILSAFE)), 1), t)
+    run(1, corners=(0,))  # ReleaseFailSafe on TST_Command is refused: still FailSafe
+    ecu.release_failsafe()  # the diagnostic interface, after security access
     run(1, corners=(0,))  # released: three corners stale -> Degraded
     run(N_RECOVER)
-    assert path == [R, D, F, D, R, F, F, D, R]
+    assert path == [R, D, F, D, R, F, F, F, D, R]
+    assert ecu.counters.tester_refused == 1

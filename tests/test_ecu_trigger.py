@@ -81,25 +81,30 @@ def _fl(counter, t, ecu):
 
 
 def test_counter_resynchronises_after_a_silence_but_not_while_frozen():
-    """After a silence of stale_cycles cycles the sender's counter may have wrapped onto the last
-    value: the ECU re-synchronises on it. A sender repeating a frozen counter is never silent."""
-    ecu = Ecu(EcuConfig(stale_cycles=10))
+    """After a silence as long as the sensor timeout the sender's counter may have wrapped onto
+    the last value: the ECU re-synchronises on it. A sender repeating a frozen counter is never
+    silent. The rule lives in e2e.CounterTracker (the damper driver model uses the same)."""
+    ecu = Ecu(EcuConfig())
+    timeout = ecu.config.sensor_timeout_ms / 1e3
     t = 0.0
     _fl(4, t, ecu)
-    for _ in range(10):  # ten cycles without any FL frame
-        ecu.tick(t)
+    for _ in range(3):  # cycles without any FL frame
         t += PERIOD
-    _fl(4, t, ecu)  # e.g. 14 frames lost: the counter is back where it was
-    assert ecu.corners[0].rejected == {}
+        ecu.tick(t)
+    _fl(4, timeout - 1e-6, ecu)  # 1 us short of the timeout: a repeat
+    assert ecu.corners[0].rejected == {"repeated_counter": 1}
+    _fl(4, 2 * timeout - 1e-6, ecu)  # a silence of the timeout since that frame: re-synchronised
+    assert ecu.corners[0].rejected == {"repeated_counter": 1}
+    t = 2 * timeout
     for _ in range(12):  # now frozen: the same counter every cycle
-        ecu.tick(t)
         t += PERIOD
+        ecu.tick(t)
         _fl(4, t, ecu)
-    assert ecu.corners[0].rejected == {"repeated_counter": 12}
+    assert ecu.corners[0].rejected == {"repeated_counter": 13}
 
 
 @pytest.mark.parametrize(
-    "jump,ok", [(0, False), (1, True), (14, True), (15, False), (True, False), (2.0, False)]
+    "jump,ok", [(0, False), (1, True), (3, True), (4, False), (14, False), (True, False), (2.0, False)]
 )
 def test_max_counter_jump_bounds(jump, ok):
     if ok:
@@ -123,26 +128,40 @@ def test_max_counter_jump_from_toml(tmp_path):
     p.write_text("[inputs]\nmax_counter_jump = 3\n")
     assert EcuConfig.from_toml(p).max_counter_jump == 3
     p.write_text("[inputs]\nmax_counter_jump = 0\n")
-    with pytest.raises(ConfigError, match="inputs.max_counter_jump: must be a whole number 1..14, got 0"):
+    with pytest.raises(ConfigError, match="inputs.max_counter_jump: must be a whole number 1..3, got 0"):
         EcuConfig.from_toml(p)
 
 
 def test_periodic_schedule_of_the_status_frame():
     from firmware_py.trigger import periodic_due
 
-    assert periodic_due(None, 0.1, 5.0) == (True, pytest.approx(5.1))  # first call
-    assert periodic_due(5.1, 0.1, 5.05) == (False, 5.1)  # not yet
-    assert periodic_due(5.1, 0.1, 5.1) == (True, pytest.approx(5.2))  # on time
-    assert periodic_due(5.1, 0.1, 5.13) == (True, pytest.approx(5.2))  # late: the schedule holds
-    assert periodic_due(5.1, 0.1, 5.35) == (True, pytest.approx(5.45))  # a period missed: restart
-    assert periodic_due(5.1, 0.1, 4.0) == (True, pytest.approx(4.1))  # time went backwards
+    assert periodic_due(None, 100_000, 5_000_000) == (True, 5_100_000)  # first call
+    assert periodic_due(5_100_000, 100_000, 5_050_000) == (False, 5_100_000)  # not yet
+    assert periodic_due(5_100_000, 100_000, 5_099_999) == (False, 5_100_000)  # 1 us early
+    assert periodic_due(5_100_000, 100_000, 5_100_000) == (True, 5_200_000)  # on time
+    assert periodic_due(5_100_000, 100_000, 5_130_000) == (True, 5_200_000)  # late: the schedule holds
+    assert periodic_due(5_100_000, 100_000, 5_199_999) == (True, 5_200_000)  # 1 us short of a period
+    assert periodic_due(5_100_000, 100_000, 5_200_000) == (True, 5_300_000)  # a period missed: restart
+    assert periodic_due(5_100_000, 100_000, 4_000_000) == (True, 4_100_000)  # time went backwards
 
 
-def test_microsecond_comparison_ignores_the_epoch():
-    from firmware_py.trigger import timer_due, us
+def test_times_become_whole_microseconds_once_at_the_edge():
+    from firmware_py.trigger import TIME_MAX_US, time_us, timer_due
 
-    assert us(0.0025) == 2500 and us(float("inf")) == float("inf")
-    for epoch in (0.0, 1.0e5, 1.797e9):  # a monotonic clock, a wall clock
-        last = epoch + 0.123456
-        assert timer_due(last, last + 0.0025, 0.002, 0.0005)
-        assert not timer_due(last, last + 0.002499, 0.002, 0.0005)
+    assert time_us(0.0025) == 2500 and time_us(1.797e9 + 0.123456) == 1_797_000_000_123_456
+    for bad in (float("inf"), float("-inf"), float("nan"), 1e300, TIME_MAX_US / 1e6, "x"):
+        assert time_us(bad) is None
+    for epoch in (0, 100_000_000_000, 1_797_000_000_000_000):  # a monotonic clock, a wall clock
+        last = epoch + 123_456
+        assert timer_due(last, last + 2500, 2000, 500)
+        assert not timer_due(last, last + 2499, 2000, 500)
+
+
+@pytest.mark.parametrize("late_us,due", [(2499, False), (2500, True), (2501, True)])
+def test_backup_timer_at_its_bound(late_us, due):
+    ecu, s = Ecu(EcuConfig()), Sensors()
+    for c in range(4):
+        ecu.handle(s.frame(c), 1.0)
+    ecu.tick(1.0)
+    assert ecu.timer_due(1.0 + late_us / 1e6) is due
+    assert ecu.next_deadline_s() == 1.0025

@@ -30,6 +30,7 @@ from faultloop_support import (
 
 from firmware_py import EcuState
 from sim_plant.closedloop import faults as F
+from sim_plant.closedloop.node import COMMAND_TIMEOUT_S
 
 # --- invalid frames: dropped, counted by reason, never used ------------------------------------
 
@@ -115,23 +116,24 @@ def _first(cmds, t_from, pred):
     return next(t for t, cur, mode in cmds if t >= t_from - EPS and pred(cur, mode))
 
 
-@pytest.mark.parametrize("stale_cycles", [10, 25])
-def test_silent_corner_reaches_failsafe_within_the_timeout_and_recovers(stale_cycles):
+@pytest.mark.parametrize("timeout_ms", [12.0, 6.0])
+def test_silent_corner_reaches_failsafe_within_the_timeout_and_recovers(timeout_ms):
     t0, t1 = 0.5, 0.8
-    cfg = CFG.replace(stale_cycles=stale_cycles)
+    cfg = CFG.replace(sensor_timeout_ms=timeout_ms)
     res, probe = run([F.SensorSilent(corner=1, start_s=t0, end_s=t1)], 1.0, config=cfg)
     cmds = probe.commands()
     fr = probe.sensor_frames(1)
     t_last = max(t for t, _ in fr if t < t0)
     t_fs = _first(cmds, t0, lambda cur, mode: mode == EcuState.DEGRADED)
     detect_s = t_fs - t_last
+    bound = cfg.sensor_fault_time_ms() / 1e3
     print(
-        f"\nstale_cycles={stale_cycles}: FR fail-safe {detect_s * 1e3:.1f} ms after its last frame "
-        f"({(t_fs - t0) * 1e3:.1f} ms after the first missing one); {stale_cycles} cycles of "
-        f"{1e3 * PERIOD_S:g} ms would be {1e3 * stale_cycles * PERIOD_S:g} ms"
+        f"\nsensor_timeout_ms={timeout_ms:g}: FR fail-safe {detect_s * 1e3:.1f} ms after its last frame "
+        f"({(t_fs - t0) * 1e3:.1f} ms after the first missing one); bound {bound * 1e3:g} ms, the "
+        f"driver's command timeout {COMMAND_TIMEOUT_S * 1e3:g} ms"
     )
-    bound = stale_cycles * (PERIOD_S + cfg.backup_margin_s) + PERIOD_S
-    assert stale_cycles * PERIOD_S - EPS <= detect_s <= bound + EPS
+    assert timeout_ms / 1e3 - EPS <= detect_s <= bound + PERIOD_S + EPS  # + one period: lockstep
+    assert detect_s < COMMAND_TIMEOUT_S  # before the driver's own reaction to a lost ECU
     for t, cur, mode in cmds:
         if t_fs - EPS <= t < t1 - EPS:
             assert mode == EcuState.DEGRADED and cur[1] == pytest.approx(FS_A, abs=LSB_A / 2)

@@ -38,6 +38,8 @@ CMD_ID = M.frame_id("DMP_Command")
 TST_ID = M.frame_id("TST_Command")
 MATRIX_IDS = sorted(m.frame_id for m in M.db.messages)
 SENSOR_IDS = {M.frame_id(f"SNS_{c}_{k}") for c in CORNERS for k in ("Velocity", "Accel")}
+#: The ECU's own frames: received from the bus, they are a second ECU (a fault, not a no-op)
+OWN_IDS = {M.frame_id(n) for n in ("DMP_Command", "ECU_Status", "ECU_Faults")}
 LSB_A = M.signal("DMP_Command", "CurrentSetpointFL_A").scale
 PERIOD_S = EcuConfig().period_s
 FUZZ = settings(derandomize=True, deadline=None, database=None, max_examples=500)
@@ -224,7 +226,7 @@ configs = st.builds(
         slew_rate_a_per_s=slew,
         input_kinds=kinds,
         failsafe_current_a=fs,
-        stale_cycles=stale,
+        sensor_timeout_ms=2.0 * stale,
         recovery_frames=rec,
         startup_timeout_s=0.05,
     ),
@@ -232,7 +234,7 @@ configs = st.builds(
     st.sampled_from((0.0, 5.0, 100.0)),
     st.tuples(*[st.sampled_from(("velocity", "accel", "auto"))] * 4),
     st.floats(0.0, 0.5),
-    st.integers(1, 12),
+    st.integers(1, 8),  # sensor timeout in cycles of 2 ms: up to 16 ms (17.5 ms is the bound)
     st.integers(1, 12),
 )
 
@@ -373,7 +375,9 @@ small_v = st.floats(-0.3, 0.3)
 def test_frames_that_fail_e2e_are_never_used(steps):
     """Genuine frames every cycle (unless skipped), invalid copies of them with other contents:
     each corner's setpoint is the fail-safe current or the law of its last genuine frame."""
-    cfg = EcuConfig(input_kinds=("velocity",) * 4, recovery_frames=3, stale_cycles=4, startup_timeout_s=0.02)
+    cfg = EcuConfig(
+        input_kinds=("velocity",) * 4, recovery_frames=3, sensor_timeout_ms=8.0, startup_timeout_s=0.02
+    )
     ecu = Ecu(cfg)
     fs_raw = ecu.limits.raw_of(cfg.failsafe_current_a)
     traffic = Traffic()
@@ -401,7 +405,7 @@ def test_frames_that_fail_e2e_are_never_used(steps):
 non_inputs = st.one_of(
     st.builds(
         lambda fid, data: can.Message(arbitration_id=fid, data=data, is_extended_id=False),
-        st.integers(0, 0x7FF).filter(lambda i: i not in SENSOR_IDS and i != TST_ID),
+        st.integers(0, 0x7FF).filter(lambda i: i not in SENSOR_IDS and i not in OWN_IDS and i != TST_ID),
         st.binary(max_size=8),
     ),
     st.builds(
@@ -419,7 +423,12 @@ non_inputs = st.one_of(
     ),
     st.builds(
         lambda v, k: M.message_for(v, k),
-        typed_values.filter(lambda v: not isinstance(v, (CornerVelocity, CornerAccel, DiagnosticRequest))),
+        typed_values.filter(
+            lambda v: (
+                not isinstance(v, (CornerVelocity, CornerAccel, DiagnosticRequest, DamperCommand, EcuStatus))
+                and M.encode(v, 0)[0] not in OWN_IDS
+            )
+        ),
         st.integers(0, 14),
     ),
 )
@@ -434,7 +443,8 @@ non_inputs = st.one_of(
     )
 )
 def test_frames_that_are_not_inputs_change_nothing(steps):
-    """The same sensor traffic with and without foreign frames: identical DMP_Command frames."""
+    """The same sensor traffic with and without foreign frames: identical DMP_Command frames.
+    (Frames with the ECU's own IDs are not foreign: see test_ecu_core's second-ECU test.)"""
 
     def run(with_junk: bool):
         ecu, traffic, out = Ecu(EcuConfig(recovery_frames=3)), Traffic(), []

@@ -49,11 +49,20 @@ def test_check_config_good(capsys):
     assert "ok" in out and "skyhook" in out
 
 
+def test_check_config_rate_override_warns_and_the_bus_load_still_holds(tmp_path, capsys):
+    p = tmp_path / "fast.toml"
+    p.write_text("[control]\nrate_hz = 1000\nrate_override = true\n")
+    assert main(["check-config", str(p)]) == 1
+    warning, error = capsys.readouterr().err.splitlines()
+    assert "warning" in warning and "allowed by control.rate_override" in warning
+    assert "control.rate_hz: worst-case bus load 130.6 %" in error
+
+
 @pytest.mark.parametrize(
     "text,message",
     [
         ("[control]\nkd = -1\n", "control.kd: must be >= 0, got -1"),
-        ("[control]\nrate_hz = 1000\n", "control.rate_hz: worst-case bus load 130.6 %"),
+        ("[control]\nrate_hz = 1000\n", "control.rate_hz: must be the DBC's command rate 500 Hz"),
         ("[[[\n", "invalid TOML"),
     ],
 )

@@ -48,16 +48,23 @@ class SilResult:
 def ecu_config_for(spec, rate_hz: float, base=None):
     """The firmware configuration that a ``--control`` spec describes."""
     from firmware_py import EcuConfig
+    from firmware_py.config import dbc_control_rate_hz
 
     if spec.name == "passive":
         raise ValueError("--control passive needs no ECU: use `mr-sim run --control passive`")
     cfg = base or EcuConfig()
-    return cfg.replace(law=spec.name, gains=spec.gains, control_rate_hz=float(rate_hz))
+    # a simulated rate other than the DBC's command cycle is a bench setting: allowed explicitly
+    other_rate = round(1e6 / float(rate_hz)) != round(1e6 / dbc_control_rate_hz())
+    return cfg.replace(
+        law=spec.name,
+        gains=spec.gains,
+        control_rate_hz=float(rate_hz),
+        rate_override=cfg.rate_override or other_rate,
+    )
 
 
-#: Timer cycles (one period plus the margin apart) before a corner is stale, for an ECU process
-#: in lockstep with the plant: 250 is a second of plant pause at 500 Hz.
-LOCKSTEP_STALE_CYCLES = 250
+#: Sensor timeout of an ECU process in lockstep with the plant: a second of plant pause.
+LOCKSTEP_SENSOR_TIMEOUT_MS = 1000.0
 
 
 def lockstep_ecu_config(cfg):
@@ -65,10 +72,13 @@ def lockstep_ecu_config(cfg):
     the wall clock, sets the pace, but the ECU process keeps its own wall clock: its back-up timer
     is set to the longest the ECU allows (one period beyond the cycle), so that it rarely races
     the plant, and a pause of the plant (a descheduled process, a slow guest) must not look like
-    silent sensors, so staleness takes LOCKSTEP_STALE_CYCLES timer cycles. Only the bench's timing
-    changes: the law, limits and validity checks are the configured ones."""
+    silent sensors, so staleness takes LOCKSTEP_SENSOR_TIMEOUT_MS (beyond the driver's command
+    timeout: ``safety.bench_timing``). Only the bench's timing changes: the law, limits and validity
+    checks are the configured ones."""
     return cfg.replace(
-        backup_margin_s=cfg.period_s, stale_cycles=max(cfg.stale_cycles, LOCKSTEP_STALE_CYCLES)
+        backup_margin_s=cfg.period_s,
+        sensor_timeout_ms=max(cfg.sensor_timeout_ms, LOCKSTEP_SENSOR_TIMEOUT_MS),
+        bench_timing=True,
     )
 
 

@@ -28,13 +28,19 @@ from can_dbc.codec import (
     default_matrix,
 )
 
-SENSOR_OK, SENSOR_SATURATED = 0, 2
-DRIVER_OFF, DRIVER_ACTIVE, DRIVER_TIMEOUT = 0, 1, 2
+_M = default_matrix()
+#: SensorStatus and DriverState values, from the DBC's value tables.
+SENSOR_OK = _M.value_of("SNS_FL_Velocity", "SensorStatus", "Ok")
+SENSOR_SATURATED = _M.value_of("SNS_FL_Velocity", "SensorStatus", "Saturated")
+SENSOR_FAULT = _M.value_of("SNS_FL_Velocity", "SensorStatus", "Fault")
+DRIVER_OFF = _M.value_of("DRV_Status", "DriverState", "Off")
+DRIVER_ACTIVE = _M.value_of("DRV_Status", "DriverState", "Active")
+DRIVER_TIMEOUT = _M.value_of("DRV_Status", "DriverState", "CommandTimeout")
 
-#: InputCounterEcho of an ECU that has accepted no sensor frame yet.
-NO_ECHO = 15
-#: Default command timeout of the driver: 10 control cycles at 500 Hz.
-COMMAND_TIMEOUT_S = 0.020
+#: InputCounterEcho of an ECU that has accepted no sensor frame yet (the DBC's NoInput value).
+NO_ECHO = _M.no_input_counter
+#: Command timeout of the driver: the DBC's MrRxTimeoutTime of DMP_Command.
+COMMAND_TIMEOUT_S = _M.rx_timeout_s("DMP_Command")
 
 
 @dataclass(frozen=True)
@@ -84,7 +90,7 @@ class SensorNode:
         for x, (lo, hi) in zip((body, wheel), self._limits[kind]):
             x = x + bias + (self._rng.gauss(0.0, noise) if noise > 0 else 0.0)
             if not math.isfinite(x):
-                x, status = 0.0, 3
+                x, status = 0.0, SENSOR_FAULT
             elif x < lo or x > hi:
                 x, status = min(max(x, lo), hi), SENSOR_SATURATED
             out.append(x)
@@ -133,12 +139,15 @@ class DamperDriver:
         self.command_timeout_s = command_timeout_s
         self.supply_voltage_v = supply_voltage_v
         self._cmd_id = self.matrix.frame_id("DMP_Command")
-        self._counters = e2e.CounterTracker()
+        # after a silence of the command timeout, re-synchronise on the counter (it may have wrapped)
+        self._counters = e2e.CounterTracker(resync_after_us=round(command_timeout_s * 1e6))
+        self._i_max_a = self.matrix.signal("DMP_Command", "CurrentSetpointFL_A").maximum
+        self._coil_max_a = self.matrix.signal("DRV_Status", "CoilCurrentFL_A").maximum
         self._setpoints = (0.0, 0.0, 0.0, 0.0)
         self._last_valid_s: float | None = None
         self._timed_out = True
         self.last_mode = 0
-        self.last_echo = NO_ECHO  # InputCounterEcho of the last valid command
+        self.last_echo = self.matrix.no_input_counter  # InputCounterEcho of the last valid command
         self.counters = DriverCounters()
         self._tx_counter = {"DRV_Status": 0, "DRV_Faults": 0}
         self._next_tx = {"DRV_Status": 0.0, "DRV_Faults": 0.0}
@@ -154,16 +163,14 @@ class DamperDriver:
         if d.status is not FrameStatus.OK:
             self._reject(d.status.name)
             return False
-        if self.timed_out(now_s):  # after a silence, re-synchronise on the counter (it may have wrapped)
-            self._counters.forget(self._cmd_id)
-        cs = self._counters.update(self._cmd_id, d.counter)
+        cs = self._counters.update(self._cmd_id, d.counter, round(now_s * 1e6))
         if cs in (e2e.CounterStatus.REPEATED, e2e.CounterStatus.INVALID):
             self._reject(f"COUNTER_{cs.name}")
             return False
         if cs is e2e.CounterStatus.SKIPPED:  # commands were lost; this one is fresh and valid
             self.counters.lost += 1
         cmd: DamperCommand = d.value
-        self._setpoints = tuple(min(max(i, 0.0), 0.5) for i in cmd.currents_a)
+        self._setpoints = tuple(min(max(i, 0.0), self._i_max_a) for i in cmd.currents_a)
         self.last_mode = cmd.mode
         self.last_echo = cmd.input_counter
         self._last_valid_s = now_s
@@ -196,7 +203,7 @@ class DamperDriver:
             self._next_tx[name] = now_s + self.matrix.cycle_time_s(name)
             if name == "DRV_Status":
                 cur = coil_currents_a if coil_currents_a is not None else self.setpoints(now_s)
-                cur = tuple(min(max(float(i), 0.0), 1.023) for i in cur)
+                cur = tuple(min(max(float(i), 0.0), self._coil_max_a) for i in cur)
                 state = DRIVER_TIMEOUT if timeout else DRIVER_ACTIVE
                 value = DriverStatus(cur, round(self.supply_voltage_v, 1), state)
             else:
