@@ -1,0 +1,287 @@
+"""A second sender on the bus: spoofed and replayed sensor frames, a second ECU, tester frames.
+
+E2E Profile 1 authenticates nothing: anyone who reads the DBC computes the CRC and continues the
+alive counter. The attacks below are the ones that steered FL before (two frames with counters
+x, x+1 before each genuine one; a replay with counter = last + 1); the ECU must make the corner
+invalid and never follow an injected value for more than one cycle. The traffic goes through the
+shell's order of events (``runloop.step``), with times on a microsecond grid.
+"""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from can_dbc import e2e
+from can_dbc.codec import CornerVelocity, DiagnosticRequest, default_matrix
+from firmware_py import Ecu, EcuConfig, EcuState
+from firmware_py import TesterCommand as Cmd
+from firmware_py.runloop import step
+from firmware_py.testing import commands
+
+M = default_matrix()
+CFG = EcuConfig(input_kinds=("velocity",) * 4)
+PERIOD_US = CFG.period_us
+FS_A = CFG.failsafe_current_a
+GENUINE_MPS = 0.2  # skyhook: 3 * 0.2^2 = 0.12 A
+INJECTED_MPS = 1.0  # skyhook: 3 A, clamped to 0.5 A: what the attacker wants on FL
+GENUINE_A, INJECTED_A = 0.12, 0.5
+FL_FAULT = M.value_table("ECU_Faults", "CornerFaultFL")
+
+
+class Bus:
+    """Genuine sensors every period, plus whatever an attack adds; the ECU behind runloop.step."""
+
+    def __init__(self, ecu: Ecu) -> None:
+        self.ecu = ecu
+        self.counter = [0, 0, 0, 0]
+        self.fl_last = None  # counter of the last genuine FL frame
+        self.sent: list = []  # (t_us, frames the ECU sent)
+
+    def at(self, t_us: int, msg) -> None:
+        self.sent.append((t_us, step(self.ecu, msg, t_us / 1e6)))
+
+    def genuine(self, t_us: int, corners=range(4)) -> None:
+        for c in corners:
+            k = self.counter[c]
+            self.counter[c] = e2e.next_counter(k)
+            if c == 0:
+                self.fl_last = k
+            self.at(t_us, M.message_for(CornerVelocity(c, GENUINE_MPS, 0.0), k, t_us / 1e6))
+
+    def fl_commands(self):
+        return [(t, cmd.currents_a[0], cmd.mode) for t, fr in self.sent for cmd in commands(M, fr)]
+
+
+def injected(counter: int, t_us: int):
+    return M.message_for(CornerVelocity(0, INJECTED_MPS, 0.0), counter % e2e.COUNTER_MODULO, t_us / 1e6)
+
+
+def running(cycles: int = 20) -> tuple[Bus, int]:
+    bus = Bus(Ecu(CFG))
+    t = 1_000_000
+    for _ in range(cycles):
+        bus.genuine(t)
+        t += PERIOD_US
+    assert bus.ecu.state is EcuState.RUNNING
+    return bus, t
+
+
+def followed_cycles(bus: Bus, since_us: int) -> int:
+    return sum(1 for t, i, _ in bus.fl_commands() if t >= since_us and i == pytest.approx(INJECTED_A))
+
+
+def assert_fl_invalid(bus: Bus) -> None:
+    ecu = bus.ecu
+    assert "second_sender:FL" in ecu.active_faults
+    assert ecu.state is EcuState.DEGRADED and ecu.setpoints_a[0] == pytest.approx(FS_A)
+    assert ecu.setpoints_a[1:] == pytest.approx((GENUINE_A,) * 3, abs=1e-3)  # the others keep control
+    assert ecu._corner_fault(ecu._corners[0]) == FL_FAULT["SecondSender"]
+    assert ecu.counters.second_sender_events >= 1
+
+
+# --- the attacks of the report, reproduced ------------------------------------------------------
+
+
+@pytest.mark.parametrize("smart", [False, True], ids=["random_x", "x_is_last_plus_1"])
+def test_two_frames_x_and_x_plus_1_before_each_genuine_one_never_steer_fl(smart):
+    """Before: the second injected frame was accepted every cycle, the genuine one rejected, and FL
+    followed the attacker (0.5 A) while the ECU stayed Running."""
+    bus, t = running()
+    rng = random.Random(11)
+    t_attack = t
+    for _ in range(50):
+        x = bus.fl_last + 1 if smart else rng.randrange(15)
+        bus.at(t - 300, injected(x, t - 300))
+        bus.at(t - 200, injected(x + 1, t - 200))
+        bus.genuine(t)
+        t += PERIOD_US
+    n = followed_cycles(bus, t_attack)
+    print(
+        f"\nburst attack ({'x = last + 1' if smart else 'random x'}): FL followed the injected value in {n} cycle(s)"
+    )
+    assert n <= 1
+    assert_fl_invalid(bus)
+
+
+@pytest.mark.parametrize("phase_us", [100, 1000, 1900])
+def test_a_replay_with_counter_last_plus_1_never_steers_fl(phase_us):
+    """One frame per period, ``phase_us`` after the genuine one, carrying the next counter: before,
+    it was accepted and the genuine frame rejected as a repeat."""
+    bus, t = running()
+    t_attack = t
+    for _ in range(50):
+        bus.genuine(t)
+        bus.at(t + phase_us, injected(bus.fl_last + 1, t + phase_us))
+        t += PERIOD_US
+    n = followed_cycles(bus, t_attack)
+    print(f"\nreplay {phase_us} us after the genuine frame: FL followed the injected value in {n} cycle(s)")
+    assert n <= 1
+    assert_fl_invalid(bus)
+
+
+def test_second_sender_is_reported_in_ecu_faults_and_counted():
+    bus, t = running()
+    for _ in range(3):
+        bus.at(t - 200, injected(bus.fl_last + 1, t - 200))
+        bus.at(t - 100, injected(bus.fl_last + 2, t - 100))
+        bus.genuine(t)
+        t += PERIOD_US
+    for _ in range(60):  # past the next ECU_Faults frame (100 ms)
+        bus.genuine(t)
+        t += PERIOD_US
+    faults = [M.decode_message(f).value for _, fr in bus.sent for f in fr if f.arbitration_id == 0x131]
+    assert faults[-1].corner_fault[0] == FL_FAULT["SecondSender"] and faults[-1].corner_fault[1:] == (0, 0, 0)
+    status = [M.decode_message(f).value for _, fr in bus.sent for f in fr if f.arbitration_id == 0x130]
+    assert status[-1].corner_invalid[0]
+    assert bus.ecu.counters.second_sender_events >= 3
+
+
+# --- the hold: intrusion_hold_ms after the last evidence, then a run of good frames ------------------
+
+
+@pytest.mark.parametrize("after_us,held", [(-1, True), (0, False)])
+def test_the_corner_stays_invalid_until_the_hold_after_the_last_evidence(after_us, held):
+    ecu = Ecu(CFG.replace(intrusion_hold_ms=100.0, recovery_frames=3))
+    bus = Bus(ecu)
+    t = 1_000_000
+    for _ in range(20):
+        bus.genuine(t)
+        t += PERIOD_US
+    bus.at(t - 200, injected(bus.fl_last + 1, t - 200))
+    bus.at(t - 100, injected(bus.fl_last + 2, t - 100))
+    assert ecu.counters.second_sender_events == 0  # both continue the counter: no evidence yet...
+    bus.genuine(t)  # ...until the genuine frame fails the counter check, 3 frames within 1.5 cycles
+    assert ecu.counters.second_sender_events == 1 and "second_sender:FL" in ecu.active_faults
+    t += PERIOD_US
+    bus.genuine(t)  # its window still holds the rejected frame: evidence once more
+    assert ecu.counters.second_sender_events == 2
+    end = t + ecu.config.intrusion_hold_us  # one hold after the last evidence
+    t += PERIOD_US
+    bus.genuine(t)
+    assert ecu.counters.second_sender_events == 2  # a cycle later the windows are clean
+    t += PERIOD_US
+    while t < end + after_us:
+        bus.genuine(t)
+        t += PERIOD_US
+    bus.genuine(end + after_us)
+    assert ("second_sender:FL" in ecu.active_faults) is held
+    assert ecu.state is (EcuState.DEGRADED if held else EcuState.RUNNING)
+
+
+# --- one sender never looks like two ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("loss", [0.0, 0.1, 0.3])
+def test_one_sender_with_loss_and_jitter_is_never_taken_for_two(loss):
+    """Lost frames (counter jumps) and a receive jitter of up to +-0.45 ms: no evidence."""
+    bus, t = running()
+    rng = random.Random(5)
+    for _ in range(5000):
+        for c in range(4):
+            k = bus.counter[c]
+            bus.counter[c] = e2e.next_counter(k)
+            if rng.random() >= loss:
+                tj = t + rng.randint(-450, 450)
+                bus.at(tj, M.message_for(CornerVelocity(c, GENUINE_MPS, 0.0), k, tj / 1e6))
+        t += PERIOD_US
+    assert bus.ecu.counters.second_sender_events == 0
+    assert not any(f.startswith("second_sender") for f in bus.ecu.active_faults)
+
+
+def test_a_backlog_after_a_stall_is_not_a_second_sender():
+    """30 frames per ID read at once after a stall of the receiver: dense, but one counter."""
+    bus, t = running()
+    for _ in range(30):
+        bus.genuine(t)  # all at the same instant
+    assert bus.ecu.counters.second_sender_events == 0
+
+
+def test_an_injected_frame_right_after_the_cycle_is_never_used():
+    bus, t = running()
+    t_attack = t
+    for _ in range(20):
+        bus.genuine(t)
+        x = bus.fl_last + 1
+        bus.at(t + 50, injected(x, t + 50))
+        bus.at(t + 60, injected(x + 1, t + 60))
+        t += PERIOD_US
+    assert followed_cycles(bus, t_attack) == 0
+    assert_fl_invalid(bus)
+
+
+# --- a second ECU: frames with the ECU's own IDs from the bus ----------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["DMP_Command", "ECU_Status", "ECU_Faults"])
+def test_a_second_ecu_is_reported_and_the_ecu_holds_failsafe(name):
+    bus, t = running()
+    other = Ecu(CFG)
+    frames = other.tick(t / 1e6)
+    msg = next(f for f in frames if f.arbitration_id == M.frame_id(name))
+    bus.at(t, msg)
+    bus.genuine(t + 10)
+    ecu = bus.ecu
+    assert "second_ecu" in ecu.active_faults and ecu.state is EcuState.FAILSAFE
+    assert ecu.setpoints_a == (FS_A,) * 4 and ecu.counters.second_ecu_frames == 1
+    for _ in range(60):
+        t += PERIOD_US
+        bus.genuine(t)
+    faults = [M.decode_message(f).value for _, fr in bus.sent for f in fr if f.arbitration_id == 0x131]
+    assert faults[-1].second_ecu
+
+
+@pytest.mark.parametrize("after_us,held", [(-1, True), (0, False)])
+def test_second_ecu_fault_ends_one_hold_after_its_last_frame(after_us, held):
+    ecu = Ecu(CFG.replace(intrusion_hold_ms=50.0))
+    bus = Bus(ecu)
+    t = 1_000_000
+    for _ in range(20):
+        bus.genuine(t)
+        t += PERIOD_US
+    bus.at(t, Ecu(CFG).tick(0.0)[0])
+    end = t + ecu.config.intrusion_hold_us
+    while t < end + after_us - PERIOD_US:
+        t += PERIOD_US
+        bus.genuine(t)
+    bus.genuine(end + after_us)
+    assert ("second_ecu" in ecu.active_faults) is held
+    assert ecu.state is (EcuState.FAILSAFE if held else EcuState.RUNNING)
+
+
+def test_two_instances_that_hear_each_other_both_command_the_failsafe_current():
+    a, b = Ecu(CFG), Ecu(CFG)
+    t = 1.0
+    out_a = a.tick(t)
+    out_b = b.tick(t)
+    for f in out_b:
+        a.handle(f, t + 1e-4)
+    for f in out_a:
+        b.handle(f, t + 1e-4)
+    t += 0.002
+    for e in (a, b):
+        cmd = commands(M, e.tick(t))[0]
+        assert cmd.currents_a == (FS_A,) * 4 and cmd.mode == EcuState.FAILSAFE
+
+
+# --- TST_Command only towards safety -----------------------------------------------------------------
+
+
+def test_tst_command_can_force_but_never_release_failsafe_or_reset_counters():
+    bus, t = running()
+    ecu = bus.ecu
+    ecu.handle(M.message_for(DiagnosticRequest(int(Cmd.FORCE_FAILSAFE)), 0), t / 1e6)
+    bus.genuine(t)
+    assert ecu.state is EcuState.FAILSAFE
+    rejected_before = ecu.counters.rejected_total
+    for k, cmd in enumerate((Cmd.RELEASE_FAILSAFE, Cmd.RESET_COUNTERS, Cmd.RELEASE_FAILSAFE), start=1):
+        ecu.handle(M.message_for(DiagnosticRequest(int(cmd)), k), t / 1e6)
+    t += PERIOD_US
+    bus.genuine(t)
+    assert ecu.state is EcuState.FAILSAFE and ecu.tester_failsafe
+    assert ecu.counters.tester_refused == 3 and ecu.counters.rejected_total == rejected_before
+    ecu.release_failsafe()  # what the diagnostic server calls after security access
+    t += PERIOD_US
+    bus.genuine(t)
+    assert ecu.state is EcuState.RUNNING
