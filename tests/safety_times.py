@@ -33,8 +33,8 @@ class Reaction:
 
 
 class Bench:
-    def __init__(self, cfg: EcuConfig = CFG, law=None) -> None:
-        self.ecu = Ecu(cfg, law=law)
+    def __init__(self, cfg: EcuConfig | None = None, law=None) -> None:
+        self.ecu = Ecu(cfg if cfg is not None else CFG, law=law)
         self.counter = [0, 0, 0, 0]
         self.out: list[tuple[int, DamperCommand]] = []
 
