@@ -499,11 +499,12 @@ class Ecu:
         self._faults_counter = e2e.next_counter(self._faults_counter)
         return msg
 
-    def is_own_output(self, msg) -> bool:
-        """``msg`` carries one of the ECU's own IDs and is marked as sent (``is_rx`` False): in a
-        log, this ECU's output. On a live bus (vcan marks frames of other processes on the host as
-        not received too) every such frame is another sender's: :meth:`handle` takes it as one."""
-        return getattr(msg, "is_rx", True) is False and getattr(msg, "arbitration_id", None) in self._own_ids
+    def sends_id(self, frame_id) -> bool:
+        """``frame_id`` is one of the IDs this ECU sends (DMP_Command, ECU_Status, ECU_Faults). On
+        a live bus a frame with one of them is another sender's (:meth:`handle` takes it as the
+        fault ``second_ecu``); in a recorded log it is the recorded ECU's output, which a replay
+        leaves out."""
+        return frame_id in self._own_ids
 
     # --- what the shell tells the core --------------------------------------------------------
     def note_bus_state(self, code: int) -> None:

@@ -161,14 +161,14 @@ def replay(
 ) -> Iterator[can.Message]:
     """The frames ``ecu`` would have sent for a recorded stream, time from the log's timestamps.
 
-    Frames with the ECU's own IDs marked as sent (``is_rx`` False, as ``mr-ecu run --log`` writes
-    them) are the recorded output and are skipped; received ones are another ECU's, a fault.
+    Frames with the ECU's own IDs are the recorded output and are skipped (a second ECU in the
+    recording is therefore not replayed as one).
     Like the run loop: each frame is handled at its timestamp and a cycle runs when the core
     says it is due; the back-up timer's cycles in a gap are emitted at their deadlines (at most
     ``max_timer_cycles`` in a row, so an hour-long gap does not become two million cycles)."""
     t0 = None  # the core runs on time since the first frame: small numbers keep microseconds exact
     for msg in messages:
-        if ecu.is_own_output(msg):  # the recorded ECU's output, not an input of the replayed one
+        if ecu.sends_id(msg.arbitration_id):  # the recorded ECU's output, not an input of this one
             continue
         if t0 is None:
             t0 = msg.timestamp

@@ -209,9 +209,7 @@ def test_a_frame_with_the_ecus_own_id_from_the_bus_is_a_second_ecu():
     assert "second_ecu" in ecu.active_faults and ecu.state is EcuState.FAILSAFE
     assert commands(M, frames)[0].currents_a == (0.25,) * 4
     assert ecu.counters.second_ecu_frames == 1
-    assert ecu.is_own_output(other[0]) is False  # received (is_rx True): not this ECU's own output
-    other[0].is_rx = False
-    assert ecu.is_own_output(other[0])
+    assert ecu.sends_id(other[0].arbitration_id) and not ecu.sends_id(M.frame_id("SNS_FL_Velocity"))
 
 
 def tst_frame(counter: int, cmd: Cmd) -> can.Message:
