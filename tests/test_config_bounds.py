@@ -83,6 +83,22 @@ def test_lockstep_bench_configuration_is_explicit():
     assert Ecu(cfg).warnings  # allowed, and said so
 
 
+def test_the_spawned_ecus_file_reads_back_with_its_overrides(tmp_path, capsys):
+    """What sim_plant writes for an `mr-ecu run` process: the same configuration, and check-config
+    says which overrides it uses."""
+    from sim_plant.cli.options import ControllerSpec
+    from sim_plant.cli.sil import ecu_config_for, lockstep_ecu_config
+
+    cfg = lockstep_ecu_config(ecu_config_for(ControllerSpec("skyhook", LawGains()), 400.0))
+    assert cfg.rate_override and cfg.bench_timing
+    p = tmp_path / "spawned.toml"
+    p.write_text(cfg.to_toml())
+    assert EcuConfig.from_toml(p) == cfg
+    assert main(["check-config", str(p)]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and all("warning" in line for line in err)
+
+
 @pytest.mark.parametrize(
     "ms,good",
     [
