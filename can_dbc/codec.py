@@ -147,7 +147,7 @@ def _cmd_from(name, s):
 
 
 def _cmd_to(v: DamperCommand):
-    d = {f"CurrentSetpoint{c}_A": v.currents_a[k] for k, c in enumerate(CORNERS)}
+    d: dict[str, Any] = {f"CurrentSetpoint{c}_A": v.currents_a[k] for k, c in enumerate(CORNERS)}
     d["EcuMode"] = v.mode
     d["InputCounterEcho"] = v.input_counter  # None: filled in by Matrix.encode (NoInput)
     return "DMP_Command", d

@@ -265,3 +265,36 @@ def test_state_machine_walk():
     run(N_RECOVER)
     assert path == [R, D, F, D, R, F, F, F, D, R]
     assert ecu.counters.tester_refused == 1
+
+
+# --- the clock: backwards, not a number, a jump forward ---------------------------------------------
+
+
+def test_a_clock_that_goes_back_restarts_the_timeout_and_never_extends_it():
+    """An hour back: the silent corner's last frame now lies in the future. Its timeout runs from
+    the jump, so it is stale one timeout later, not an hour later."""
+    ecu, feed, t = make()
+    back_us = round((t - 3600.0) * 1e6)
+    tick_at(ecu, feed, back_us)
+    assert not ecu.corners[0].stale
+    tick_at(ecu, feed, back_us + TIMEOUT_US - 1)
+    assert not ecu.corners[0].stale
+    tick_at(ecu, feed, back_us + TIMEOUT_US)
+    assert ecu.corners[0].stale and ecu.state is D
+
+
+def test_a_cycle_without_a_usable_time_keeps_only_corners_with_a_frame_of_that_cycle():
+    ecu, feed, t = make()
+    for msg in feed.velocity_frames((0.2,) * 4, (0.0,) * 4, t, (1, 2, 3)):
+        ecu.handle(msg, float("nan"))
+    ecu.tick(float("nan"))
+    assert ecu.corners[0].stale and not any(c.stale for c in ecu.corners[1:])
+    assert ecu.state is D
+
+
+def test_after_a_jump_forward_the_waiting_frames_keep_their_corners():
+    """A stall of 300 ms: the frames read after it are fresh at their receive time, so a cycle run
+    after them finds every corner live (the shell must not run the missed cycles first)."""
+    ecu, feed, t = make()
+    frames = tick_at(ecu, feed, round((t + 0.3) * 1e6), corners=range(4))
+    assert ecu.state is R and sent(ecu, frames) == pytest.approx((0.12,) * 4, abs=LSB / 2)
