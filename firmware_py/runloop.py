@@ -161,18 +161,19 @@ def replay(
 ) -> Iterator[can.Message]:
     """The frames ``ecu`` would have sent for a recorded stream, time from the log's timestamps.
 
-    Frames with the ECU's own IDs are the recorded output and are skipped (a second ECU in the
-    recording is therefore not replayed as one).
+    Frames with the ECU's own IDs are the recorded output: their times pass (timer cycles, the
+    first cycle), their contents are not taken in (a second ECU in the recording is therefore not
+    replayed as one).
     Like the run loop: each frame is handled at its timestamp and a cycle runs when the core
     says it is due; the back-up timer's cycles in a gap are emitted at their deadlines (at most
     ``max_timer_cycles`` in a row, so an hour-long gap does not become two million cycles)."""
     t0 = None  # the core runs on time since the first frame: small numbers keep microseconds exact
     for msg in messages:
-        if ecu.sends_id(msg.arbitration_id):  # the recorded ECU's output, not an input of this one
-            continue
         if t0 is None:
             t0 = msg.timestamp
-        for f in step(ecu, msg, msg.timestamp - t0, max_timer_cycles):
+        # the recorded ECU's output is no input of this one, but its time still passes
+        taken = None if ecu.sends_id(msg.arbitration_id) else msg
+        for f in step(ecu, taken, msg.timestamp - t0, max_timer_cycles):
             yield _shift(f, t0)
 
 
