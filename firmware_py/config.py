@@ -561,7 +561,8 @@ def _check_matrix(c: EcuConfig, matrix) -> tuple[list[str], list[str]]:
         elif x > hi_ms:
             warnings.append(
                 f"safety.sensor_timeout_ms: {x:g} ms, beyond the driver's {drv_s * 1e3:g} ms command timeout "
-                f"less one cycle: allowed by safety.bench_timing (a test bench, never a vehicle)"
+                f"less one cycle: allowed by safety.bench_timing (a test bench, never a vehicle; the "
+                f"second-sender check is off, the bench paces the frames)"
             )
     e = _law_output_error(c, matrix)
     if e:

@@ -116,7 +116,8 @@ class Ecu:
                 sensor_cycle_us[m.frame_id(name)] = to_us(m.cycle_time_s(name) or 0.0)
         # after a silence as long as the sensor timeout the sender's counter may have wrapped
         self._tracker = e2e.CounterTracker(cfg.max_counter_jump, resync_after_us=self._timeout_us)
-        self._senders = SenderMonitor(sensor_cycle_us)
+        # on a lockstep bench the plant, not the DBC cycle, paces the frames: no density evidence
+        self._senders = SenderMonitor({} if cfg.bench_timing else sensor_cycle_us)
         self._state = EcuState.STARTUP
         self._left_startup = False
         self._t_start_us: int | None = None

@@ -285,3 +285,22 @@ def test_tst_command_can_force_but_never_release_failsafe_or_reset_counters():
     t += PERIOD_US
     bus.genuine(t)
     assert ecu.state is EcuState.RUNNING
+
+
+@pytest.mark.parametrize("bench", [True, False])
+def test_a_lockstep_bench_paces_the_frames_itself_so_the_density_check_is_off(bench):
+    """With safety.bench_timing the plant sets the pace (frames of one ID may come 0.5 ms apart),
+    so a lost frame there must not read as a second sender; the warning says the check is off.
+    On a vehicle (no bench timing) the same traffic is two senders' pattern."""
+    ecu = Ecu(CFG.replace(sensor_timeout_ms=1000.0 if bench else 12.0, bench_timing=bench))
+    assert not bench or "second-sender check is off" in ecu.warnings[0]
+    bus = Bus(ecu)
+    t = 1_000_000
+    for k in range(200):
+        if k % 7 == 3:  # a lost frame now and then: the next one skips a counter
+            bus.counter[0] = e2e.next_counter(bus.counter[0])
+            bus.genuine(t, corners=(1, 2, 3))
+        else:
+            bus.genuine(t)
+        t += 500
+    assert (ecu.counters.second_sender_events == 0) is bench
