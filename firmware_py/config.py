@@ -42,7 +42,7 @@ INPUT_KINDS = ("velocity", "accel", "auto")
 FAILSAFE_CURRENT_A = 0.25
 #: Time without a valid frame after which a sensor is lost (its fault-tolerant time, with one
 #: cycle of reaction, stays under the driver's 20 ms command timeout: docs/safety.md).
-SENSOR_TIMEOUT_MS = 12.0
+SENSOR_TIMEOUT_MS = 15.0
 #: How long a corner stays invalid after the last evidence of a second sender on its sensor IDs.
 INTRUSION_HOLD_MS = 1000.0
 INTRUSION_HOLD_MIN_MS, INTRUSION_HOLD_MAX_MS = 10.0, 60_000.0

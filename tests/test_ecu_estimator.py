@@ -128,7 +128,7 @@ def test_ecu_accel_corners_track_the_motion():
 
 def test_auto_corner_switches_from_velocity_to_accel_bumplessly():
     # auto, prefer velocity; bumpless when the accelerometer's recovery run (6 frames of 2 ms) is
-    # over by the time the velocity frames are lost (the 12 ms sensor timeout)
+    # over by the time the velocity frames are lost (the 15 ms sensor timeout)
     ecu = Ecu(EcuConfig(recovery_frames=6))
     feed = SensorFeed()
     t, _ = feed.drive(ecu, 20, body_mps=(0.2,) * 4, wheel_mps=(0.0,) * 4)

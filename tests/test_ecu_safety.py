@@ -14,7 +14,7 @@ LSB = M.signal("DMP_Command", "CurrentSetpointFL_A").scale
 CFG = EcuConfig()
 PERIOD_US = CFG.period_us
 TIMEOUT_US = CFG.sensor_timeout_us
-N_STALE = TIMEOUT_US // PERIOD_US  # cycles of 2 ms without a frame that reach the default timeout
+N_STALE = -(-TIMEOUT_US // PERIOD_US)  # cycles of 2 ms without a frame that reach the default timeout
 N_RECOVER = 10
 S, R, D, F = EcuState.STARTUP, EcuState.RUNNING, EcuState.DEGRADED, EcuState.FAILSAFE
 

@@ -292,7 +292,7 @@ def test_a_lockstep_bench_paces_the_frames_itself_so_the_density_check_is_off(be
     """With safety.bench_timing the plant sets the pace (frames of one ID may come 0.5 ms apart),
     so a lost frame there must not read as a second sender; the warning says the check is off.
     On a vehicle (no bench timing) the same traffic is two senders' pattern."""
-    ecu = Ecu(CFG.replace(sensor_timeout_ms=1000.0 if bench else 12.0, bench_timing=bench))
+    ecu = Ecu(CFG.replace(sensor_timeout_ms=1000.0 if bench else 15.0, bench_timing=bench))
     assert not bench or "second-sender check is off" in ecu.warnings[0]
     bus = Bus(ecu)
     t = 1_000_000

@@ -116,7 +116,7 @@ def _first(cmds, t_from, pred):
     return next(t for t, cur, mode in cmds if t >= t_from - EPS and pred(cur, mode))
 
 
-@pytest.mark.parametrize("timeout_ms", [12.0, 6.0])
+@pytest.mark.parametrize("timeout_ms", [15.0, 6.0])
 def test_silent_corner_reaches_failsafe_within_the_timeout_and_recovers(timeout_ms):
     t0, t1 = 0.5, 0.8
     cfg = CFG.replace(sensor_timeout_ms=timeout_ms)
