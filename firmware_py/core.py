@@ -29,6 +29,7 @@ invalid (fail-safe current) until ``intrusion_hold_ms`` after the last evidence.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from types import MappingProxyType
 
@@ -228,7 +229,8 @@ class Ecu:
             self._accept(corner, src, value, now_us)
             self._input_counter = dec.counter
         elif frame_id in self._drv_ids:
-            reason = self._actuator.on_frame(frame_id, value, dec.counter, now)
+            now_s = now_us / 1e6 if now_us is not None else math.nan  # the monitor's own clock rule
+            reason = self._actuator.on_frame(frame_id, value, dec.counter, now_s)
             if reason is not None:
                 self._reject(reason, None)
         elif frame_id == self._tst_id:

@@ -37,7 +37,7 @@ def sent(ecu: Ecu, frames) -> tuple[float, ...]:
 
 def tick_at(ecu: Ecu, feed: SensorFeed, t_us: int, corners=(1, 2, 3)) -> list:
     t = t_us / 1e6
-    for msg in feed.velocity_frames((0.2,) * 4, (0.0,) * 4, t, corners):
+    for msg in feed.velocity_frames((0.2,) * 4, (0.0,) * 4, t, corners) + feed.driver_frames(ecu, t):
         ecu.handle(msg, t)
     return ecu.tick(t)
 

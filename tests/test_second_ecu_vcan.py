@@ -15,7 +15,7 @@ import pytest
 
 from can_dbc.codec import default_matrix
 from firmware_py import EcuConfig, EcuState
-from sim_plant.cli.sil import spawn_ecu
+from sim_plant.closedloop.session import spawn_ecu
 
 pytestmark = pytest.mark.vcan
 
