@@ -86,8 +86,8 @@ def test_lockstep_bench_configuration_is_explicit():
 def test_the_spawned_ecus_file_reads_back_with_its_overrides(tmp_path, capsys):
     """What sim_plant writes for an `mr-ecu run` process: the same configuration, and check-config
     says which overrides it uses."""
-    from sim_plant.offline.spec import ControllerSpec
     from sim_plant.closedloop.session import ecu_config_for, lockstep_ecu_config
+    from sim_plant.offline.spec import ControllerSpec
 
     cfg = lockstep_ecu_config(ecu_config_for(ControllerSpec("skyhook", LawGains()), 400.0))
     assert cfg.rate_override and cfg.bench_timing
