@@ -128,7 +128,7 @@ def cmd_replay(args) -> int:
     import can
 
     from .core import Ecu
-    from .runloop import replay
+    from .runloop import STALL_PERIODS, replay
 
     suffix = _suffix(args.log, "input")
     out = args.out or args.log.with_name(f"{args.log.stem}.ecu{suffix}")
@@ -141,6 +141,11 @@ def cmd_replay(args) -> int:
     if not args.log.is_file():
         raise CliError(f"{args.log}: no such log file")
     n_in = n_out = 0
+    # a log of `mr-ecu run --log` holds the ECU's own commands, at the times its cycles ran: a gap
+    # without them is a stall of that ECU, skipped as its run loop did (see runloop.replay)
+    stall_s = (
+        STALL_PERIODS * cfg.period_s if _has_frame(args.log, ecu.matrix.frame_id("DMP_Command")) else None
+    )
     try:
         reader = can.LogReader(str(args.log))
         writer = can.Logger(str(out))
@@ -154,7 +159,7 @@ def cmd_replay(args) -> int:
                 n_in += 1
                 yield m
 
-        for f in replay(ecu, counted()):
+        for f in replay(ecu, counted(), stall_s=stall_s):
             if args.with_status or f.arbitration_id not in status_ids:
                 writer.on_message_received(f)
                 n_out += 1
@@ -171,6 +176,24 @@ def cmd_replay(args) -> int:
         f"{c.rejected_total} rejected, final state {ecu.state.name}"
     )
     return 0
+
+
+def _has_frame(path: Path, frame_id: int) -> bool:
+    """The log holds a frame of ``frame_id`` (False when it cannot be read: the replay says why)."""
+    import can
+
+    try:
+        reader = can.LogReader(str(path))
+    except Exception:
+        return False
+    try:
+        return any(m.arbitration_id == frame_id and not m.is_error_frame for m in reader)
+    except Exception:
+        return False
+    finally:
+        stop = getattr(reader, "stop", None)
+        if stop:
+            stop()
 
 
 def _open_bus(args, cfg: EcuConfig):
@@ -191,12 +214,40 @@ def _open_bus(args, cfg: EcuConfig):
     try:
         return can.Bus(**kw)
     except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
-        where = ", ".join(f"{k}={v}" for k, v in kw.items()) or "python-can's config"
-        raise CliError(f"cannot open CAN bus ({where}): {exc}") from None
+        raise CliError(_bus_open_error(kw, exc)) from None
+
+
+def _bus_open_error(kw: dict, exc: BaseException) -> str:
+    """One line: what failed and what to do about it."""
+    import errno
+
+    where = ", ".join(f"{k}={v}" for k, v in kw.items()) or "python-can's config"
+    iface, channel = kw.get("interface"), kw.get("channel")
+    n = getattr(exc, "errno", None)
+    if iface is None and "Unknown interface type" in str(exc):
+        return (
+            "no CAN bus given: use --interface and --channel (e.g. --interface socketcan --channel can0), "
+            "a [bus] table in the configuration, or python-can's config file (~/.canrc, CAN_INTERFACE)"
+        )
+    if iface == "socketcan" and n == errno.EAFNOSUPPORT:
+        return (
+            f"cannot open CAN bus ({where}): this kernel has no SocketCAN support (errno 97, address "
+            "family not supported): load it with `modprobe can-raw` (and `modprobe vcan` for a virtual "
+            "bus), or run the test suite's vcan through scripts/with-vcan"
+        )
+    if iface == "socketcan" and n in (errno.ENODEV, errno.ENXIO):
+        return (
+            f"cannot open CAN bus ({where}): no interface {channel!r}: check `ip link show`; create a "
+            f"virtual one with `ip link add dev {channel} type vcan && ip link set up {channel}`"
+        )
+    if iface == "socketcan" and channel is None:
+        return f"cannot open CAN bus ({where}): give the interface with --channel (e.g. can0)"
+    return f"cannot open CAN bus ({where}): {exc}"
 
 
 def cmd_run(args) -> int:
     from .core import Ecu
+    from .logwriter import LogWriter
     from .runloop import BusErrorReporter, run_loop
     from .sdnotify import SystemdNotifier
 
@@ -208,12 +259,13 @@ def cmd_run(args) -> int:
     logger = None
     try:
         if log_path is not None:
-            import can
-
             try:
-                logger = can.Logger(str(log_path))
+                logger = LogWriter.to_file(str(log_path))
             except OSError as exc:
                 raise CliError(f"{log_path}: cannot write log: {exc.strerror or exc}") from None
+            # the writer thread must not keep the loop waiting for the interpreter lock for
+            # the default 5 ms: hand it over within a tenth of a period
+            sys.setswitchinterval(min(sys.getswitchinterval(), cfg.period_s / 10))
         stop = threading.Event()
 
         def on_signal(signum, frame):
@@ -239,8 +291,9 @@ def cmd_run(args) -> int:
                 stop,
                 max_cycles=args.max_cycles,
                 reporter=BusErrorReporter(),
-                log=logger.on_message_received if logger else None,
-                on_cycle=notifier.cycle,
+                log=logger,
+                watchdog=notifier.cycle,
+                dead_bus_s=cfg.bus.dead_restart_s,
             )
         finally:
             notifier.stopping()
@@ -250,6 +303,8 @@ def cmd_run(args) -> int:
         print(
             f"{PROG}: stopped after {stats.cycles} cycles: {stats.received} frames in, {stats.sent} out, "
             f"{c.rejected_total} rejected, {c.cycle_overruns} overruns, {stats.bus_errors} bus errors, "
+            f"{stats.error_frames} error frames, {stats.missed_cycles} missed cycles in {stats.stalls} "
+            f"stall(s), {stats.log_dropped} log frames dropped, "
             f"max cycle {c.max_cycle_time_s * 1e6:.0f} us; final fail-safe frame "
             f"{'sent' if stats.final_frame_sent else 'NOT sent'}",
             file=sys.stderr,
@@ -257,7 +312,12 @@ def cmd_run(args) -> int:
         )
     finally:
         if logger is not None:
-            logger.stop()
+            logger.close()
+            if logger.write_errors:
+                print(
+                    f"{PROG}: {log_path}: {logger.write_errors} frame(s) not written: {logger.first_error}",
+                    file=sys.stderr,
+                )
         bus.shutdown()
     return 0
 

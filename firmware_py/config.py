@@ -11,7 +11,8 @@ TOML layout (every key optional; see ``firmware_py/deploy/ecu.toml``)::
     [inputs]    kind ("velocity" | "accel" | "auto", all corners), prefer, accel_highpass_hz,
                 max_counter_jump (1: a skipped alive counter drops the frame; 2..14 accept jumps),
                 and a sub-table [inputs.corners] with FL/FR/RL/RR = kind per corner
-    [bus]       interface, channel, bitrate (used by ``mr-ecu run`` unless given on the command line)
+    [bus]       interface, channel, bitrate (used by ``mr-ecu run`` unless given on the command line),
+                dead_restart_s (a dead bus this long stops the watchdog pings: systemd restarts)
 """
 
 from __future__ import annotations
@@ -40,6 +41,10 @@ RECOVERY_FRAMES = 10
 STARTUP_TIMEOUT_S = 2.0
 #: Default corner frequency of the accelerometer integrator's high-pass filters.
 ACCEL_HIGHPASS_HZ = 0.1
+#: Dead bus (unusable without a break) after which `mr-ecu run` stops feeding the systemd
+#: watchdog, so that the service is restarted; and its bounds.
+DEAD_BUS_RESTART_S = 3.0
+DEAD_BUS_RESTART_MIN_S, DEAD_BUS_RESTART_MAX_S = 0.1, 600.0
 #: Bounds that keep a configuration physically sensible.
 RATE_MIN_HZ, RATE_MAX_HZ = 1.0, 2000.0
 GAIN_EXPONENT_MAX = 10.0
@@ -63,6 +68,8 @@ class BusConfig:
     interface: str | None = None
     channel: str | None = None
     bitrate: int | None = None
+    #: a bus unusable (link down, bus-off, sends failing) this long stops the watchdog pings
+    dead_restart_s: float = DEAD_BUS_RESTART_S
 
     def kwargs(self) -> dict[str, Any]:
         return {
@@ -153,8 +160,8 @@ class EcuConfig:
             f"max_counter_jump = {self.max_counter_jump}",
         ]
         bus = [f"{k} = {q(v) if isinstance(v, str) else v}" for k, v in self.bus.kwargs().items()]
-        if bus:
-            lines += ["[bus]", *bus]
+        bus.append(f"dead_restart_s = {self.bus.dead_restart_s!r}")
+        lines += ["[bus]", *bus]
         lines += ["[inputs.corners]"] + [f"{c} = {q(k)}" for c, k in zip(CORNERS, self.input_kinds)]
         return "\n".join(lines) + "\n"
 
@@ -166,7 +173,7 @@ _SECTIONS = {
     "control": {"law", "rate_hz", "backup_margin_s", "gather_window_s", "slew_rate_a_per_s", *_GAIN_NAMES},
     "safety": {"failsafe_current_a", "stale_cycles", "recovery_frames", "startup_timeout_s"},
     "inputs": {"kind", "prefer", "accel_highpass_hz", "max_counter_jump", "corners"},
-    "bus": {"interface", "channel", "bitrate"},
+    "bus": {"interface", "channel", "bitrate", "dead_restart_s"},
 }
 
 
@@ -240,6 +247,11 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
         interface=_str(bus["interface"], "bus.interface") if "interface" in bus else None,
         channel=str(bus["channel"]) if "channel" in bus else None,
         bitrate=_int(bus["bitrate"], "bus.bitrate") if "bitrate" in bus else None,
+        **(
+            {"dead_restart_s": _num(bus["dead_restart_s"], "bus.dead_restart_s")}
+            if "dead_restart_s" in bus
+            else {}
+        ),
     )
     return out
 
@@ -327,5 +339,8 @@ def _check(c: EcuConfig):
             yield f"inputs.corners.{corner}: must be one of {', '.join(INPUT_KINDS)}, got {kind!r}"
     if c.auto_prefer not in ("velocity", "accel"):
         yield f"inputs.prefer: must be velocity or accel, got {c.auto_prefer!r}"
+    e = _range("bus.dead_restart_s", c.bus.dead_restart_s, DEAD_BUS_RESTART_MIN_S, DEAD_BUS_RESTART_MAX_S)
+    if e:
+        yield e
     if c.bus.bitrate is not None and not 10_000 <= c.bus.bitrate <= 1_000_000:
         yield f"bus.bitrate: must be in 10000..1000000, got {c.bus.bitrate}"

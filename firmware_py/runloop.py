@@ -1,31 +1,176 @@
-"""The shell around the core: a python-can bus, a clock, the control-rate loop, and replay.
+"""The shell around the core: a python-can bus, a monotonic clock, the control-rate loop, and replay.
 
 ``run_loop`` takes the bus object and the clocks as arguments, so tests drive it with a pair of
 python-can ``virtual`` buses and a fake clock. A cycle is triggered by the arrival of that
 cycle's sensor frames (``Ecu.cycle_due``: every live corner has a fresh frame), with the
 core's back-up timer (period + margin after the last cycle) bounding the receive timeout.
-The compute time of each cycle (the control step and the sends) is measured with ``perf`` and
-handed to the core, which counts overruns (over one period).
 
-Bus errors (``can.CanError``, ``OSError`` from recv or send) are reported on stderr once per
-burst, counted, and retried; the loop never stops on them. When ``stop`` is set the loop sends
-the core's fail-safe frame (a last DMP_Command in FailSafe mode) and returns.
+**The cadence** (:class:`Cadence`, one implementation for the run loop, :func:`replay` and the
+embedded closed loop of ``sim_plant.closedloop.sil``) says which cycles are due; it calls nothing.
+Two cycles are never closer than half a period (:data:`MIN_GAP_PERIODS`): a cycle the frames
+make due sooner is held until then. When the loop finds itself later than a whole period past
+the first cycle it owed (a stall: SIGSTOP, a descheduled process, a clock that jumped), it does
+not replay what it missed: the cycles are counted (``Ecu.note_missed_cycles``, ECU_Faults
+MissedCycles), the frames that queued up meanwhile are handled, and one cycle runs at once with
+the freshest of them.
+
+**Frames** are taken in batches: whatever is queued when the loop wakes (at most
+:data:`MAX_BATCH_FRAMES`) is handled at one time, then at most one cycle runs. Error frames go
+to the bus monitor (:mod:`firmware_py.busmon`), frames a service wants (the diagnostic server)
+to that service, every other frame to the core. No received frame is changed: the log gets a copy.
+
+**The bus** (:class:`firmware_py.busmon.BusMonitor`): error frames, send failures and the link
+make a bus state, told to the core (``Ecu.note_bus_state``, ECU_Faults BusState) and printed on
+stderr when it changes. The ``watchdog`` callback (the systemd notifier) is called after each
+cycle while the loop is healthy: the bus usable, or unusable for less than ``dead_bus_s``. A bus
+dead for longer stops the pings, so that systemd restarts the service.
+
+When ``stop`` is set the loop sends the core's fail-safe frame (a last DMP_Command in FailSafe
+mode) and returns.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import TextIO
+from typing import Protocol, TextIO
 
 import can
 
+from .busmon import BusMonitor, LinkProbe, socketcan_channel
 from .core import Ecu
+from .trigger import us
 
 BUS_ERRORS = (can.CanError, OSError)
+
+#: two cycles are never closer than this many periods
+MIN_GAP_PERIODS = 0.5
+#: the loop counts a stall when it is this many periods late for a cycle it owed
+STALL_PERIODS = 1.0
+#: most frames taken from the bus in one batch
+MAX_BATCH_FRAMES = 4096
+#: most back-up timer cycles a replay runs in one gap of a log (the rest are counted as missed)
+MAX_CATCH_UP_CYCLES = 10_000
+
+
+class LoopService(Protocol):
+    """Something else the loop serves (the diagnostic server): frames it wants, frames it sends."""
+
+    def wants(self, arbitration_id: int) -> bool: ...
+
+    def on_frame(self, msg: can.Message, now_s: float) -> None: ...
+
+    def poll(self, now_s: float) -> list[can.Message]: ...
+
+
+@dataclass(frozen=True)
+class Due:
+    """What the cadence says is due: control cycles to run, in order, at these times, and the
+    cycles that were missed (counted, never run)."""
+
+    cycles: tuple[float, ...] = ()
+    missed: int = 0
+
+
+class Cadence:
+    """When ``ecu`` runs its control cycles; the times are the caller's (a monotonic clock live,
+    a log's timestamps in a replay, the simulated time in the closed loop).
+
+    Per wake-up at time ``t``: :meth:`before` the cycles owed before the frames taken at ``t``
+    (a held-back cycle at the end of its gap, the back-up timer's cycles at their deadlines), or,
+    when the first of them is ``stall_s`` or more in the past, none of them and their count;
+    then the caller hands the frames to the core; then :meth:`after` the cycle those frames make
+    due at ``t`` (none if it must wait for the half-period gap: :meth:`wake_s` then says when).
+    ``stall_s=None`` (replay of a sensor log, the simulated closed loop) runs every timer cycle of
+    a gap, as an ECU that was awake all the time would, at most ``max_catch_up`` in a row."""
+
+    def __init__(self, ecu: Ecu, *, stall_s: float | None = None, max_catch_up: int = MAX_CATCH_UP_CYCLES):
+        cfg = ecu.config
+        self.ecu = ecu
+        self.period_s = cfg.period_s
+        self.min_gap_s = MIN_GAP_PERIODS * cfg.period_s
+        self.stall_s = stall_s
+        self.max_catch_up = max_catch_up
+        self.last_s: float | None = None  # time of the last cycle
+        self.pending_s: float | None = None  # a due cycle held back until this time
+
+    def _timer_after(self, t_cycle: float) -> float:
+        # the core's back-up timer (Ecu.next_deadline_s) after a cycle at t_cycle
+        cfg = self.ecu.config
+        return t_cycle + cfg.period_s + cfg.backup_margin_s
+
+    def wake_s(self) -> float | None:
+        """When to call :meth:`before` again if no frame comes (None: at once, no cycle yet)."""
+        d = self.ecu.next_deadline_s()
+        if self.pending_s is not None and (d is None or self.pending_s < d):
+            return self.pending_s
+        return d
+
+    def _missed(self, t: float) -> int:
+        last = self.last_s
+        if last is None:
+            d = self.ecu.next_deadline_s()
+            if d is None:
+                return 0
+            last = d - self.ecu.config.period_s - self.ecu.config.backup_margin_s
+        n = math.ceil(us(t - last) / us(self.period_s)) - 1
+        return max(n, 0)
+
+    def before(self, t: float) -> Due:
+        ecu = self.ecu
+        first = self.wake_s()
+        if first is None or not us(t - first) >= 0:
+            return Due()
+        if self.stall_s is not None and us(t - first) >= us(self.stall_s):
+            self.pending_s = None
+            return Due((), self._missed(t))
+        cycles: list[float] = []
+        if self.pending_s is not None:
+            g, self.pending_s = self.pending_s, None
+            if ecu.cycle_due(g):
+                cycles.append(g)
+        d = self._timer_after(cycles[-1]) if cycles else ecu.next_deadline_s()
+        missed = 0
+        while d is not None and us(t - d) >= 0:
+            if len(cycles) >= self.max_catch_up:
+                missed = us(t - d) // us(self._timer_after(0.0)) + 1  # the deadlines left
+                break
+            cycles.append(d)
+            d = self._timer_after(d)
+        if cycles:
+            self.last_s = cycles[-1]
+        return Due(tuple(cycles), missed)
+
+    def after(self, t: float) -> Due:
+        if not self.ecu.cycle_due(t):
+            return Due()
+        last = self.last_s
+        if last is not None and 0 <= us(t - last) < us(self.min_gap_s):
+            if self.pending_s is None:
+                self.pending_s = last + self.min_gap_s
+            return Due()
+        self.last_s, self.pending_s = t, None
+        return Due((t,))
+
+    def step(self, frames: Sequence[can.Message], t: float) -> list[can.Message]:
+        """One wake-up at ``t`` with ``frames`` (possibly none), cycles run on the core: the
+        frames the ECU sends meanwhile. Error frames are not given to the core."""
+        ecu = self.ecu
+        out: list[can.Message] = []
+        pre = self.before(t)
+        ecu.note_missed_cycles(pre.missed)
+        for tc in pre.cycles:
+            out.extend(_tx(ecu.tick(tc)))
+        for msg in frames:
+            if not msg.is_error_frame:
+                ecu.handle(msg, t)
+        for tc in self.after(t).cycles:
+            out.extend(_tx(ecu.tick(tc)))
+        return out
 
 
 @dataclass
@@ -34,20 +179,26 @@ class RunStats:
     received: int = 0
     sent: int = 0
     bus_errors: int = 0
+    error_frames: int = 0
+    stalls: int = 0
+    missed_cycles: int = 0
+    watchdog_pings: int = 0
+    watchdog_held: bool = False  # the loop stopped feeding the watchdog (dead bus)
+    log_dropped: int = 0
     final_frame_sent: bool = False
 
 
 class BusErrorReporter:
     """One stderr line at the start of a burst of bus errors, one when that direction (receive
     or send) works again; bursts are counted per direction so that a failing send next to a
-    working receive does not print a line per cycle."""
+    working receive does not print a line per cycle. Also the bus state and stall lines."""
 
     def __init__(self, stream: TextIO | None = None) -> None:
         self.stream = stream
         self.errors = 0
         self._burst: dict[str, int] = {}
 
-    def _print(self, text: str) -> None:
+    def say(self, text: str) -> None:
         print(f"mr-ecu: {text}", file=self.stream or sys.stderr, flush=True)
 
     def error(self, where: str, exc: BaseException) -> None:
@@ -55,13 +206,27 @@ class BusErrorReporter:
         n = self._burst.get(where, 0) + 1
         self._burst[where] = n
         if n == 1:
-            self._print(f"bus error on {where}: {exc or type(exc).__name__} (counting, retrying)")
+            self.say(f"bus error on {where}: {exc or type(exc).__name__} (counting, retrying)")
 
     def ok(self, where: str) -> None:
         n = self._burst.get(where, 0)
         if n:
-            self._print(f"bus {where} working again after {n} error(s)")
+            self.say(f"bus {where} working again after {n} error(s)")
             self._burst[where] = 0
+
+
+def _log_copy(msg: can.Message, t_wall: float, rx: bool) -> can.Message:
+    return can.Message(
+        timestamp=t_wall,
+        arbitration_id=msg.arbitration_id,
+        is_extended_id=msg.is_extended_id,
+        is_remote_frame=msg.is_remote_frame,
+        is_error_frame=msg.is_error_frame,
+        dlc=msg.dlc,
+        data=bytes(msg.data),
+        is_rx=rx,
+        channel=msg.channel,
+    )
 
 
 def run_loop(
@@ -72,22 +237,38 @@ def run_loop(
     clock: Callable[[], float] = time.monotonic,
     perf: Callable[[], float] = time.perf_counter,
     wall: Callable[[], float] = time.time,
+    sleep: Callable[[float], None] = time.sleep,
     max_cycles: int | None = None,
-    log: Callable[[can.Message], None] | None = None,
+    log: Callable[[can.Message], object] | None = None,
     reporter: BusErrorReporter | None = None,
     on_cycle: Callable[[float], None] | None = None,
+    watchdog: Callable[[float], None] | None = None,
+    dead_bus_s: float = math.inf,
+    monitor: BusMonitor | None = None,
+    link: LinkProbe | None = None,
+    services: Sequence[LoopService] = (),
     error_backoff_s: float = 0.01,
+    max_batch: int = MAX_BATCH_FRAMES,
 ) -> RunStats:
     """Drive ``ecu`` on ``bus`` until ``stop`` is set (or ``max_cycles`` cycles have run).
 
-    After each receive the order of events is :func:`feed`'s, the one :func:`replay` follows, so
-    that a log written here replays to the same commands. The log's timestamps are the instants
-    the core used (the run's monotonic clock on a microsecond grid, shifted once to wall-clock
-    time), for received and sent frames alike."""
+    ``clock`` (monotonic) is the only time that drives the loop; ``wall`` is read once, to stamp
+    the log. The log's timestamps are the instants the core used (the run's clock on a
+    microsecond grid, shifted once to wall-clock time), for received and sent frames alike, so
+    that a lossless log replays (``mr-ecu replay``) to the same commands. ``log`` must not block
+    (a :class:`firmware_py.logwriter.LogWriter`). ``link`` defaults to a probe of the bus's
+    SocketCAN interface (none for other interfaces)."""
     stats = RunStats()
     rep = reporter or BusErrorReporter()
+    mon = monitor or BusMonitor(labels=dict(ecu.matrix.value_table("ECU_Faults", "BusState")))
+    probe = link if link is not None else LinkProbe(socketcan_channel(bus))
     cfg = ecu.config
+    cad = Cadence(ecu, stall_s=STALL_PERIODS * cfg.period_s)
     max_wait = cfg.period_s + cfg.backup_margin_s
+    cmd_id = ecu.matrix.frame_id("DMP_Command")
+    last_cmd_clock: list[float | None] = [None]
+    reported = {"state": mon.state, "held": False}
+    last_stall_line = [0.0]
 
     # times on a microsecond grid, the resolution of the logs: a log replays to the same cycles
     def now_us() -> float:
@@ -95,25 +276,34 @@ def run_loop(
 
     to_wall = round((wall() - clock()) * 1e6) / 1e6
 
+    def bus_state_changed(now: float) -> None:
+        if mon.state != reported["state"]:
+            rep.say(f"bus state {reported['state']} -> {mon.state}")
+            reported["state"] = mon.state
+        ecu.note_bus_state(mon.code)
+
     def send(msg: can.Message, t: float) -> bool:
+        if msg.arbitration_id == cmd_id and last_cmd_clock[0] is not None:
+            # the stamps keep half a period between cycles; this keeps it on the wire as well
+            # when a cycle ran late and the next one on time
+            gap = clock() - last_cmd_clock[0]
+            if gap < cad.min_gap_s:
+                sleep(cad.min_gap_s - gap)
         try:
             bus.send(msg)
         except BUS_ERRORS as exc:
             rep.error("send", exc)
             stats.bus_errors = rep.errors
+            mon.on_send(False, t, exc)
+            bus_state_changed(t)
             return False
+        if msg.arbitration_id == cmd_id:
+            last_cmd_clock[0] = clock()
         rep.ok("send")
+        mon.on_send(True, t)
         stats.sent += 1
         if log is not None:
-            out = can.Message(
-                timestamp=t + to_wall,
-                arbitration_id=msg.arbitration_id,
-                is_extended_id=False,
-                data=msg.data,
-                is_rx=False,
-                channel=msg.channel,
-            )
-            log(out)
+            log(_log_copy(msg, t + to_wall, False))
         return True
 
     def cycle(t: float) -> bool:
@@ -125,94 +315,140 @@ def run_loop(
         stats.cycles += 1
         if on_cycle is not None:
             on_cycle(t)
+        dead_s = mon.dead_for_s(t)
+        if dead_s < dead_bus_s:
+            if reported["held"]:
+                rep.say("bus usable again: watchdog fed again")
+                reported["held"] = False
+            stats.watchdog_held = False
+            if watchdog is not None:
+                watchdog(t)
+                stats.watchdog_pings += 1
+        elif not reported["held"]:
+            rep.say(
+                f"bus {mon.state} for {dead_s:.1f} s: watchdog no longer fed (the service manager restarts)"
+            )
+            reported["held"] = stats.watchdog_held = True
         return max_cycles is not None and stats.cycles >= max_cycles
 
-    def taken(m: can.Message) -> None:  # a received frame, just before the core takes it in
-        stats.received += 1
-        if log is not None:
-            m.timestamp = now + to_wall
-            m.is_rx = True  # SocketCAN flags every frame made on this host as not received (vcan)
-            log(m)
-
-    now = now_us()
-    done = False
-    while not done and not stop.is_set():
-        now = now_us()
-        deadline = ecu.next_deadline_s()
-        timeout = 0.0 if deadline is None else min(max(deadline - now, 0.0), max_wait)
+    def receive(timeout: float) -> list[can.Message]:
+        frames: list[can.Message] = []
         try:
             msg = bus.recv(timeout)
+            while msg is not None:
+                frames.append(msg)
+                if len(frames) >= max_batch:
+                    break
+                msg = bus.recv(0.0)
             rep.ok("receive")
         except BUS_ERRORS as exc:
             rep.error("receive", exc)
             stats.bus_errors = rep.errors
-            msg = None
+            t = now_us()
+            mon.on_receive_error(exc, t)
+            bus_state_changed(t)
             stop.wait(error_backoff_s)
-        now = now_us()
-        done = feed(ecu, msg, now, cycle, on_frame=taken, max_timer_cycles=None)
-    t_end = now_us()
-    for f in ecu.shutdown(t_end):
-        stats.final_frame_sent = send(f, t_end)
+        return frames
+
+    ecu.note_bus_state(mon.code)
+    done = False
+    try:
+        while not done and not stop.is_set():
+            now = now_us()
+            wake = cad.wake_s()
+            timeout = 0.0 if wake is None else min(max(wake - now, 0.0), max_wait)
+            frames = receive(timeout)
+            now = now_us()
+            read, up = probe.poll(now)
+            if read:
+                mon.on_link(up, now)
+                bus_state_changed(now)
+            pre = cad.before(now)
+            if pre.missed:
+                stats.stalls += 1
+                stats.missed_cycles += pre.missed
+                ecu.note_missed_cycles(pre.missed)
+                if stats.stalls == 1 or now - last_stall_line[0] >= 1.0:
+                    rep.say(
+                        f"loop {pre.missed} cycle(s) late ({stats.stalls} stall(s), {stats.missed_cycles} "
+                        "cycles missed in all): counted, not replayed"
+                    )
+                    last_stall_line[0] = now
+            for tc in pre.cycles:
+                if cycle(tc):
+                    done = True
+                    break
+            if done:
+                break
+            for msg in frames:
+                stats.received += 1
+                if log is not None:
+                    # SocketCAN flags every frame made on this host as not received (vcan)
+                    log(_log_copy(msg, now + to_wall, True))
+                if msg.is_error_frame:
+                    stats.error_frames += 1
+                    mon.on_error_frame(msg, now)
+                    bus_state_changed(now)
+                    continue
+                mon.on_data_frame(now)
+                svc = next((s for s in services if s.wants(msg.arbitration_id)), None)
+                if svc is not None:
+                    svc.on_frame(msg, now)
+                else:
+                    ecu.handle(msg, now)
+            if frames:
+                bus_state_changed(now)
+            for tc in cad.after(now).cycles:
+                done = cycle(tc)
+            for s in services:
+                for f in s.poll(now):
+                    send(f, now)
+        t_end = now_us()
+        for f in ecu.shutdown(t_end):
+            stats.final_frame_sent = send(f, t_end)
+    finally:
+        if link is None:
+            probe.close()
+        stats.log_dropped = getattr(log, "dropped", 0)
     return stats
 
 
 def replay(
-    ecu: Ecu, messages: Iterable[can.Message], *, max_timer_cycles: int = 10_000
+    ecu: Ecu,
+    messages: Iterable[can.Message],
+    *,
+    stall_s: float | None = None,
+    max_catch_up: int = MAX_CATCH_UP_CYCLES,
 ) -> Iterator[can.Message]:
     """The frames ``ecu`` would have sent for a recorded stream, time from the log's timestamps.
 
-    Like the run loop: each frame is handled at its timestamp and a cycle runs when the core
-    says it is due; the back-up timer's cycles in a gap are emitted at their deadlines (at most
-    ``max_timer_cycles`` in a row, so an hour-long gap does not become two million cycles)."""
+    Like the run loop: consecutive frames with the same timestamp are one batch (the run loop
+    logs a batch at the time it took it), handled at that time after the cycles owed before it,
+    then a cycle if the batch made one due. ``stall_s=None`` runs the back-up timer's cycles of a
+    gap at their deadlines (at most ``max_catch_up`` in a row), as an ECU awake all along would.
+    A log written by ``mr-ecu run --log`` holds the ECU's own frames at the times its cycles ran:
+    replayed with ``stall_s`` = one period, a gap without them is a stall of the recorded ECU,
+    counted and skipped as the run loop did, so the replay gives its very commands."""
+    cad = Cadence(ecu, stall_s=stall_s, max_catch_up=max_catch_up)
     t0 = None  # the core runs on time since the first frame: small numbers keep microseconds exact
+    batch: list[can.Message] = []
+    stamp = None
     for msg in messages:
         if t0 is None:
             t0 = msg.timestamp
-        for f in step(ecu, msg, msg.timestamp - t0, max_timer_cycles):
+        if batch and msg.timestamp != stamp:
+            for f in cad.step(batch, stamp - t0):
+                yield _shift(f, t0)
+            batch = []
+        batch.append(msg)
+        stamp = msg.timestamp
+    if batch:
+        for f in cad.step(batch, stamp - t0):
             yield _shift(f, t0)
 
 
-def feed(
-    ecu: Ecu,
-    msg: can.Message | None,
-    t: float,
-    cycle: Callable[[float], bool],
-    *,
-    on_frame: Callable[[can.Message], None] | None = None,
-    max_timer_cycles: int | None = 10_000,
-) -> bool:
-    """The ECU shell's order of events at time ``t``, one implementation for the run loop,
-    :func:`replay` and the embedded closed loop (``sim_plant.closedloop.sil``): first the back-up timer's
-    overdue cycles, each at its deadline; then the frame (``msg``; None when the receive timed
-    out), handed to ``on_frame`` and then to the core; then a cycle if the frame made one due
-    (or before the very first cycle). ``cycle(t)`` runs one control cycle and returns True to
-    stop; ``feed`` returns True when it did."""
-    n = 0
-    while ecu.timer_due(t) and (max_timer_cycles is None or n < max_timer_cycles):
-        n += 1
-        if cycle(ecu.next_deadline_s()):
-            return True
-    if msg is not None:
-        if on_frame is not None:
-            on_frame(msg)
-        ecu.handle(msg, t)
-    return ecu.cycle_due(t) and cycle(t)
-
-
-def step(ecu: Ecu, msg: can.Message | None, t: float, max_timer_cycles: int = 10_000) -> list[can.Message]:
-    """:func:`feed` for one frame (or none) at time ``t``; the frames the ECU sends meanwhile."""
-    out: list[can.Message] = []
-
-    def cycle(tc: float) -> bool:
-        out.extend(_tx(ecu.tick(tc)))
-        return False
-
-    feed(ecu, msg, t, cycle, max_timer_cycles=max_timer_cycles)
-    return out
-
-
 def _shift(msg: can.Message, t0: float) -> can.Message:
-    msg.timestamp += t0
+    msg.timestamp += t0  # the ECU's own new frame, nobody else holds it
     return msg
 
 

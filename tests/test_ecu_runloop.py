@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import errno
 import io
-import itertools
 import select
 import signal
 import socket
@@ -15,6 +15,7 @@ import uuid
 
 import can
 import pytest
+from runloop_support import SimClock, TimedBus, no_sleep, sensor_schedule
 
 from can_dbc.codec import default_matrix
 from firmware_py import Ecu, EcuConfig, EcuState
@@ -63,22 +64,26 @@ def send_cycles(bus: can.BusABC, feed: SensorFeed, n: int, body_mps: float = 0.2
             bus.send(feed.velocity(c, body_mps, 0.0))
 
 
-def test_sensor_frames_in_command_frames_out_then_failsafe(buses):
-    tester, ecu_bus = buses
-    send_cycles(tester, SensorFeed(), 30)
+def test_sensor_frames_in_command_frames_out_then_failsafe():
+    clock = SimClock()
+    bus = TimedBus(sensor_schedule(100.001, 100.061), clock)
     ecu = Ecu(EcuConfig())
     logged = []
-    stats = run_loop(ecu, ecu_bus, threading.Event(), clock=FakeClock(), max_cycles=25, log=logged.append)
-    out = drain(tester)
-    cmds = [M.decode_message(f).value for f in out if f.arbitration_id == CMD_ID]
+    stats = run_loop(
+        ecu, bus, threading.Event(), clock=clock, sleep=no_sleep, max_cycles=25, log=logged.append
+    )
+    cmds = [c for _, _, c, _ in bus.commands()]
     assert stats.cycles == 25 and stats.final_frame_sent and stats.bus_errors == 0
     assert len(cmds) == 26
     assert cmds[-2].mode == EcuState.RUNNING and cmds[-2].currents_a == pytest.approx((0.12,) * 4)
     assert cmds[-1].mode == EcuState.FAILSAFE and cmds[-1].currents_a == (0.25,) * 4
-    assert [f.arbitration_id for f in out].count(STATUS_ID) == 1
+    assert [m.arbitration_id for _, m in bus.sent].count(STATUS_ID) == 1
     # every frame seen and sent is logged, sent ones marked as transmitted
     assert sum(m.is_rx for m in logged) == stats.received and sum(not m.is_rx for m in logged) == stats.sent
-    assert stats.received == 4 * 24 + 1  # the first frame starts a cycle at once; then four per cycle
+    assert stats.received == 4 * 24  # the first cycle runs at once; then one burst per cycle
+    # the log holds copies: the frames the bus gave keep their own time and direction
+    assert all(m.timestamp == round(m.timestamp, 6) and m.timestamp < 100.1 for m in bus.given)
+    assert not any(a is b for a in logged for b in bus.given[:8])
 
 
 def test_stop_from_another_thread_sends_the_failsafe_frame(buses):
@@ -109,56 +114,39 @@ def test_stop_from_another_thread_sends_the_failsafe_frame(buses):
     assert last.mode == EcuState.FAILSAFE and last.currents_a == (0.25,) * 4
 
 
-class FlakyBus(can.BusABC):
-    """Fails recv/send when told to; otherwise serves queued frames and records sent ones."""
-
-    def __init__(self, frames, recv_fail: set[int], send_fail: set[int]) -> None:
-        super().__init__(channel="flaky")
-        self.frames = list(frames)
-        self.recv_fail, self.send_fail = recv_fail, send_fail
-        self.n_recv = itertools.count()
-        self.n_send = itertools.count()
-        self.sent: list[can.Message] = []
-
-    def _recv_internal(self, timeout):
-        if next(self.n_recv) in self.recv_fail:
-            raise can.CanOperationError("Network is down [Error Code 100]")
-        return (self.frames.pop(0) if self.frames else None), False
-
-    def send(self, msg, timeout=None):
-        if next(self.n_send) in self.send_fail:
-            raise OSError(105, "No buffer space available")
-        self.sent.append(msg)
-
-
 def test_bus_errors_reported_once_per_burst_and_recovered():
-    feed = SensorFeed()
-    frames = [feed.velocity(c, 0.2, 0.0) for _ in range(40) for c in range(4)]
-    bus = FlakyBus(frames, recv_fail={3, 4, 5, 6, 50, 51}, send_fail={3, 4})
+    clock = SimClock()
+    ENOBUFS, EIO = errno.ENOBUFS, errno.EIO
+    bus = TimedBus(
+        sensor_schedule(100.001, 100.081),
+        clock,
+        send_fail=lambda t: ENOBUFS if 100.0105 <= t < 100.0145 else None,  # two cycles' commands
+        recv_fail=lambda t: EIO if 100.021 <= t < 100.0217 or 100.041 <= t < 100.0413 else None,
+    )
     err = io.StringIO()
     ecu = Ecu(EcuConfig())
     stats = run_loop(
         ecu,
         bus,
         threading.Event(),
-        clock=FakeClock(),
+        clock=clock,
+        sleep=no_sleep,
         max_cycles=30,
         reporter=BusErrorReporter(err),
         error_backoff_s=0.0,
     )
-    lines = err.getvalue().splitlines()
+    lines = [ln for ln in err.getvalue().splitlines() if "bus state" not in ln]
     assert stats.bus_errors == 8
     assert [ln.split(":")[1].strip() for ln in lines] == [
-        "bus error on receive",
-        "bus receive working again after 4 error(s)",
         "bus error on send",
         "bus send working again after 2 error(s)",
         "bus error on receive",
+        "bus receive working again after 4 error(s)",
+        "bus error on receive",
         "bus receive working again after 2 error(s)",
     ]
-    cmds = [M.decode_message(f).value for f in bus.sent if f.arbitration_id == CMD_ID]
+    cmds = [c for _, _, c, _ in bus.commands()]
     assert cmds[-2].mode == EcuState.RUNNING and cmds[-1].mode == EcuState.FAILSAFE
-    bus.shutdown()
 
 
 def test_overruns_counted_from_the_measured_cycle_time(buses):

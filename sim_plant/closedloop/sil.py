@@ -48,25 +48,23 @@ class SilStats:
 class EmbeddedEcu:
     """The firmware core in this process, on its own bus object, with simulated time.
 
-    It follows the shell's trigger rule in simulated time (``firmware_py.runloop.step``): the
-    back-up timer's overdue cycles run at their deadlines, each frame is handled as it comes, and
-    a cycle runs when the core says it is due (every live corner has a fresh frame). A log of
-    such a run therefore replays through ``mr-ecu replay`` to the very same commands."""
+    It follows the shell's cadence in simulated time (``firmware_py.runloop.Cadence``): the
+    back-up timer's overdue cycles run at their deadlines, the frames queued are handled as one
+    batch, and a cycle runs when the core says it is due (every live corner has a fresh frame).
+    A log of such a run therefore replays through ``mr-ecu replay`` to the very same commands."""
 
     def __init__(self, ecu, bus: can.BusABC) -> None:
-        from firmware_py.runloop import step
+        from firmware_py.runloop import Cadence
 
         self.ecu = ecu
         self.bus = bus
-        self._step = step
+        self._cadence = Cadence(ecu)
 
     def serve(self, now_s: float) -> None:
         msgs = []
         while (msg := self.bus.recv(0)) is not None:
             msgs.append(msg)
-        frames = []
-        for msg in msgs or [None]:  # no frame: the timer's cycles (and the first one) still run
-            frames += self._step(self.ecu, msg, now_s)
+        frames = self._cadence.step(msgs, now_s)  # no frame: the timer's cycles (and the first) still run
         for frame in frames:
             self.bus.send(frame)
 

@@ -1,0 +1,328 @@
+"""The state of the CAN bus as the ECU sees it: error frames, send failures and the link.
+
+Three sources, one state (the ``BusState`` value table of ECU_Faults):
+
+- **error frames** (SocketCAN delivers them to sockets whose error mask is set; python-can sets
+  it to every class): the class is in the arbitration ID bits and the detail in the data bytes,
+  as ``linux/can/error.h`` defines them. Bus-off holds until the controller reports a restart;
+  error-warning and error-passive until it reports error-active again or error counters below
+  the thresholds, or until a data frame from another node arrives after a quiet spell of error
+  frames (an error-passive controller that receives again is at least usable);
+- **send failures**: ``ENETDOWN`` / ``ENXIO`` / ``ENODEV`` (the link is gone), ``ENOBUFS`` and
+  any other error (the controller does not get frames out: a full queue, bus-off, no ACK);
+  cleared by the next successful send;
+- **the link**: ``IFF_UP`` and the operational state of the interface, polled from netlink
+  through ``pyroute2`` when it is installed, else from ``/sys/class/net/<if>/``; a receive
+  failing with ``ENETDOWN`` counts as down until the next poll says otherwise.
+
+The worst of the three is the state, in this order: LinkDown, BusOff, SendFailing, ErrorPassive,
+ErrorWarning, Ok. :class:`BusMonitor` is a pure state machine: time is passed in, I/O is done by
+the caller (the run loop) or by a :class:`LinkProbe`.
+"""
+
+from __future__ import annotations
+
+import errno
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import can
+
+# --- linux/can/error.h -------------------------------------------------------------------------
+CAN_ERR_TX_TIMEOUT = 0x00000001
+CAN_ERR_LOSTARB = 0x00000002
+CAN_ERR_CRTL = 0x00000004
+CAN_ERR_PROT = 0x00000008
+CAN_ERR_TRX = 0x00000010
+CAN_ERR_ACK = 0x00000020
+CAN_ERR_BUSOFF = 0x00000040
+CAN_ERR_BUSERROR = 0x00000080
+CAN_ERR_RESTARTED = 0x00000100
+CAN_ERR_CNT = 0x00000200
+#: data[1] of a CAN_ERR_CRTL frame
+CAN_ERR_CRTL_RX_OVERFLOW = 0x01
+CAN_ERR_CRTL_TX_OVERFLOW = 0x02
+CAN_ERR_CRTL_RX_WARNING = 0x04
+CAN_ERR_CRTL_TX_WARNING = 0x08
+CAN_ERR_CRTL_RX_PASSIVE = 0x10
+CAN_ERR_CRTL_TX_PASSIVE = 0x20
+CAN_ERR_CRTL_ACTIVE = 0x40
+#: ISO 11898-1 error counter thresholds (data[6] = TEC, data[7] = REC with CAN_ERR_CNT)
+ERROR_WARNING_COUNT = 96
+ERROR_PASSIVE_COUNT = 128
+
+#: errno of a send or receive that means the interface is gone or down
+LINK_ERRNOS = frozenset({errno.ENETDOWN, errno.ENXIO, errno.ENODEV})
+#: interface operational states (RFC 2863, as Linux reports them) in which frames cannot flow
+LINK_DOWN_OPERSTATES = frozenset({"down", "lowerlayerdown", "notpresent"})
+IFF_UP = 0x1
+
+#: how long error frames must be absent before received data frames clear a warning/passive
+#: state that the controller never cleared itself
+ERROR_QUIET_S = 1.0
+
+BUS_STATE_LABELS = ("Ok", "ErrorWarning", "ErrorPassive", "BusOff", "LinkDown", "SendFailing")
+#: worst first: the state reported is the first label that holds
+SEVERITY = ("LinkDown", "BusOff", "SendFailing", "ErrorPassive", "ErrorWarning", "Ok")
+
+
+@dataclass(frozen=True)
+class ErrorFrame:
+    """One decoded SocketCAN error frame."""
+
+    classes: int  # CAN_ERR_* bits of the ID
+    bus_off: bool
+    restarted: bool
+    passive: bool
+    warning: bool
+    active: bool  # the controller says it is error-active again
+    lost_arbitration: bool
+    overflow: bool
+    tx_errors: int | None  # TEC, REC when CAN_ERR_CNT is set
+    rx_errors: int | None
+
+
+def decode_error_frame(msg: can.Message) -> ErrorFrame:
+    """The error classes and controller state of a python-can error frame (``is_error_frame``)."""
+    cls = int(msg.arbitration_id) & 0x1FFFFFFF
+    d = bytes(msg.data) + bytes(8)
+    ctrl = d[1] if cls & CAN_ERR_CRTL else 0
+    tec = d[6] if cls & CAN_ERR_CNT else None
+    rec = d[7] if cls & CAN_ERR_CNT else None
+    worst = max(tec or 0, rec or 0)
+    return ErrorFrame(
+        classes=cls,
+        bus_off=bool(cls & CAN_ERR_BUSOFF),
+        restarted=bool(cls & CAN_ERR_RESTARTED),
+        passive=bool(ctrl & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE))
+        or worst >= ERROR_PASSIVE_COUNT,
+        warning=bool(ctrl & (CAN_ERR_CRTL_RX_WARNING | CAN_ERR_CRTL_TX_WARNING))
+        or ERROR_WARNING_COUNT <= worst < ERROR_PASSIVE_COUNT,
+        active=bool(ctrl & CAN_ERR_CRTL_ACTIVE) or (tec is not None and worst < ERROR_WARNING_COUNT),
+        lost_arbitration=bool(cls & CAN_ERR_LOSTARB),
+        overflow=bool(ctrl & (CAN_ERR_CRTL_RX_OVERFLOW | CAN_ERR_CRTL_TX_OVERFLOW)),
+        tx_errors=tec,
+        rx_errors=rec,
+    )
+
+
+@dataclass
+class BusCounters:
+    error_frames: int = 0
+    bus_off: int = 0  # bus-off events (error frames with CAN_ERR_BUSOFF)
+    error_passive: int = 0  # transitions into error-passive
+    lost_arbitration: int = 0
+    overflows: int = 0
+    send_failures: int = 0
+    receive_failures: int = 0
+    link_down: int = 0  # transitions to link down
+    state_changes: int = 0
+
+
+@dataclass
+class BusMonitor:
+    """The bus state from what the loop observes. Every method takes the time ``now_s``."""
+
+    labels: dict[str, int] = field(default_factory=lambda: {k: i for i, k in enumerate(BUS_STATE_LABELS)})
+    counters: BusCounters = field(default_factory=BusCounters)
+    _controller: str = "Ok"  # from error frames: Ok, ErrorWarning, ErrorPassive, BusOff
+    _send_failing: bool = False
+    _link_down: bool = False
+    _last_error_s: float | None = None
+    _bad_since_s: float | None = None  # the bus has been unusable since (None: usable)
+    _state: str = "Ok"
+
+    # --- inputs -----------------------------------------------------------------------------
+    def on_error_frame(self, msg: can.Message, now_s: float) -> ErrorFrame:
+        e = decode_error_frame(msg)
+        c = self.counters
+        c.error_frames += 1
+        c.lost_arbitration += e.lost_arbitration
+        c.overflows += e.overflow
+        self._last_error_s = now_s
+        if e.bus_off:
+            c.bus_off += self._controller != "BusOff"
+            self._controller = "BusOff"
+        elif e.restarted or e.active:
+            self._controller = "Ok"
+        elif e.passive:
+            c.error_passive += self._controller != "ErrorPassive"
+            if self._controller != "BusOff":
+                self._controller = "ErrorPassive"
+        elif e.warning and self._controller in ("Ok", "ErrorWarning"):
+            self._controller = "ErrorWarning"
+        self._update(now_s)
+        return e
+
+    def on_data_frame(self, now_s: float) -> None:
+        """A frame from another node arrived: the link is up and the controller receives."""
+        changed = False
+        if self._link_down:
+            self._link_down, changed = False, True
+        quiet = self._last_error_s is None or now_s - self._last_error_s >= ERROR_QUIET_S
+        if self._controller != "Ok" and quiet:
+            self._controller, changed = "Ok", True
+        if changed:
+            self._update(now_s)
+
+    def on_send(self, ok: bool, now_s: float, exc: BaseException | None = None) -> None:
+        if ok:
+            if self._send_failing:
+                self._send_failing = False
+                self._update(now_s)
+            return
+        self.counters.send_failures += 1
+        self._send_failing = True
+        if _errno(exc) in LINK_ERRNOS:
+            self._set_link(False, now_s)
+        self._update(now_s)
+
+    def on_receive_error(self, exc: BaseException, now_s: float) -> None:
+        self.counters.receive_failures += 1
+        if _errno(exc) in LINK_ERRNOS:
+            self._set_link(False, now_s)
+            self._update(now_s)
+
+    def on_link(self, up: bool | None, now_s: float) -> None:
+        """The link as a probe reads it (None: unknown, keep the current view)."""
+        if up is not None:
+            self._set_link(up, now_s)
+            self._update(now_s)
+
+    def _set_link(self, up: bool, now_s: float) -> None:
+        if not up and not self._link_down:
+            self.counters.link_down += 1
+        self._link_down = not up
+
+    # --- outputs ----------------------------------------------------------------------------
+    def _update(self, now_s: float) -> None:
+        holds = {
+            "LinkDown": self._link_down,
+            "BusOff": self._controller == "BusOff",
+            "SendFailing": self._send_failing,
+            "ErrorPassive": self._controller == "ErrorPassive",
+            "ErrorWarning": self._controller == "ErrorWarning",
+            "Ok": True,
+        }
+        state = next(k for k in SEVERITY if holds[k])
+        if state != self._state:
+            self.counters.state_changes += 1
+            self._state = state
+        if self.usable:
+            self._bad_since_s = None
+        elif self._bad_since_s is None:
+            self._bad_since_s = now_s
+
+    @property
+    def state(self) -> str:
+        """The label of the BusState value table."""
+        return self._state
+
+    @property
+    def code(self) -> int:
+        return self.labels[self._state]
+
+    @property
+    def usable(self) -> bool:
+        """Frames can go out: the link is up, the controller not bus-off, sends succeed."""
+        return self._state in ("Ok", "ErrorWarning", "ErrorPassive")
+
+    def dead_for_s(self, now_s: float) -> float:
+        """How long the bus has been unusable without a break (0 when usable)."""
+        return 0.0 if self._bad_since_s is None else max(0.0, now_s - self._bad_since_s)
+
+
+def _errno(exc: BaseException | None) -> int | None:
+    if exc is None:
+        return None
+    n = getattr(exc, "errno", None)
+    if isinstance(n, int):
+        return n
+    cause = exc.__cause__ or exc.__context__
+    return _errno(cause) if cause is not None and cause is not exc else None
+
+
+# --- the link ------------------------------------------------------------------------------------
+
+
+class LinkProbe:
+    """Reads whether interface ``ifname`` is up: netlink (``pyroute2``) when installed, else sysfs.
+
+    ``read()`` returns True (up), False (down or gone) or None (unknown: not a network interface
+    this host knows, e.g. a python-can ``virtual`` channel). It is called at most once per
+    ``interval_s`` by :meth:`poll`."""
+
+    def __init__(
+        self,
+        ifname: str | None,
+        *,
+        interval_s: float = 0.05,
+        sysfs: Path = Path("/sys/class/net"),
+        use_netlink: bool = True,
+    ) -> None:
+        self.ifname = ifname if isinstance(ifname, str) and ifname else None
+        self.interval_s = interval_s
+        self.sysfs = sysfs
+        self._next_s: float | None = None
+        self._ipr = None
+        self.source = "none"
+        if self.ifname is None:
+            return
+        if use_netlink:
+            try:
+                from pyroute2 import IPRoute  # optional: the `gateway` extra
+
+                self._ipr = IPRoute()
+                self.source = "netlink"
+            except Exception:  # not installed, or no netlink socket allowed
+                self._ipr = None
+        if self._ipr is None and (sysfs / self.ifname).exists():
+            self.source = "sysfs"
+        elif self._ipr is None:
+            self.ifname = None  # not a host interface: nothing to probe
+
+    def read(self) -> bool | None:
+        if self.ifname is None:
+            return None
+        if self._ipr is not None:
+            try:
+                links = self._ipr.get_links(ifname=self.ifname)
+            except Exception:
+                return False  # no such device (any more)
+            if not links:
+                return False
+            link = links[0]
+            return link_is_up(int(link.get("flags", 0)), str(link.get_attr("IFLA_OPERSTATE") or "unknown"))
+        d = self.sysfs / self.ifname
+        try:
+            flags = int((d / "flags").read_text().strip(), 0)
+            oper = (d / "operstate").read_text().strip()
+        except (OSError, ValueError):
+            return False
+        return link_is_up(flags, oper)
+
+    def poll(self, now_s: float) -> tuple[bool, bool | None]:
+        """(read now?, the reading): reads when the interval has passed since the last read."""
+        if self.ifname is None or (self._next_s is not None and now_s < self._next_s):
+            return False, None
+        self._next_s = now_s + self.interval_s
+        return True, self.read()
+
+    def close(self) -> None:
+        if self._ipr is not None:
+            self._ipr.close()
+            self._ipr = None
+
+
+def link_is_up(flags: int, operstate: str) -> bool:
+    """Administratively up and not in an operational state that stops frames (vcan says
+    ``unknown`` when up: it has no carrier)."""
+    return bool(flags & IFF_UP) and operstate.lower() not in LINK_DOWN_OPERSTATES
+
+
+def socketcan_channel(bus: can.BusABC) -> str | None:
+    """The interface name of a SocketCAN bus, None for other interfaces."""
+    if type(bus).__name__ != "SocketcanBus":
+        return None
+    ch = getattr(bus, "channel", None)
+    return ch if isinstance(ch, str) else None
