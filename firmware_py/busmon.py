@@ -6,14 +6,15 @@ Three sources, one state (the ``BusState`` value table of ECU_Faults):
   it to every class): the class is in the arbitration ID bits and the detail in the data bytes,
   as ``linux/can/error.h`` defines them. Bus-off holds until the controller reports a restart;
   error-warning and error-passive until it reports error-active again or error counters below
-  the thresholds, or until a data frame from another node arrives after a quiet spell of error
-  frames (an error-passive controller that receives again is at least usable);
+  the thresholds, or until a data frame from another node arrives :data:`ERROR_QUIET_S` after the
+  last error frame (a driver that never reports the way back);
 - **send failures**: ``ENETDOWN`` / ``ENXIO`` / ``ENODEV`` (the link is gone), ``ENOBUFS`` and
   any other error (the controller does not get frames out: a full queue, bus-off, no ACK);
   cleared by the next successful send;
 - **the link**: ``IFF_UP`` and the operational state of the interface, polled from netlink
-  through ``pyroute2`` when it is installed, else from ``/sys/class/net/<if>/``; a receive
-  failing with ``ENETDOWN`` counts as down until the next poll says otherwise.
+  through ``pyroute2`` when it is installed, else from ``/sys/class/net/<if>/``; down while the
+  probe says so. A send or receive failing with ``ENETDOWN`` also counts as down, until a send
+  succeeds or the probe reads the link up.
 
 The worst of the three is the state, in this order: LinkDown, BusOff, SendFailing, ErrorPassive,
 ErrorWarning, Ok. :class:`BusMonitor` is a pure state machine: time is passed in, I/O is done by
@@ -115,7 +116,7 @@ class BusCounters:
     overflows: int = 0
     send_failures: int = 0
     receive_failures: int = 0
-    link_down: int = 0  # transitions to link down
+    link_down: int = 0  # changes of the state to LinkDown
     state_changes: int = 0
 
 
@@ -127,7 +128,8 @@ class BusMonitor:
     counters: BusCounters = field(default_factory=BusCounters)
     _controller: str = "Ok"  # from error frames: Ok, ErrorWarning, ErrorPassive, BusOff
     _send_failing: bool = False
-    _link_down: bool = False
+    _probe_down: bool = False  # the link probe's last reading was down
+    _link_inferred_down: bool = False  # a send or receive failed with ENETDOWN (until a send works)
     _last_error_s: float | None = None
     _bad_since_s: float | None = None  # the bus has been unusable since (None: usable)
     _state: str = "Ok"
@@ -155,10 +157,8 @@ class BusMonitor:
         return e
 
     def on_data_frame(self, now_s: float) -> None:
-        """A frame from another node arrived: the link is up and the controller receives."""
+        """A frame from another node arrived: the controller receives."""
         changed = False
-        if self._link_down:
-            self._link_down, changed = False, True
         quiet = self._last_error_s is None or now_s - self._last_error_s >= ERROR_QUIET_S
         if self._controller != "Ok" and quiet:
             self._controller, changed = "Ok", True
@@ -167,32 +167,34 @@ class BusMonitor:
 
     def on_send(self, ok: bool, now_s: float, exc: BaseException | None = None) -> None:
         if ok:
-            if self._send_failing:
-                self._send_failing = False
+            if self._send_failing or self._link_inferred_down:
+                self._send_failing = self._link_inferred_down = False
                 self._update(now_s)
             return
         self.counters.send_failures += 1
         self._send_failing = True
         if _errno(exc) in LINK_ERRNOS:
-            self._set_link(False, now_s)
+            self._link_inferred_down = True
         self._update(now_s)
 
     def on_receive_error(self, exc: BaseException, now_s: float) -> None:
         self.counters.receive_failures += 1
         if _errno(exc) in LINK_ERRNOS:
-            self._set_link(False, now_s)
+            self._link_inferred_down = True
             self._update(now_s)
 
     def on_link(self, up: bool | None, now_s: float) -> None:
-        """The link as a probe reads it (None: unknown, keep the current view)."""
+        """The link as a probe reads it (None: unknown, keep the current view). A probe reading
+        up also ends a link-down inferred from ENETDOWN."""
         if up is not None:
-            self._set_link(up, now_s)
+            self._probe_down = not up
+            if up:
+                self._link_inferred_down = False
             self._update(now_s)
 
-    def _set_link(self, up: bool, now_s: float) -> None:
-        if not up and not self._link_down:
-            self.counters.link_down += 1
-        self._link_down = not up
+    @property
+    def _link_down(self) -> bool:
+        return self._probe_down or self._link_inferred_down
 
     # --- outputs ----------------------------------------------------------------------------
     def _update(self, now_s: float) -> None:
@@ -207,6 +209,7 @@ class BusMonitor:
         state = next(k for k in SEVERITY if holds[k])
         if state != self._state:
             self.counters.state_changes += 1
+            self.counters.link_down += state == "LinkDown"
             self._state = state
         if self.usable:
             self._bad_since_s = None
@@ -235,9 +238,10 @@ class BusMonitor:
 def _errno(exc: BaseException | None) -> int | None:
     if exc is None:
         return None
-    n = getattr(exc, "errno", None)
-    if isinstance(n, int):
-        return n
+    for attr in ("errno", "error_code"):  # OSError; can.CanError (python-can's wrapper of one)
+        n = getattr(exc, attr, None)
+        if isinstance(n, int):
+            return n
     cause = exc.__cause__ or exc.__context__
     return _errno(cause) if cause is not None and cause is not exc else None
 

@@ -1,0 +1,169 @@
+"""The shell's cadence: half a period between cycles whatever the senders do, stalls and clock
+jumps counted and never replayed, the freshest frames used at once after a stall, and a log of
+a run with a stall replaying to its very commands. Simulated time (runloop_support), no sleeps."""
+
+from __future__ import annotations
+
+import threading
+
+import can
+import pytest
+from runloop_support import CMD_ID, PERIOD_S, SimClock, TimedBus, no_sleep, sensor_schedule
+
+from firmware_py import Ecu, EcuConfig, EcuState
+from firmware_py.cli import main
+from firmware_py.runloop import MIN_GAP_PERIODS, Cadence, Due, run_loop
+from firmware_py.testing import SensorFeed
+from firmware_py.trigger import us
+
+GAP_S = MIN_GAP_PERIODS * PERIOD_S
+
+
+def _run(schedule, *, stalls=(), max_cycles=None, stop_at=None, log=None, cfg=None):
+    clock = SimClock()
+    bus = TimedBus(schedule, clock, stalls=stalls)
+    ecu = Ecu(cfg or EcuConfig())
+    stop = threading.Event()
+    n = [0]
+
+    def on_cycle(t):
+        n[0] += 1
+        if stop_at is not None and t >= stop_at:
+            stop.set()
+
+    stats = run_loop(
+        ecu, bus, stop, clock=clock, sleep=no_sleep, max_cycles=max_cycles, on_cycle=on_cycle, log=log
+    )
+    return ecu, bus, stats
+
+
+def _spacings(cmds):
+    """Microseconds between consecutive times."""
+    return [us(b - a) for a, b in zip(cmds, cmds[1:])]
+
+
+# --- the cadence alone --------------------------------------------------------------------------
+
+
+def _ready_ecu():
+    """An ECU in Running after 20 cycles at 2 ms, the last at t=0.038; its cadence."""
+    ecu = Ecu(EcuConfig())
+    cad = Cadence(ecu)
+    feed = SensorFeed()
+    t = 0.0
+    for _ in range(20):
+        frames = feed.velocity_frames((0.2,) * 4, (0.0,) * 4, t)
+        cad.step(frames, t)
+        t = round(t + PERIOD_S, 6)
+    assert ecu.state is EcuState.RUNNING
+    return ecu, cad, feed
+
+
+@pytest.mark.parametrize("dt_us,runs", [(999, False), (1000, True)])
+def test_a_burst_half_a_period_after_the_last_cycle_runs_one_microsecond_earlier_waits(dt_us, runs):
+    ecu, cad, feed = _ready_ecu()
+    last = cad.last_s
+    t = round(last + dt_us * 1e-6, 6)
+    assert cad.before(t) == Due()
+    for m in feed.velocity_frames((0.2,) * 4, (0.0,) * 4, t):
+        ecu.handle(m, t)
+    due = cad.after(t)
+    if runs:
+        assert due == Due((t,))
+    else:
+        # held back, and run at the end of the gap by the next wake-up
+        assert due == Due() and cad.wake_s() == pytest.approx(last + GAP_S)
+        g = cad.wake_s()
+        assert cad.before(round(g + 1e-4, 6)) == Due((g,))
+
+
+def test_the_timer_deadlines_the_cadence_gives_are_the_cores():
+    ecu, cad, _ = _ready_ecu()
+    t = cad.last_s + 0.0201  # a silent bus: the back-up timer's cycles, each at its deadline
+    due = cad.before(t)
+    assert len(due.cycles) == 8 and due.missed == 0
+    for tc in due.cycles:
+        assert us(tc - ecu.next_deadline_s()) == 0
+        ecu.tick(tc)
+
+
+@pytest.mark.parametrize("late_us,stalled", [(PERIOD_S * 1e6 - 1, False), (PERIOD_S * 1e6, True)])
+def test_a_loop_one_period_late_counts_a_stall_one_microsecond_less_runs_the_timer(late_us, stalled):
+    ecu, _, _ = _ready_ecu()
+    cad = Cadence(ecu, stall_s=PERIOD_S)
+    deadline = ecu.next_deadline_s()
+    due = cad.before(deadline + late_us * 1e-6)
+    if stalled:
+        assert due.cycles == () and due.missed == 2  # 2.5 ms + 2 ms after the last cycle: two owed
+    else:
+        assert due.cycles == (deadline,) and due.missed == 0
+
+
+def test_replay_of_a_long_gap_runs_at_most_the_catch_up_limit_and_counts_the_rest():
+    ecu, _, _ = _ready_ecu()
+    cad = Cadence(ecu, max_catch_up=100)
+    d0 = ecu.next_deadline_s()
+    due = cad.before(d0 + 10.0)
+    step_us = us(ecu.config.period_s + ecu.config.backup_margin_s)
+    assert len(due.cycles) == 100
+    assert due.missed == us(10.0) // step_us + 1 - 100
+
+
+# --- the run loop in simulated time -------------------------------------------------------------
+
+
+def test_a_stall_of_300_ms_is_counted_not_replayed_and_the_freshest_frames_run_at_once():
+    sched = sensor_schedule(100.001, 100.801)
+    ecu, bus, stats = _run(sched, stalls=[(100.2005, 0.3)], stop_at=100.79)
+    cmds = bus.commands()
+    sent = [t for t, *_ in cmds[:-1]]
+    stamps = [s for _, s, *_ in cmds[:-1]]
+    assert min(_spacings(sent)) >= us(GAP_S) and min(_spacings(stamps)) >= us(GAP_S)
+    gap_i = max(range(len(sent) - 1), key=lambda i: sent[i + 1] - sent[i])
+    t_resume = sent[gap_i + 1]
+    assert t_resume == pytest.approx(100.5005, abs=1e-6)
+    after = [c for c in cmds if t_resume <= c[0] < t_resume + 0.020]
+    assert len(after) <= 11  # at the cycle time, no burst
+    # the first command after the stall is computed from the newest frames that were queued
+    # (the burst of 100.499, counter 249 % 15) and the ECU stays Running: no fail-safe episode
+    newest_counter = (round((100.499 - 100.001) / PERIOD_S)) % 15
+    assert after[0][2].input_counter == newest_counter
+    assert all(c[2].mode == EcuState.RUNNING for c in cmds[1:-1] if c[0] > 100.1)
+    # the missed cycles: 2 ms steps between the last cycle before and the resume, less one
+    expected = round((t_resume - sent[gap_i]) / PERIOD_S + 0.5) - 1
+    assert stats.missed_cycles == ecu.missed_cycles == expected and stats.stalls == 1
+    print(f"\nstall 300 ms: {expected} cycles missed, {len(after)} commands in the 20 ms after")
+
+
+def test_a_ten_second_clock_jump_sends_one_command_not_five_thousand():
+    sched = sensor_schedule(100.001, 100.101) + sensor_schedule(110.101, 110.201)
+    ecu, bus, stats = _run(sched, stalls=[(100.0505, 10.0)], stop_at=110.19)
+    cmds = bus.commands()
+    sent = [t for t, *_ in cmds[:-1]]
+    assert min(_spacings(sent)) >= us(GAP_S)
+    in_first_ms = [t for t in sent if 110.0505 <= t < 110.0515]
+    assert len(in_first_ms) == 1
+    assert stats.missed_cycles >= 4999 and ecu.missed_cycles == stats.missed_cycles
+
+
+def test_a_sender_at_ten_times_the_rate_never_brings_two_commands_closer_than_half_a_period():
+    sched = sensor_schedule(100.001, 100.201, period_s=0.0002)
+    _, bus, _ = _run(sched, stop_at=100.19)
+    sent = [t for t, *_ in bus.commands()[:-1]]
+    assert min(_spacings(sent)) >= us(GAP_S)
+    assert len(sent) <= 0.2 / GAP_S + 2
+
+
+def test_a_log_of_a_run_with_a_stall_replays_to_its_very_commands(tmp_path, capsys):
+    path = tmp_path / "stall.log"
+    logger = can.Logger(str(path))
+    sched = sensor_schedule(100.001, 100.401)
+    _, bus, stats = _run(sched, stalls=[(100.1005, 0.1)], stop_at=100.39, log=logger.on_message_received)
+    logger.stop()
+    assert stats.missed_cycles > 40
+    out = tmp_path / "replayed.log"
+    assert main(["replay", str(path), "--out", str(out)]) == 0
+    live = [(m.arbitration_id, bytes(m.data)) for _, m in bus.sent if m.arbitration_id == CMD_ID][:-1]
+    reader = can.LogReader(str(out))
+    replayed = [(m.arbitration_id, bytes(m.data)) for m in reader if m.arbitration_id == CMD_ID]
+    assert replayed == live
