@@ -58,6 +58,8 @@ LINK_ERRNOS = frozenset({errno.ENETDOWN, errno.ENXIO, errno.ENODEV})
 LINK_DOWN_OPERSTATES = frozenset({"down", "lowerlayerdown", "notpresent"})
 IFF_UP = 0x1
 
+#: how often the link state is read, s (bounds the time to see a link go down when nothing is sent)
+LINK_POLL_S = 0.05
 #: how long error frames must be absent before received data frames clear a warning/passive
 #: state that the controller never cleared itself
 ERROR_QUIET_S = 1.0
@@ -250,18 +252,22 @@ def _errno(exc: BaseException | None) -> int | None:
 
 
 class LinkProbe:
-    """Reads whether interface ``ifname`` is up: netlink (``pyroute2``) when installed, else sysfs.
+    """Reads whether interface ``ifname`` is up: from sysfs (``/sys/class/net/<if>/``), else
+    from netlink through ``pyroute2`` when it is installed (the ``gateway`` extra).
 
-    ``read()`` returns True (up), False (down or gone) or None (unknown: not a network interface
-    this host knows, e.g. a python-can ``virtual`` channel). It is called at most once per
-    ``interval_s`` by :meth:`poll`."""
+    sysfs first: two small file reads, far cheaper than a netlink query through pyroute2, whose
+    message parsing runs in Python (58 us against 6.5 ms per read in one run on a loaded 2-core
+    machine; ``tests/test_shell_bus.py`` prints both); the probe runs in the control loop's thread. ``read()`` returns True (up), False (down or gone) or None (unknown:
+    not an interface of this host, e.g. a python-can ``virtual`` channel). :meth:`poll` reads at
+    most once per ``interval_s``."""
 
     def __init__(
         self,
         ifname: str | None,
         *,
-        interval_s: float = 0.05,
+        interval_s: float = LINK_POLL_S,
         sysfs: Path = Path("/sys/class/net"),
+        use_sysfs: bool = True,
         use_netlink: bool = True,
     ) -> None:
         self.ifname = ifname if isinstance(ifname, str) and ifname else None
@@ -272,18 +278,19 @@ class LinkProbe:
         self.source = "none"
         if self.ifname is None:
             return
+        if use_sysfs and (sysfs / self.ifname).exists():
+            self.source = "sysfs"
+            return
         if use_netlink:
             try:
                 from pyroute2 import IPRoute  # optional: the `gateway` extra
 
                 self._ipr = IPRoute()
                 self.source = "netlink"
+                return
             except Exception:  # not installed, or no netlink socket allowed
                 self._ipr = None
-        if self._ipr is None and (sysfs / self.ifname).exists():
-            self.source = "sysfs"
-        elif self._ipr is None:
-            self.ifname = None  # not a host interface: nothing to probe
+        self.ifname = None  # not a host interface: nothing to probe
 
     def read(self) -> bool | None:
         if self.ifname is None:

@@ -161,7 +161,52 @@ def test_systemd_unit_is_shipped_and_sane():
     assert svc["Restart"] == "always" and svc["Type"] == "notify" and svc["KillSignal"] == "SIGTERM"
     assert "mr-ecu run --config /etc/mr-ecu/ecu.toml" in svc["ExecStart"]
     assert svc["CPUSchedulingPolicy"] == "fifo" and "WatchdogSec" in svc
-    assert unit["Install"]["WantedBy"] == "multi-user.target"
+    assert svc["RestrictAddressFamilies"].split() == ["AF_CAN", "AF_UNIX", "AF_NETLINK"]
+    u = unit["Unit"]
+    assert u["BindsTo"] == u["After"] == "sys-subsystem-net-devices-can0.device"
+    assert int(u["StartLimitBurst"]) >= 1 and u["StartLimitIntervalSec"]
+    wanted = [
+        ln.split("=", 1)[1]
+        for ln in (DEPLOY / "mr-ecu.service").read_text().splitlines()
+        if ln.startswith("WantedBy=")
+    ]
+    assert wanted == ["multi-user.target", "sys-subsystem-net-devices-can0.device"]
+
+
+def _systemd_analyze() -> str:
+    import shutil
+
+    tool = shutil.which("systemd-analyze")
+    if tool is None:
+        pytest.skip("systemd-analyze is not installed (Debian: apt-get install systemd)")
+    return tool
+
+
+def test_systemd_unit_verifies(tmp_path):
+    """`systemd-analyze verify` with the executable at a path that exists (this environment's)."""
+    tool = _systemd_analyze()
+    exe = Path(sys.executable).with_name("mr-ecu")
+    assert exe.is_file(), exe
+    unit = tmp_path / "mr-ecu.service"
+    unit.write_text((DEPLOY / "mr-ecu.service").read_text().replace("/opt/mr-ecu/bin/mr-ecu", str(exe)))
+    r = subprocess.run([tool, "verify", str(unit)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr
+
+
+def test_systemd_unit_rates_ok_or_better_in_systemd_analyze_security(capsys):
+    tool = _systemd_analyze()
+    r = subprocess.run(
+        [tool, "security", "--offline=yes", "--threshold=49", str(DEPLOY / "mr-ecu.service")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    last = r.stdout.strip().splitlines()[-1]
+    assert r.returncode == 0, last  # --threshold is in tenths: 4.9, the top of the "OK" band
+    level = float(last.split(":")[1].split()[0])
+    assert level <= 4.9 and last.split(":")[1].split()[1] in ("PERFECT", "SAFE", "OK"), last
+    with capsys.disabled():
+        print(f"\nsystemd-analyze security mr-ecu.service: {last.split(':')[1].strip()}")
 
 
 NO_NUMPY = """

@@ -178,7 +178,7 @@ def test_link_down_from_the_probe_is_link_down_in_ecu_faults_and_up_again_ok():
 def test_link_probe_reads_sysfs_flags_and_operstate(tmp_path):
     d = tmp_path / "vcan9"
     d.mkdir()
-    probe = B.LinkProbe("vcan9", sysfs=tmp_path, use_netlink=False)
+    probe = B.LinkProbe("vcan9", sysfs=tmp_path)
     assert probe.source == "sysfs"
     for flags, oper, up in (
         ("0xc1", "unknown", True),  # vcan up
@@ -302,3 +302,28 @@ def test_the_dead_bus_restart_time_has_bounds(value, ok, tmp_path):
     else:
         with pytest.raises(ConfigError, match="bus.dead_restart_s"):
             EcuConfig(bus=BusConfig(dead_restart_s=value))
+
+
+def test_the_link_probe_reads_a_host_interface_from_sysfs_and_over_netlink_and_prints_the_cost(capsys):
+    import time
+
+    pytest.importorskip("pyroute2")
+    sysfs = B.LinkProbe("lo")
+    netlink = B.LinkProbe("lo", use_sysfs=False)
+    if sysfs.source != "sysfs":
+        pytest.skip("/sys/class/net is not mounted here")
+    assert netlink.source == "netlink"
+    assert sysfs.read() is True and netlink.read() is True
+    assert B.LinkProbe("nosuch9", use_sysfs=False).read() is False  # netlink: no such device
+    cost = {}
+    for probe in (sysfs, netlink):
+        t0 = time.perf_counter()
+        for _ in range(20):
+            probe.read()
+        cost[probe.source] = (time.perf_counter() - t0) / 20
+    netlink.close()
+    with capsys.disabled():
+        print(
+            f"\nlink probe per read: sysfs {cost['sysfs'] * 1e6:.0f} us, netlink (pyroute2) "
+            f"{cost['netlink'] * 1e6:.0f} us"
+        )
