@@ -430,12 +430,12 @@ def replay(
     replayed with ``stall_s`` = one period, a gap without them is a stall of the recorded ECU,
     counted and skipped as the run loop did, so the replay gives its very commands."""
     cad = Cadence(ecu, stall_s=stall_s, max_catch_up=max_catch_up)
-    t0 = None  # the core runs on time since the first frame: small numbers keep microseconds exact
+    t0 = stamp = 0.0  # the core runs on time since the first frame: small numbers keep microseconds exact
     batch: list[can.Message] = []
-    stamp = None
+    first = True
     for msg in messages:
-        if t0 is None:
-            t0 = msg.timestamp
+        if first:
+            t0, first = msg.timestamp, False
         if batch and msg.timestamp != stamp:
             for f in cad.step(batch, stamp - t0):
                 yield _shift(f, t0)
