@@ -267,6 +267,7 @@ def run_loop(
     max_wait = cfg.period_s + cfg.backup_margin_s
     cmd_id = ecu.matrix.frame_id("DMP_Command")
     last_cmd_clock: list[float | None] = [None]
+    paced_s = [0.0]
     reported = {"state": mon.state, "held": False}
     last_stall_line = [0.0]
 
@@ -288,7 +289,9 @@ def run_loop(
             # when a cycle ran late and the next one on time
             gap = clock() - last_cmd_clock[0]
             if gap < cad.min_gap_s:
+                p0 = perf()
                 sleep(cad.min_gap_s - gap)
+                paced_s[0] += perf() - p0  # waiting, not computing: not in the cycle time
         try:
             bus.send(msg)
         except BUS_ERRORS as exc:
@@ -309,9 +312,10 @@ def run_loop(
     def cycle(t: float) -> bool:
         """One control cycle at time t; True when max_cycles is reached."""
         t0 = perf()
+        paced_s[0] = 0.0
         for f in ecu.tick(t):
             send(f, t)
-        ecu.record_cycle_time(perf() - t0)
+        ecu.record_cycle_time(perf() - t0 - paced_s[0])
         stats.cycles += 1
         if on_cycle is not None:
             on_cycle(t)

@@ -41,6 +41,7 @@ class TimedBus(can.BusABC):
         stalls=(),
         send_fail=None,
         recv_fail=None,
+        overshoot_s: float = 0.0,
     ):
         super().__init__(channel="timed")
         self.frames = sorted(schedule, key=lambda x: x[0])
@@ -48,6 +49,7 @@ class TimedBus(can.BusABC):
         self.stalls = sorted(stalls)
         self.send_fail = send_fail
         self.recv_fail = recv_fail  # recv_fail(t) -> errno: that receive fails and takes 0.2 ms
+        self.overshoot_s = overshoot_s  # a receive that times out returns this much late
         self.sent: list[tuple[float, can.Message]] = []
         self.given: list[can.Message] = []
         self._is_shutdown = True  # nothing to release: no warning when the test drops it
@@ -66,7 +68,7 @@ class TimedBus(can.BusABC):
             t, msg = self.frames.pop(0)
             c.t = t
         else:
-            c.t += timeout or 0.0
+            c.t += (timeout or 0.0) + (self.overshoot_s if timeout else 0.0)
             if self.stalls and c.t >= self.stalls[0][0]:  # the stall began while waiting
                 start, dur = self.stalls.pop(0)
                 c.t = max(c.t, start + dur)

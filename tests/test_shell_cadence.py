@@ -167,3 +167,32 @@ def test_a_log_of_a_run_with_a_stall_replays_to_its_very_commands(tmp_path, caps
     reader = can.LogReader(str(out))
     replayed = [(m.arbitration_id, bytes(m.data)) for m in reader if m.arbitration_id == CMD_ID]
     assert replayed == live
+
+
+def test_a_cycle_run_late_does_not_bring_the_next_command_closer_than_half_a_period_on_the_wire():
+    """The receive timeouts return 0.9 ms late (a busy machine): a back-up timer cycle goes out
+    late, and the cycle the late burst makes due would follow it on the wire within a millisecond;
+    the send waits for the rest of the half period instead."""
+    clock = SimClock()
+    slept = []
+
+    def sleep(s):
+        slept.append(s)
+        clock.t += s
+
+    # bursts every 2 ms, but every fifth burst 1.2 ms late, after the back-up timer has run out
+    sched = [
+        (t + (0.0012 if (k // 4) % 5 == 4 else 0.0), m)
+        for k, (t, m) in enumerate(sensor_schedule(100.001, 100.201))
+    ]
+    bus = TimedBus(sched, clock, overshoot_s=0.0009)
+    ecu = Ecu(EcuConfig())
+    stop = threading.Event()
+    run_loop(
+        ecu, bus, stop, clock=clock, perf=clock, sleep=sleep, on_cycle=lambda t: t >= 100.19 and stop.set()
+    )
+    sent = [t for t, *_ in bus.commands()]
+    assert min(_spacings(sent)) >= us(GAP_S)
+    assert slept and max(slept) <= GAP_S
+    assert ecu.counters.rejected_total == 0
+    assert ecu.counters.max_cycle_time_s == 0.0  # perf is the simulated clock: the waits are not compute time

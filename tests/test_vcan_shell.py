@@ -45,12 +45,14 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
     times = {}
 
     def on_burst(k, t):  # k: the burst's index on the 2 ms grid (late bursts are skipped)
+        # wall-clock times, as candump stamps: the ECU is stopped at the latest once kill()
+        # returned, and until SIGCONT is sent at the earliest
         if k >= 400 and "stop" not in times:
             ecu.proc.send_signal(signal.SIGSTOP)
-            times["stop"] = t
+            times["stop"] = time.time()
         elif k >= 550 and "cont" not in times:
+            times["cont"] = time.time()
             ecu.proc.send_signal(signal.SIGCONT)
-            times["cont"] = t
 
     try:
         wait_for_frame(vcan_channel, CMD_ID)
@@ -61,16 +63,13 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
     cmds = decode(frames, CMD_ID)[:-1]  # the last is the goodbye after SIGTERM
     stamps = [t for t, _ in cmds]
     spacing = [b - a for a, b in zip(stamps, stamps[1:])]
-    i = max(range(len(spacing)), key=spacing.__getitem__)
+    # the gap in the commands that spans the time the ECU was stopped
+    i = next(j for j in range(len(spacing)) if stamps[j] <= times["stop"] and stamps[j + 1] >= times["cont"])
     gap_s = spacing[i]
     t_resume = stamps[i + 1]
     # never two commands closer than half a period, before, during or after the stall
     assert min(spacing) >= MIN_GAP_S - 20e-6, min(spacing)  # candump's stamps: kernel receive time
     stalled_s = times["cont"] - times["stop"]
-    # the longest gap is the stall (candump stamps with the kernel's wall clock, the sender timed
-    # the stall on its monotonic clock: in the guest the two drift apart, so only roughly)
-    big = [(round(g * 1e3, 1), round(t - stamps[0], 3)) for g, t in zip(spacing, stamps) if g > 0.01]
-    assert gap_s >= 0.5 * stalled_s, (gap_s, stalled_s, big, ecu.lines[-8:])
     # no burst after it: at most one command per half period
     burst = [t for t in stamps if t_resume <= t < t_resume + 0.020]
     assert len(burst) <= 0.020 / MIN_GAP_S + 1, len(burst)
