@@ -247,7 +247,7 @@ def _bus_open_error(kw: dict, exc: BaseException) -> str:
 
 def cmd_run(args) -> int:
     from .core import Ecu
-    from .logwriter import LogWriter
+    from .logwriter import LogProcess
     from .runloop import BusErrorReporter, run_loop
     from .sdnotify import SystemdNotifier
 
@@ -259,13 +259,13 @@ def cmd_run(args) -> int:
     logger = None
     try:
         if log_path is not None:
-            try:
-                logger = LogWriter.to_file(str(log_path))
+            try:  # the file is opened here, so that a bad path is one line before the loop starts
+                with open(log_path, "ab"):
+                    pass
             except OSError as exc:
                 raise CliError(f"{log_path}: cannot write log: {exc.strerror or exc}") from None
-            # the writer thread must not keep the loop waiting for the interpreter lock for
-            # the default 5 ms: hand it over within a tenth of a period
-            sys.setswitchinterval(min(sys.getswitchinterval(), cfg.period_s / 10))
+            channel = getattr(bus, "channel", None)
+            logger = LogProcess(str(log_path), channel=channel if isinstance(channel, str) else None)
         stop = threading.Event()
 
         def on_signal(signum, frame):

@@ -256,7 +256,8 @@ def run_loop(
     the log. The log's timestamps are the instants the core used (the run's clock on a
     microsecond grid, shifted once to wall-clock time), for received and sent frames alike, so
     that a lossless log replays (``mr-ecu replay``) to the same commands. ``log`` must not block
-    (a :class:`firmware_py.logwriter.LogWriter`). ``link`` defaults to a probe of the bus's
+    (a :class:`firmware_py.logwriter.LogProcess` or ``LogWriter``); its ``flush()``, if it has
+    one, is called once per wake-up. ``link`` defaults to a probe of the bus's
     SocketCAN interface (none for other interfaces)."""
     stats = RunStats()
     rep = reporter or BusErrorReporter()
@@ -270,6 +271,7 @@ def run_loop(
     paced_s = [0.0]
     reported = {"state": mon.state, "held": False}
     last_stall_line = [0.0]
+    log_flush = getattr(log, "flush", None)  # a LogProcess hands its frames over once per wake-up
 
     # times on a microsecond grid, the resolution of the logs: a log replays to the same cycles
     def now_us() -> float:
@@ -407,6 +409,8 @@ def run_loop(
             for s in services:
                 for f in s.poll(now):
                     send(f, now)
+            if log_flush is not None:
+                log_flush()
         t_end = now_us()
         for f in ecu.shutdown(t_end):
             stats.final_frame_sent = send(f, t_end)

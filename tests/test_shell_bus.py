@@ -327,3 +327,71 @@ def test_the_link_probe_reads_a_host_interface_from_sysfs_and_over_netlink_and_p
             f"\nlink probe per read: sysfs {cost['sysfs'] * 1e6:.0f} us, netlink (pyroute2) "
             f"{cost['netlink'] * 1e6:.0f} us"
         )
+
+
+# --- the log writer process ---------------------------------------------------------------------
+
+
+def _msgs(n):
+    out = []
+    for i in range(n):
+        out.append(
+            can.Message(
+                timestamp=1000.0 + i * 1e-4,
+                arbitration_id=(i * 7) % 0x7FF,
+                data=bytes([i % 256] * (i % 9)),
+                is_extended_id=False,
+                is_rx=bool(i % 2),
+                channel="vcan0",
+            )
+        )
+    out.append(
+        can.Message(timestamp=1001.0, arbitration_id=0x1ABCDE0F, data=b"\x01\x02", is_extended_id=True)
+    )
+    return out
+
+
+@pytest.mark.parametrize("ext", [".log", ".blf", ".asc"])
+def test_the_log_process_writes_every_frame_as_given(tmp_path, ext):
+    from firmware_py.logwriter import LogProcess
+
+    path = tmp_path / f"p{ext}"
+    w = LogProcess(str(path), channel="vcan0")
+    msgs = _msgs(3000)
+    for i, m in enumerate(msgs):
+        assert w.put(m)
+        if i % 50 == 0:
+            w.flush()
+    w.close()
+    assert w.dropped == 0 and w.write_errors == 0
+    reader = can.LogReader(str(path))
+    got = list(reader)
+    key = lambda m: (m.arbitration_id, m.is_extended_id, bytes(m.data))  # noqa: E731
+    assert [key(m) for m in got] == [key(m) for m in msgs]
+    rel = lambda ms: [round(m.timestamp - ms[0].timestamp, 6) for m in ms]  # noqa: E731  (ASC: relative)
+    assert rel(got) == rel(msgs)
+    if ext != ".log":  # candump -L has no direction
+        assert [m.is_rx for m in got] == [m.is_rx for m in msgs]
+
+
+def test_the_log_process_drops_with_a_count_when_its_buffer_is_full_and_never_blocks(tmp_path):
+    from firmware_py.logwriter import LogProcess
+
+    w = LogProcess(str(tmp_path / "small.log"), buffer_bytes=22 * 10)
+    results = [w.put(m) for m in _msgs(15)]  # nothing flushed: the buffer holds 10
+    assert results == [True] * 10 + [False] * 6 and w.dropped == 6
+    w.close()
+    assert len(list(can.LogReader(str(tmp_path / "small.log")))) == 10
+
+
+def test_a_dead_log_process_is_counted_not_a_crash(tmp_path):
+    from firmware_py.logwriter import LogProcess
+
+    w = LogProcess(str(tmp_path / "dead.log"))
+    w._proc.kill()
+    w._proc.wait(30)
+    for m in _msgs(2000):
+        w.put(m)
+        w.flush()
+    w.close()
+    assert w.write_errors >= 1 and w.dropped > 0 and w.first_error
