@@ -299,11 +299,13 @@ def cmd_run(args) -> int:
             notifier.stopping()
             for s, h in old.items():
                 signal.signal(s, h)
-        c = ecu.counters
+        c, b = ecu.counters, stats.bus
         print(
             f"{PROG}: stopped after {stats.cycles} cycles: {stats.received} frames in, {stats.sent} out, "
             f"{c.rejected_total} rejected, {c.cycle_overruns} overruns, {stats.bus_errors} bus errors, "
-            f"{stats.error_frames} error frames, {stats.missed_cycles} missed cycles in {stats.stalls} "
+            f"{stats.error_frames} error frames ({b.bus_off} bus-off, {b.error_passive} error-passive, "
+            f"{b.lost_arbitration} lost arbitration), {b.link_down} link down, {b.send_failures} send "
+            f"failures, bus {stats.bus_state}, {stats.missed_cycles} missed cycles in {stats.stalls} "
             f"stall(s), {stats.log_dropped} log frames dropped, "
             f"max cycle {c.max_cycle_time_s * 1e6:.0f} us; final fail-safe frame "
             f"{'sent' if stats.final_frame_sent else 'NOT sent'}",

@@ -36,12 +36,12 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol, TextIO
 
 import can
 
-from .busmon import BusMonitor, LinkProbe, socketcan_channel
+from .busmon import BusCounters, BusMonitor, LinkProbe, socketcan_channel
 from .core import Ecu
 from .trigger import us
 
@@ -182,10 +182,12 @@ class RunStats:
     error_frames: int = 0
     stalls: int = 0
     missed_cycles: int = 0
-    watchdog_pings: int = 0
+    watchdog_pings: int = 0  # calls of the watchdog callback (the notifier pings at its own interval)
     watchdog_held: bool = False  # the loop stopped feeding the watchdog (dead bus)
     log_dropped: int = 0
     final_frame_sent: bool = False
+    bus: BusCounters = field(default_factory=BusCounters)  # the bus monitor's counters
+    bus_state: str = "Ok"  # at the end
 
 
 class BusErrorReporter:
@@ -418,6 +420,7 @@ def run_loop(
         if link is None:
             probe.close()
         stats.log_dropped = getattr(log, "dropped", 0)
+        stats.bus, stats.bus_state = mon.counters, mon.state
     return stats
 
 

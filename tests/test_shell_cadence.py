@@ -196,3 +196,23 @@ def test_a_cycle_run_late_does_not_bring_the_next_command_closer_than_half_a_per
     assert slept and max(slept) <= GAP_S
     assert ecu.counters.rejected_total == 0
     assert ecu.counters.max_cycle_time_s == 0.0  # perf is the simulated clock: the waits are not compute time
+
+
+def test_only_the_monotonic_clock_drives_the_loop_the_wall_clock_is_read_once():
+    calls = []
+
+    def wall():
+        calls.append(1)
+        return 1.7e9 + 3600.0 * len(calls)  # a wall clock that jumps an hour at every read
+
+    clock = SimClock()
+    bus = TimedBus(sensor_schedule(100.001, 100.101), clock)
+    ecu = Ecu(EcuConfig())
+    logged = []
+    run_loop(
+        ecu, bus, threading.Event(), clock=clock, wall=wall, sleep=no_sleep, max_cycles=40, log=logged.append
+    )
+    assert len(calls) == 1
+    stamps = [m.timestamp for m in logged]
+    assert stamps == sorted(stamps) and stamps[-1] - stamps[0] < 0.2  # one offset for the whole run
+    assert ecu.missed_cycles == 0
