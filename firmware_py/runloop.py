@@ -249,7 +249,7 @@ def run_loop(
     monitor: BusMonitor | None = None,
     link: LinkProbe | None = None,
     services: Sequence[LoopService] = (),
-    error_backoff_s: float = 0.01,
+    error_backoff_s: float | None = None,
     max_batch: int = MAX_BATCH_FRAMES,
 ) -> RunStats:
     """Drive ``ecu`` on ``bus`` until ``stop`` is set (or ``max_cycles`` cycles have run).
@@ -267,6 +267,9 @@ def run_loop(
     probe = link if link is not None else LinkProbe(socketcan_channel(bus))
     cfg = ecu.config
     cad = Cadence(ecu, stall_s=STALL_PERIODS * cfg.period_s)
+    # after a receive error, wait a little before the next receive (a bus that fails at once must
+    # not spin), but less than would make the loop late for a cycle
+    backoff_s = cad.min_gap_s if error_backoff_s is None else error_backoff_s
     max_wait = cfg.period_s + cfg.backup_margin_s
     cmd_id = ecu.matrix.frame_id("DMP_Command")
     last_cmd_clock: list[float | None] = [None]
@@ -355,7 +358,7 @@ def run_loop(
             t = now_us()
             mon.on_receive_error(exc, t)
             bus_state_changed(t)
-            stop.wait(error_backoff_s)
+            stop.wait(backoff_s)
         return frames
 
     ecu.note_bus_state(mon.code)
@@ -399,7 +402,7 @@ def run_loop(
                     bus_state_changed(now)
                     continue
                 mon.on_data_frame(now)
-                svc = next((s for s in services if s.wants(msg.arbitration_id)), None)
+                svc = next((s for s in services if s.wants(msg.arbitration_id)), None) if services else None
                 if svc is not None:
                     svc.on_frame(msg, now)
                 else:

@@ -7,6 +7,7 @@ figures it measured (``-s``), the ones docs/safety.md quotes.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -39,19 +40,21 @@ MIN_GAP_S = PERIOD_S / 2
 def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_missed(
     vcan_channel, tmp_path
 ):
+    """Spacing on the wire from candump's kernel stamps; the stall's length from the ECU's own log
+    (its cycle times on the guest's monotonic clock, as the test's): in the loaded guest the
+    kernel's wall clock, which candump stamps with, drifts from the monotonic one over 0.1 s."""
     cap = Capture(vcan_channel, tmp_path / "stall.log")
     cap.start()
-    ecu = Ecu(vcan_channel, EcuConfig())
+    ecu_log = tmp_path / "ecu.blf"
+    ecu = Ecu(vcan_channel, EcuConfig(), log_path=ecu_log)
     times = {}
 
     def on_burst(k, t):  # k: the burst's index on the 2 ms grid (late bursts are skipped)
-        # wall-clock times, as candump stamps: the ECU is stopped at the latest once kill()
-        # returned, and until SIGCONT is sent at the earliest
         if k >= 400 and "stop" not in times:
             ecu.proc.send_signal(signal.SIGSTOP)
-            times["stop"] = time.time()
+            times["stop"] = time.monotonic()  # stopped at the latest now
         elif k >= 550 and "cont" not in times:
-            times["cont"] = time.time()
+            times["cont"] = time.monotonic()  # and at least until now
             ecu.proc.send_signal(signal.SIGCONT)
 
     try:
@@ -60,39 +63,43 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
     finally:
         frames = cap.stop()
         assert ecu.stop() == 0
-    cmds = decode(frames, CMD_ID)[:-1]  # the last is the goodbye after SIGTERM
-    stamps = [t for t, _ in cmds]
-    spacing = [b - a for a, b in zip(stamps, stamps[1:])]
-    # the gap in the commands that spans the time the ECU was stopped
-    i = next(j for j in range(len(spacing)) if stamps[j] <= times["stop"] and stamps[j + 1] >= times["cont"])
-    gap_s = spacing[i]
-    t_resume = stamps[i + 1]
-    # never two commands closer than half a period, before, during or after the stall
-    assert min(spacing) >= MIN_GAP_S - 20e-6, min(spacing)  # candump's stamps: kernel receive time
     stalled_s = times["cont"] - times["stop"]
-    # no burst after it: at most one command per half period
-    burst = [t for t in stamps if t_resume <= t < t_resume + 0.020]
+
+    # on the wire: never two commands closer than half a period, no burst after the stall
+    wire = [t for t, _ in decode(frames, CMD_ID)][:-1]  # the last is the goodbye after SIGTERM
+    wire_gaps = [b - a for a, b in zip(wire, wire[1:])]
+    assert min(wire_gaps) >= MIN_GAP_S - 20e-6, min(wire_gaps)
+    w = max(range(len(wire_gaps)), key=wire_gaps.__getitem__)
+    burst = [t for t in wire if wire[w + 1] <= t < wire[w + 1] + 0.020]
     assert len(burst) <= 0.020 / MIN_GAP_S + 1, len(burst)
     # the fresh frames were used: Running right after the stall, no fail-safe episode
-    modes_after = [c.mode for t, c in cmds if t_resume <= t < t_resume + 0.050]
+    modes_after = [c.mode for t, c in decode(frames, CMD_ID) if wire[w + 1] <= t < wire[w + 1] + 0.050]
     assert modes_after and all(m == 1 for m in modes_after), modes_after
-    # ECU_Faults counts what was missed across the gap: the 2 ms steps in it, less the one it ran
+
+    # the ECU's own log: its cycle times and its ECU_Faults
+    reader = can.LogReader(str(ecu_log))
+    own = [m for m in reader if not m.is_rx]
+    stamps = [t for t, _ in decode(own, CMD_ID)][:-1]
+    spacing = [b - a for a, b in zip(stamps, stamps[1:])]
+    i = max(range(len(spacing)), key=spacing.__getitem__)
+    gap_s, t_resume = spacing[i], stamps[i + 1]
+    assert gap_s >= stalled_s - 0.002, (gap_s, stalled_s)
     # ECU_Faults counts what was missed: at least the 2 ms steps of the gap less the one it ran,
-    # at most those of every gap in the command stream between the two ECU_Faults frames (after a
+    # at most those of every gap of the commands between the two ECU_Faults frames (after a
     # stall the ECU first handles the frames queued meanwhile, which takes time of its own)
-    faults = decode(frames, FAULTS_ID)
+    faults = decode(own, FAULTS_ID)
     t_before, before = max((t, f.missed_cycles) for t, f in faults if t < stamps[i] + 1e-6)
     t_after, after = min((t, f.missed_cycles) for t, f in faults if t > t_resume)
-    lower = gap_s / PERIOD_S - 1
+    lower = math.ceil(gap_s / PERIOD_S - 1e-6) - 1
     window = [g for g, t in zip(spacing, stamps) if t_before <= t < t_after]
-    upper = sum(g / PERIOD_S - 1 for g in window if g > 1.5 * PERIOD_S)
-    assert lower - 3 <= after - before <= upper + 3, (after - before, lower, upper)
+    upper = sum(math.ceil(g / PERIOD_S - 1e-6) - 1 for g in window if g > 1.5 * PERIOD_S)
+    assert lower <= after - before <= upper, (after - before, lower, upper)
     drain_s = max(g for g, t in zip(spacing, stamps) if t_resume <= t < t_resume + 0.5)
     print(
         f"\nstall {stalled_s * 1e3:.0f} ms (SIGSTOP..SIGCONT): command gap {gap_s * 1e3:.1f} ms, "
-        f"{after - before} cycles counted missed ({lower:.0f} in the gap, {upper:.0f} in all gaps), "
-        f"longest gap in the 0.5 s after {drain_s * 1e3:.1f} ms (the queued frames), {len(burst)} "
-        f"commands in the 20 ms after, closest two commands {min(spacing) * 1e3:.3f} ms apart"
+        f"{after - before} cycles counted missed ({lower} in the gap, {upper} in all gaps), longest "
+        f"gap in the 0.5 s after {drain_s * 1e3:.1f} ms (the queued frames), {len(burst)} commands in "
+        f"the 20 ms after on the wire, closest two commands {min(wire_gaps) * 1e3:.3f} ms apart"
     )
 
 
@@ -110,29 +117,33 @@ def test_shell_link_down_is_reported_stops_the_watchdog_and_up_again_resumes(vca
 
     def on_burst(k, t):  # k: the burst's index on the 2 ms grid (late bursts are skipped)
         if k >= 250 and "down" not in times:
-            times["down"] = t
+            times["down"] = time.monotonic()
             _ip(vcan_channel, "down")
+            times["down_done"] = time.monotonic()  # starting `ip` costs a lot in the guest
         elif k >= 1000 and "up" not in times:
-            _ip(vcan_channel, "up")
             times["up"] = time.monotonic()
+            _ip(vcan_channel, "up")
+            times["up_done"] = time.monotonic()
 
     try:
         wait_for_frame(vcan_channel, CMD_ID)
         try:
-            sent = send_bursts(vcan_channel, 3.0, on_burst)
+            sent = send_bursts(vcan_channel, 4.0, on_burst)  # up again 2 s before the end
         finally:
             _ip(vcan_channel, "up")
-        t_ok = ecu.wait_line("-> Ok")
     finally:
         frames = listener.stop()
         assert ecu.stop() == 0
+    lines = [(round(t - times["down"], 3), ln) for t, ln in ecu.lines if "late" not in ln]
+    print("\n" + "\n".join(f"  {t:+.3f} s {ln}" for t, ln in lines))
     assert sent["send_errors"] > 0  # the sender saw the link down too
     t_down, t_up = times["down"], times["up"]
     t_seen = ecu.first_line("-> LinkDown")
     t_held = ecu.first_line("watchdog no longer fed")
-    assert t_seen is not None and t_held is not None, ecu.lines
+    t_ok = ecu.first_line("-> Ok", after=t_up - 0.01)
+    assert t_seen is not None and t_held is not None and t_ok is not None, lines
     detect_s = t_seen - t_down
-    assert 0 <= detect_s < 0.5, detect_s
+    assert 0 <= detect_s < times["down_done"] - t_down + 0.5, detect_s
     # the watchdog: fed before, not fed from dead_restart_s after the link went down until it
     # was up again, fed again after
     pings = [t for t, d in ecu.notify if d == b"WATCHDOG=1"]
@@ -141,7 +152,7 @@ def test_shell_link_down_is_reported_stops_the_watchdog_and_up_again_resumes(vca
     silent = [t for t in pings if t_held + 0.01 < t < t_up]
     assert not silent, silent
     assert any(t > t_up for t in pings)
-    assert t_ok >= t_up - 0.01 and t_ok - t_up < 0.5, t_ok - t_up
+    assert t_ok - times["up_done"] < 0.5, t_ok - t_up
     # on the bus after the link is up: commands again, and ECU_Faults says Ok
     after = [m for t, m in frames if t > t_ok]
     assert sum(m.arbitration_id == CMD_ID for m in after) > 50, [
@@ -150,9 +161,10 @@ def test_shell_link_down_is_reported_stops_the_watchdog_and_up_again_resumes(vca
     faults = decode(after, FAULTS_ID)
     assert faults and faults[-1][1].bus_state == M.value_of("ECU_Faults", "BusState", "Ok")
     print(
-        f"\nlink down: reported after {detect_s * 1e3:.0f} ms, watchdog held after "
-        f"{(t_held - t_down) * 1e3:.0f} ms (dead_restart_s {cfg.bus.dead_restart_s:g} s); link up: Ok after "
-        f"{(t_ok - t_up) * 1e3:.0f} ms"
+        f"\nlink down: reported {detect_s * 1e3:.0f} ms after `ip link set down` was started (which "
+        f"took {(times['down_done'] - t_down) * 1e3:.0f} ms), watchdog held after {(t_held - t_down) * 1e3:.0f}"
+        f" ms (dead_restart_s {cfg.bus.dead_restart_s:g} s); link up: Ok {(t_ok - t_up) * 1e3:.0f} ms after "
+        f"`ip link set up` was started (which took {(times['up_done'] - t_up) * 1e3:.0f} ms)"
     )
 
 
