@@ -16,8 +16,8 @@ the freshest of them.
 
 **Frames** are taken in batches: whatever is queued when the loop wakes (at most
 :data:`MAX_BATCH_FRAMES`) is handled at one time, then at most one cycle runs. Error frames go
-to the bus monitor (:mod:`firmware_py.busmon`), frames a service wants (the diagnostic server)
-to that service, every other frame to the core. No received frame is changed: the log gets a copy.
+to the bus monitor (:mod:`firmware_py.busmon`) and to the core (which counts them), frames a
+service wants (the diagnostic server) to that service, every other frame to the core. No received frame is changed: the log gets a copy.
 
 **The bus** (:class:`firmware_py.busmon.BusMonitor`): error frames, send failures and the link
 make a bus state, told to the core (``Ecu.note_bus_state``, ECU_Faults BusState) and printed on
@@ -89,10 +89,11 @@ class Cadence:
     a gap, as an ECU that was awake all the time would, at most ``max_catch_up`` in a row."""
 
     def __init__(self, ecu: Ecu, *, stall_s: float | None = None, max_catch_up: int = MAX_CATCH_UP_CYCLES):
-        cfg = ecu.config
+        cfg = getattr(ecu, "config", None)  # a stand-in core without one runs at the DBC's cycle
         self.ecu = ecu
-        self.period_s = cfg.period_s
-        self.min_gap_s = MIN_GAP_PERIODS * cfg.period_s
+        self.period_s = cfg.period_s if cfg is not None else _dbc_period_s()
+        self.margin_s = cfg.backup_margin_s if cfg is not None else 0.0
+        self.min_gap_s = MIN_GAP_PERIODS * self.period_s
         self.stall_s = stall_s
         self.max_catch_up = max_catch_up
         self.last_s: float | None = None  # time of the last cycle
@@ -100,8 +101,7 @@ class Cadence:
 
     def _timer_after(self, t_cycle: float) -> float:
         # the core's back-up timer (Ecu.next_deadline_s) after a cycle at t_cycle
-        cfg = self.ecu.config
-        return t_cycle + cfg.period_s + cfg.backup_margin_s
+        return t_cycle + self.period_s + self.margin_s
 
     def wake_s(self) -> float | None:
         """When to call :meth:`before` again if no frame comes (None: at once, no cycle yet)."""
@@ -116,7 +116,7 @@ class Cadence:
             d = self.ecu.next_deadline_s()
             if d is None:
                 return 0
-            last = d - self.ecu.config.period_s - self.ecu.config.backup_margin_s
+            last = d - self.period_s - self.margin_s
         n = math.ceil(us(t - last) / us(self.period_s)) - 1
         return max(n, 0)
 
@@ -158,16 +158,16 @@ class Cadence:
 
     def step(self, frames: Sequence[can.Message], t: float) -> list[can.Message]:
         """One wake-up at ``t`` with ``frames`` (possibly none), cycles run on the core: the
-        frames the ECU sends meanwhile. Error frames are not given to the core."""
+        frames the ECU sends meanwhile."""
         ecu = self.ecu
         out: list[can.Message] = []
         pre = self.before(t)
-        ecu.note_missed_cycles(pre.missed)
+        if pre.missed:
+            ecu.note_missed_cycles(pre.missed)
         for tc in pre.cycles:
             out.extend(_tx(ecu.tick(tc)))
         for msg in frames:
-            if not msg.is_error_frame:
-                ecu.handle(msg, t)
+            ecu.handle(msg, t)
         for tc in self.after(t).cycles:
             out.extend(_tx(ecu.tick(tc)))
         return out
@@ -396,10 +396,11 @@ def run_loop(
                 if log is not None:
                     # SocketCAN flags every frame made on this host as not received (vcan)
                     log(_log_copy(msg, now + to_wall, True))
-                if msg.is_error_frame:
+                if msg.is_error_frame:  # to the bus monitor, and to the core as ever (it counts them)
                     stats.error_frames += 1
                     mon.on_error_frame(msg, now)
                     bus_state_changed(now)
+                    ecu.handle(msg, now)
                     continue
                 mon.on_data_frame(now)
                 svc = next((s for s in services if s.wants(msg.arbitration_id)), None) if services else None
@@ -459,6 +460,12 @@ def replay(
     if batch:
         for f in cad.step(batch, stamp - t0):
             yield _shift(f, t0)
+
+
+def _dbc_period_s() -> float:
+    from can_dbc.codec import default_matrix
+
+    return default_matrix().cycle_time_s("DMP_Command") or 0.002
 
 
 def _shift(msg: can.Message, t0: float) -> can.Message:
