@@ -311,6 +311,8 @@ def run_loop(
             last_cmd_clock[0] = clock()
         rep.ok("send")
         mon.on_send(True, t)
+        if mon.state != reported["state"]:
+            bus_state_changed(t)
         stats.sent += 1
         if log is not None:
             log(_log_copy(msg, t + to_wall, False))
@@ -379,12 +381,7 @@ def run_loop(
                 stats.stalls += 1
                 stats.missed_cycles += pre.missed
                 ecu.note_missed_cycles(pre.missed)
-                if stats.stalls == 1 or now - last_stall_line[0] >= 1.0:
-                    rep.say(
-                        f"loop {pre.missed} cycle(s) late ({stats.stalls} stall(s), {stats.missed_cycles} "
-                        "cycles missed in all): counted, not replayed"
-                    )
-                    last_stall_line[0] = now
+            t_handle = perf()
             for tc in pre.cycles:
                 if cycle(tc):
                     done = True
@@ -410,6 +407,13 @@ def run_loop(
                     ecu.handle(msg, now)
             if frames:
                 bus_state_changed(now)
+            if pre.missed and (stats.stalls == 1 or now - last_stall_line[0] >= 1.0):
+                rep.say(
+                    f"loop {pre.missed} cycle(s) late ({stats.stalls} stall(s), {stats.missed_cycles} cycles "
+                    f"missed in all): counted, not replayed; {len(frames)} queued frame(s) handled in "
+                    f"{(perf() - t_handle) * 1e3:.1f} ms"
+                )
+                last_stall_line[0] = now
             for tc in cad.after(now).cycles:
                 done = cycle(tc)
             for s in services:

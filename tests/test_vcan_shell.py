@@ -59,7 +59,7 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
 
     try:
         wait_for_frame(vcan_channel, CMD_ID)
-        send_bursts(vcan_channel, 1.6, on_burst)
+        send_bursts(vcan_channel, 2.5, on_burst)  # and 1.4 s after the stall
     finally:
         frames = cap.stop()
         assert ecu.stop() == 0
@@ -89,17 +89,22 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
     # stall the ECU first handles the frames queued meanwhile, which takes time of its own)
     faults = decode(own, FAULTS_ID)
     t_before, before = max((t, f.missed_cycles) for t, f in faults if t < stamps[i] + 1e-6)
-    t_after, after = min((t, f.missed_cycles) for t, f in faults if t > t_resume)
+    # (the first cycle after the stall sends ECU_Faults at once: more than its period has passed)
+    t_after, after = min((t, f.missed_cycles) for t, f in faults if t >= t_resume)
     lower = math.ceil(gap_s / PERIOD_S - 1e-6) - 1
     window = [g for g, t in zip(spacing, stamps) if t_before <= t < t_after]
     upper = sum(math.ceil(g / PERIOD_S - 1e-6) - 1 for g in window if g > 1.5 * PERIOD_S)
     assert lower <= after - before <= upper, (after - before, lower, upper)
     drain_s = max(g for g, t in zip(spacing, stamps) if t_resume <= t < t_resume + 0.5)
+    # the ECU's line for the stall (the first one, or the biggest): frames queued, time to handle them
+    stall_lines = [ln for _, ln in ecu.lines if "queued frame(s) handled in" in ln]
+    worst = max(stall_lines, key=lambda ln: int(ln.split(" queued frame(s)")[0].rsplit(" ", 1)[1]))
     print(
         f"\nstall {stalled_s * 1e3:.0f} ms (SIGSTOP..SIGCONT): command gap {gap_s * 1e3:.1f} ms, "
         f"{after - before} cycles counted missed ({lower} in the gap, {upper} in all gaps), longest "
         f"gap in the 0.5 s after {drain_s * 1e3:.1f} ms (the queued frames), {len(burst)} commands in "
-        f"the 20 ms after on the wire, closest two commands {min(wire_gaps) * 1e3:.3f} ms apart"
+        f"the 20 ms after on the wire, closest two commands {min(wire_gaps) * 1e3:.3f} ms apart; "
+        f"ECU: {worst.split('not replayed; ')[1]}"
     )
 
 
