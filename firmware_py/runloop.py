@@ -370,8 +370,10 @@ def run_loop(
             now = now_us()
             wake = cad.wake_s()
             timeout = 0.0 if wake is None else min(max(wake - now, 0.0), max_wait)
+            p_recv = perf()
             frames = receive(timeout)
             now = now_us()
+            recv_s = perf() - p_recv  # includes the wait for the first frame
             read, up = probe.poll(now)
             if read:
                 mon.on_link(up, now)
@@ -410,8 +412,8 @@ def run_loop(
             if pre.missed and (stats.stalls == 1 or now - last_stall_line[0] >= 1.0):
                 rep.say(
                     f"loop {pre.missed} cycle(s) late ({stats.stalls} stall(s), {stats.missed_cycles} cycles "
-                    f"missed in all): counted, not replayed; {len(frames)} queued frame(s) handled in "
-                    f"{(perf() - t_handle) * 1e3:.1f} ms"
+                    f"missed in all): counted, not replayed; {len(frames)} queued frame(s) received in "
+                    f"{recv_s * 1e3:.1f} ms and handled in {(perf() - t_handle) * 1e3:.1f} ms"
                 )
                 last_stall_line[0] = now
             for tc in cad.after(now).cycles:

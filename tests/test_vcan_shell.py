@@ -97,7 +97,7 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
     assert lower <= after - before <= upper, (after - before, lower, upper)
     drain_s = max(g for g, t in zip(spacing, stamps) if t_resume <= t < t_resume + 0.5)
     # the ECU's line for the stall (the first one, or the biggest): frames queued, time to handle them
-    stall_lines = [ln for _, ln in ecu.lines if "queued frame(s) handled in" in ln]
+    stall_lines = [ln for _, ln in ecu.lines if "queued frame(s) received in" in ln]
     worst = max(stall_lines, key=lambda ln: int(ln.split(" queued frame(s)")[0].rsplit(" ", 1)[1]))
     print(
         f"\nstall {stalled_s * 1e3:.0f} ms (SIGSTOP..SIGCONT): command gap {gap_s * 1e3:.1f} ms, "
