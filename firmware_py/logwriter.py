@@ -242,8 +242,8 @@ def _child(argv: list[str]) -> int:
     rest = b""
     size = _REC.size
     try:
-        src = sys.stdin.buffer
-        while chunk := src.read1(1 << 16):
+        fd = sys.stdin.fileno()
+        while chunk := os.read(fd, 1 << 16):
             data = rest + chunk
             end = len(data) - len(data) % size
             for t, fid, flags, dlc, payload in _REC.iter_unpack(data[:end]):
