@@ -192,3 +192,51 @@ def test_shell_two_ecus_on_one_bus_each_report_second_ecu(vcan_channel, tmp_path
         own = [m for m in reader if not m.is_rx]
         faults = decode(own, FAULTS_ID)
         assert faults and faults[-1][1].second_ecu, p
+
+
+def test_shell_error_frames_on_the_bus_make_bus_off_and_error_passive_in_ecu_faults(vcan_channel):
+    """SocketCAN delivers error frames to the ECU's socket (python-can sets the error mask); on
+    vcan a test can send them. Bus-off, then the restart, then error-passive, then error-active."""
+    from firmware_py import busmon as B
+
+    listener = Listener(vcan_channel)
+    ecu = Ecu(vcan_channel, EcuConfig())
+    crtl = lambda bits: bytes([0, bits, 0, 0, 0, 0, 0, 0])  # noqa: E731
+    script = [
+        (250, B.CAN_ERR_BUSOFF, bytes(8)),
+        (500, B.CAN_ERR_RESTARTED, bytes(8)),
+        (650, B.CAN_ERR_CRTL, crtl(B.CAN_ERR_CRTL_TX_PASSIVE)),
+        (800, B.CAN_ERR_CRTL, crtl(B.CAN_ERR_CRTL_ACTIVE)),
+    ]
+    sent_at = {}
+
+    def on_burst(k, t):
+        for i, (k_at, classes, data) in enumerate(script):
+            if k >= k_at and i not in sent_at:
+                with can.Bus(interface="socketcan", channel=vcan_channel) as bus:
+                    bus.send(
+                        can.Message(
+                            arbitration_id=classes, is_error_frame=True, data=data, is_extended_id=False
+                        )
+                    )
+                sent_at[i] = time.monotonic()
+
+    try:
+        wait_for_frame(vcan_channel, CMD_ID)
+        send_bursts(vcan_channel, 2.2, on_burst)
+    finally:
+        frames = listener.stop()
+        assert ecu.stop() == 0
+    lines = [ln for _, ln in ecu.lines if "bus state" in ln]
+    assert lines == [
+        "mr-ecu: bus state Ok -> BusOff",
+        "mr-ecu: bus state BusOff -> Ok",
+        "mr-ecu: bus state Ok -> ErrorPassive",
+        "mr-ecu: bus state ErrorPassive -> Ok",
+    ], lines
+    code = lambda label: M.value_of("ECU_Faults", "BusState", label)  # noqa: E731
+    seen = [(t, f.bus_state) for t, f in decode([m for _, m in frames], FAULTS_ID)]
+    states = [s for _, s in seen]
+    assert code("BusOff") in states and code("ErrorPassive") in states and states[-1] == code("Ok")
+    t_busoff = ecu.first_line("-> BusOff")
+    print(f"\nerror frames: BusOff on stderr {(t_busoff - sent_at[0]) * 1e3:.0f} ms after the frame was sent")
