@@ -1,6 +1,6 @@
 """Measured fault reaction times of the ECU core, for docs/safety.md and its tests.
 
-Each function runs one fault through the shell's order of events (``runloop.step``: timer cycles
+Each function runs one fault through the shell's order of events (``runloop.Cadence``: timer cycles
 at their deadlines, then the frame, then a cycle when due) with the four corner sensors sending at
 their DBC cycle on a microsecond grid, and returns the time in ms from the fault (the last good
 frame, the first bad one) to the first DMP_Command that carries the reaction. No wall clock: the
@@ -15,7 +15,7 @@ from can_dbc import e2e
 from can_dbc.codec import CornerVelocity, DamperCommand, DiagnosticRequest, default_matrix
 from firmware_py import Ecu, EcuConfig, EcuState
 from firmware_py import TesterCommand as Cmd
-from firmware_py.runloop import step
+from firmware_py.runloop import Cadence
 from sim_plant.closedloop.node import DamperDriver
 
 M = default_matrix()
@@ -35,11 +35,12 @@ class Reaction:
 class Bench:
     def __init__(self, cfg: EcuConfig | None = None, law=None) -> None:
         self.ecu = Ecu(cfg if cfg is not None else CFG, law=law)
+        self.cadence = Cadence(self.ecu)  # the shell's order of events, the timer's cycles at their deadlines
         self.counter = [0, 0, 0, 0]
         self.out: list[tuple[int, DamperCommand]] = []
 
     def at(self, t_us: int, msg) -> None:
-        for f in step(self.ecu, msg, t_us / 1e6):
+        for f in self.cadence.step([] if msg is None else [msg], t_us / 1e6):
             if f.arbitration_id == M.frame_id("DMP_Command"):
                 self.out.append((round(f.timestamp * 1e6), M.decode_message(f).value))
 

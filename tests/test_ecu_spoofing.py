@@ -4,7 +4,7 @@ E2E Profile 1 authenticates nothing: anyone who reads the DBC computes the CRC a
 alive counter. The attacks below are the ones that steered FL before (two frames with counters
 x, x+1 before each genuine one; a replay with counter = last + 1); the ECU must make the corner
 invalid and never follow an injected value for more than one cycle. The traffic goes through the
-shell's order of events (``runloop.step``), with times on a microsecond grid.
+shell's order of events (``runloop.Cadence``), with times on a microsecond grid.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from can_dbc import e2e
 from can_dbc.codec import CornerVelocity, DiagnosticRequest, default_matrix
 from firmware_py import Ecu, EcuConfig, EcuState
 from firmware_py import TesterCommand as Cmd
-from firmware_py.runloop import step
+from firmware_py.runloop import Cadence
 from firmware_py.testing import commands
 
 M = default_matrix()
@@ -31,16 +31,17 @@ FL_FAULT = M.value_table("ECU_Faults", "CornerFaultFL")
 
 
 class Bus:
-    """Genuine sensors every period, plus whatever an attack adds; the ECU behind runloop.step."""
+    """Genuine sensors every period, plus whatever an attack adds; the ECU behind runloop.Cadence."""
 
     def __init__(self, ecu: Ecu) -> None:
         self.ecu = ecu
+        self.cadence = Cadence(self.ecu)  # the shell's order of events, the timer's cycles at their deadlines
         self.counter = [0, 0, 0, 0]
         self.fl_last = None  # counter of the last genuine FL frame
         self.sent: list = []  # (t_us, frames the ECU sent)
 
     def at(self, t_us: int, msg) -> None:
-        self.sent.append((t_us, step(self.ecu, msg, t_us / 1e6)))
+        self.sent.append((t_us, self.cadence.step([] if msg is None else [msg], t_us / 1e6)))
 
     def genuine(self, t_us: int, corners=range(4)) -> None:
         for c in corners:

@@ -1,0 +1,242 @@
+"""The ECU shell on a real SocketCAN vcan, `mr-ecu run` in its own process: a stall
+(SIGSTOP / SIGCONT), the link taken down and up again, a second ECU on the same bus.
+
+Run with ``scripts/with-vcan .venv/bin/python -m pytest -m vcan -k shell``. Each test prints the
+figures it measured (``-s``), the ones docs/safety.md quotes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import time
+
+import can
+import pytest
+from vcan_support import (
+    CMD_ID,
+    FAULTS_ID,
+    PERIOD_S,
+    Capture,
+    Ecu,
+    Listener,
+    M,
+    decode,
+    need,
+    send_bursts,
+    wait_for_frame,
+)
+
+from firmware_py import EcuConfig
+from firmware_py.config import BusConfig
+
+pytestmark = pytest.mark.vcan
+
+MIN_GAP_S = PERIOD_S / 2
+
+
+def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_missed(
+    vcan_channel, tmp_path
+):
+    """Spacing on the wire from candump's kernel stamps; the stall's length from the ECU's own log
+    (its cycle times on the guest's monotonic clock, as the test's): in the loaded guest the
+    kernel's wall clock, which candump stamps with, drifts from the monotonic one over 0.1 s."""
+    cap = Capture(vcan_channel, tmp_path / "stall.log")
+    cap.start()
+    ecu_log = tmp_path / "ecu.blf"
+    ecu = Ecu(vcan_channel, EcuConfig(), log_path=ecu_log)
+    times = {}
+
+    def on_burst(k, t):  # k: the burst's index on the 2 ms grid (late bursts are skipped)
+        if k >= 400 and "stop" not in times:
+            ecu.proc.send_signal(signal.SIGSTOP)
+            times["stop"] = time.monotonic()  # stopped at the latest now
+        elif k >= 550 and "cont" not in times:
+            times["cont"] = time.monotonic()  # and at least until now
+            ecu.proc.send_signal(signal.SIGCONT)
+
+    try:
+        wait_for_frame(vcan_channel, CMD_ID)
+        send_bursts(vcan_channel, 2.5, on_burst)  # and 1.4 s after the stall
+    finally:
+        frames = cap.stop()
+        assert ecu.stop() == 0
+    stalled_s = times["cont"] - times["stop"]
+
+    # on the wire: never two commands closer than half a period, no burst after the stall
+    wire = [t for t, _ in decode(frames, CMD_ID)][:-1]  # the last is the goodbye after SIGTERM
+    wire_gaps = [b - a for a, b in zip(wire, wire[1:])]
+    assert min(wire_gaps) >= MIN_GAP_S - 20e-6, min(wire_gaps)
+    w = max(range(len(wire_gaps)), key=wire_gaps.__getitem__)
+    burst = [t for t in wire if wire[w + 1] <= t < wire[w + 1] + 0.020]
+    assert len(burst) <= 0.020 / MIN_GAP_S + 1, len(burst)
+    # the fresh frames were used: Running right after the stall, no fail-safe episode
+    modes_after = [c.mode for t, c in decode(frames, CMD_ID) if wire[w + 1] <= t < wire[w + 1] + 0.050]
+    assert modes_after and all(m == 1 for m in modes_after), modes_after
+
+    # the ECU's own log: its cycle times and its ECU_Faults
+    reader = can.LogReader(str(ecu_log))
+    own = [m for m in reader if not m.is_rx]
+    stamps = [t for t, _ in decode(own, CMD_ID)][:-1]
+    spacing = [b - a for a, b in zip(stamps, stamps[1:])]
+    i = max(range(len(spacing)), key=spacing.__getitem__)
+    gap_s, t_resume = spacing[i], stamps[i + 1]
+    assert gap_s >= stalled_s - 0.002, (gap_s, stalled_s)
+    # ECU_Faults counts what was missed: at least the 2 ms steps of the gap less the one it ran,
+    # at most those of every gap of the commands between the two ECU_Faults frames (after a
+    # stall the ECU first handles the frames queued meanwhile, which takes time of its own)
+    faults = decode(own, FAULTS_ID)
+    t_before, before = max((t, f.missed_cycles) for t, f in faults if t < stamps[i] + 1e-6)
+    # (the first cycle after the stall sends ECU_Faults at once: more than its period has passed)
+    t_after, after = min((t, f.missed_cycles) for t, f in faults if t >= t_resume)
+    lower = math.ceil(gap_s / PERIOD_S - 1e-6) - 1
+    window = [g for g, t in zip(spacing, stamps) if t_before <= t < t_after]
+    upper = sum(math.ceil(g / PERIOD_S - 1e-6) - 1 for g in window if g > 1.5 * PERIOD_S)
+    assert lower <= after - before <= upper, (after - before, lower, upper)
+    drain_s = max(g for g, t in zip(spacing, stamps) if t_resume <= t < t_resume + 0.5)
+    # the ECU's line for the stall (the first one, or the biggest): frames queued, time to handle them
+    stall_lines = [ln for _, ln in ecu.lines if "queued frame(s) received in" in ln]
+    worst = max(stall_lines, key=lambda ln: int(ln.split(" queued frame(s)")[0].rsplit(" ", 1)[1]))
+    print(
+        f"\nstall {stalled_s * 1e3:.0f} ms (SIGSTOP..SIGCONT): command gap {gap_s * 1e3:.1f} ms, "
+        f"{after - before} cycles counted missed ({lower} in the gap, {upper} in all gaps), longest "
+        f"gap in the 0.5 s after {drain_s * 1e3:.1f} ms (the queued frames), {len(burst)} commands in "
+        f"the 20 ms after on the wire, closest two commands {min(wire_gaps) * 1e3:.3f} ms apart; "
+        f"ECU: {worst.split('not replayed; ')[1]}"
+    )
+
+
+def _ip(*args: str) -> None:
+    subprocess.run([need("ip"), "link", "set", *args], check=True, timeout=30)
+
+
+def test_shell_link_down_is_reported_stops_the_watchdog_and_up_again_resumes(vcan_channel):
+    if os.geteuid() != 0:
+        pytest.fail("taking the link down needs root (the vcan guest runs as root)")
+    cfg = EcuConfig(bus=BusConfig(dead_restart_s=0.5))
+    listener = Listener(vcan_channel)
+    ecu = Ecu(vcan_channel, cfg, watchdog_usec=400_000)  # pings every 0.2 s while healthy
+    times = {}
+
+    def on_burst(k, t):  # k: the burst's index on the 2 ms grid (late bursts are skipped)
+        if k >= 250 and "down" not in times:
+            times["down"] = time.monotonic()
+            _ip(vcan_channel, "down")
+            times["down_done"] = time.monotonic()  # starting `ip` costs a lot in the guest
+        elif k >= 1000 and "up" not in times:
+            times["up"] = time.monotonic()
+            _ip(vcan_channel, "up")
+            times["up_done"] = time.monotonic()
+
+    try:
+        wait_for_frame(vcan_channel, CMD_ID)
+        try:
+            sent = send_bursts(vcan_channel, 4.0, on_burst)  # up again 2 s before the end
+        finally:
+            _ip(vcan_channel, "up")
+    finally:
+        frames = listener.stop()
+        assert ecu.stop() == 0
+    lines = [(round(t - times["down"], 3), ln) for t, ln in ecu.lines if "late" not in ln]
+    print("\n" + "\n".join(f"  {t:+.3f} s {ln}" for t, ln in lines))
+    assert sent["send_errors"] > 0  # the sender saw the link down too
+    t_down, t_up = times["down"], times["up"]
+    t_seen = ecu.first_line("-> LinkDown")
+    t_held = ecu.first_line("watchdog no longer fed")
+    t_ok = ecu.first_line("-> Ok", after=t_up - 0.01)
+    assert t_seen is not None and t_held is not None and t_ok is not None, lines
+    detect_s = t_seen - t_down
+    assert 0 <= detect_s < times["down_done"] - t_down + 0.5, detect_s
+    # the watchdog: fed before, not fed from dead_restart_s after the link went down until it
+    # was up again, fed again after
+    pings = [t for t, d in ecu.notify if d == b"WATCHDOG=1"]
+    assert any(t < t_down for t in pings)
+    assert t_held - t_down >= cfg.bus.dead_restart_s - 0.01, t_held - t_down
+    silent = [t for t in pings if t_held + 0.01 < t < t_up]
+    assert not silent, silent
+    assert any(t > t_up for t in pings)
+    assert t_ok - times["up_done"] < 0.5, t_ok - t_up
+    # on the bus after the link is up: commands again, and ECU_Faults says Ok
+    after = [m for t, m in frames if t > t_ok]
+    assert sum(m.arbitration_id == CMD_ID for m in after) > 50, [
+        (round(t - t_down, 3), ln) for t, ln in ecu.lines
+    ]
+    faults = decode(after, FAULTS_ID)
+    assert faults and faults[-1][1].bus_state == M.value_of("ECU_Faults", "BusState", "Ok")
+    print(
+        f"\nlink down: reported {detect_s * 1e3:.0f} ms after `ip link set down` was started (which "
+        f"took {(times['down_done'] - t_down) * 1e3:.0f} ms), watchdog held after {(t_held - t_down) * 1e3:.0f}"
+        f" ms (dead_restart_s {cfg.bus.dead_restart_s:g} s); link up: Ok {(t_ok - t_up) * 1e3:.0f} ms after "
+        f"`ip link set up` was started (which took {(times['up_done'] - t_up) * 1e3:.0f} ms)"
+    )
+
+
+@pytest.mark.xfail(
+    reason="detecting a second sender of the ECU's own frame IDs is the core's part (SecondEcu in "
+    "ECU_Faults), not in this version of firmware_py.core",
+    strict=False,
+)
+def test_shell_two_ecus_on_one_bus_each_report_second_ecu(vcan_channel, tmp_path):
+    logs = [tmp_path / "ecu1.log", tmp_path / "ecu2.log"]
+    ecus = [Ecu(vcan_channel, EcuConfig(), log_path=p) for p in logs]
+    try:
+        wait_for_frame(vcan_channel, CMD_ID)
+        send_bursts(vcan_channel, 1.0)
+    finally:
+        for e in ecus:
+            assert e.stop() == 0
+    for p in logs:
+        reader = can.LogReader(str(p))
+        own = [m for m in reader if not m.is_rx]
+        faults = decode(own, FAULTS_ID)
+        assert faults and faults[-1][1].second_ecu, p
+
+
+def test_shell_error_frames_on_the_bus_make_bus_off_and_error_passive_in_ecu_faults(vcan_channel):
+    """SocketCAN delivers error frames to the ECU's socket (python-can sets the error mask); on
+    vcan a test can send them. Bus-off, then the restart, then error-passive, then error-active."""
+    from firmware_py import busmon as B
+
+    listener = Listener(vcan_channel)
+    ecu = Ecu(vcan_channel, EcuConfig())
+    crtl = lambda bits: bytes([0, bits, 0, 0, 0, 0, 0, 0])  # noqa: E731
+    script = [
+        (250, B.CAN_ERR_BUSOFF, bytes(8)),
+        (500, B.CAN_ERR_RESTARTED, bytes(8)),
+        (650, B.CAN_ERR_CRTL, crtl(B.CAN_ERR_CRTL_TX_PASSIVE)),
+        (800, B.CAN_ERR_CRTL, crtl(B.CAN_ERR_CRTL_ACTIVE)),
+    ]
+    sent_at = {}
+
+    def on_burst(k, t):
+        for i, (k_at, classes, data) in enumerate(script):
+            if k >= k_at and i not in sent_at:
+                with can.Bus(interface="socketcan", channel=vcan_channel) as bus:
+                    bus.send(
+                        can.Message(
+                            arbitration_id=classes, is_error_frame=True, data=data, is_extended_id=False
+                        )
+                    )
+                sent_at[i] = time.monotonic()
+
+    try:
+        wait_for_frame(vcan_channel, CMD_ID)
+        send_bursts(vcan_channel, 2.2, on_burst)
+    finally:
+        frames = listener.stop()
+        assert ecu.stop() == 0
+    lines = [ln for _, ln in ecu.lines if "bus state" in ln]
+    assert lines == [
+        "mr-ecu: bus state Ok -> BusOff",
+        "mr-ecu: bus state BusOff -> Ok",
+        "mr-ecu: bus state Ok -> ErrorPassive",
+        "mr-ecu: bus state ErrorPassive -> Ok",
+    ], lines
+    code = lambda label: M.value_of("ECU_Faults", "BusState", label)  # noqa: E731
+    seen = [(t, f.bus_state) for t, f in decode([m for _, m in frames], FAULTS_ID)]
+    states = [s for _, s in seen]
+    assert code("BusOff") in states and code("ErrorPassive") in states and states[-1] == code("Ok")
+    t_busoff = ecu.first_line("-> BusOff")
+    print(f"\nerror frames: BusOff on stderr {(t_busoff - sent_at[0]) * 1e3:.0f} ms after the frame was sent")
