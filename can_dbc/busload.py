@@ -53,10 +53,10 @@ class BusLoad:
         return self.bits_per_s / self.bitrate_bps
 
     def table(self) -> str:
-        rows = [f"{'message':<18} {'DLC':>3} {'bits':>5} {'rate/Hz':>8} {'kbit/s':>8}  counted"]
+        rows = [f"{'message':<22} {'DLC':>3} {'bits':>5} {'rate/Hz':>8} {'kbit/s':>8}  counted"]
         for m in self.messages:
             rows.append(
-                f"{m.name:<18} {m.dlc:>3} {m.bits:>5} {m.rate_hz:>8.1f} {m.bits_per_s / 1000:>8.2f}  "
+                f"{m.name:<22} {m.dlc:>3} {m.bits:>5} {m.rate_hz:>8.1f} {m.bits_per_s / 1000:>8.2f}  "
                 f"{'yes' if m.counted else 'no (alternative)'}"
             )
         rows.append(

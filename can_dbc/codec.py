@@ -102,6 +102,15 @@ class DiagnosticRequest:
     command: int
 
 
+@dataclass(frozen=True)
+class IsoTpFrame:
+    """A frame of a diagnostic message (``MrDiag`` attribute in the DBC): an ISO-TP frame that
+    the codec passes through unchanged (no E2E, no signals; the UDS server reads it)."""
+
+    name: str
+    data: bytes
+
+
 class Decoded(NamedTuple):
     status: FrameStatus
     value: Any  # one of the dataclasses above, or None when status is not OK
@@ -310,8 +319,17 @@ class Matrix:
             ) from None
         self._by_id: dict[int, _Entry] = {}
         self._by_name: dict[str, _Entry] = {}
+        self._raw_by_id: dict[int, Any] = {}
+        self._diag: dict[str, int] = {}  # MrDiag role -> frame ID
         for msg in self.db.messages:
             attrs = msg.dbc.attributes if msg.dbc else {}
+            role = attrs["MrDiag"].value if "MrDiag" in attrs else ""
+            if role:  # an ISO-TP carrier: passed through raw, no E2E
+                if role in self._diag:
+                    raise ValueError(f"{where}: two messages have MrDiag {role!r}")
+                self._diag[role] = msg.frame_id
+                self._raw_by_id[msg.frame_id] = msg
+                continue
             if msg.name not in _FROM:
                 raise ValueError(f"{where}: message {msg.name} is not one of this matrix's")
             if "E2EDataId" not in attrs:
@@ -370,7 +388,26 @@ class Matrix:
         return self._by_name[name].data_id
 
     def frame_id(self, name: str) -> int:
-        return self._by_name[name].message.frame_id
+        entry = self._by_name.get(name)
+        if entry is None:
+            for m in self._raw_by_id.values():
+                if m.name == name:
+                    return m.frame_id
+            raise KeyError(name)
+        return entry.message.frame_id
+
+    def diag_id(self, role: str) -> int:
+        """Frame ID of the diagnostic message with ``MrDiag`` = ``role`` (PhysicalRequest,
+        FunctionalRequest, Response); KeyError when the matrix has none."""
+        return self._diag[role]
+
+    def min_spacing_s(self, name: str) -> float | None:
+        """An event message's GenMsgDelayTime: the least time between two of its frames."""
+        for m in (*self._raw_by_id.values(), *(e.message for e in self._by_name.values())):
+            if m.name == name:
+                a = (m.dbc.attributes if m.dbc else {}).get("GenMsgDelayTime")
+                return a.value / 1000.0 if a is not None and a.value else None
+        raise KeyError(name)
 
     def signal(self, message_name: str, signal_name: str):
         return self._by_name[message_name].message.get_signal_by_name(signal_name)
@@ -418,7 +455,15 @@ class Matrix:
         """(frame ID, payload) of a typed value, with alive counter and CRC filled in.
 
         Raises ``ValueError`` for a value outside the DBC range of its signal: the sender
-        must limit its outputs before encoding (a wrapped raw value would be worse)."""
+        must limit its outputs before encoding (a wrapped raw value would be worse). An
+        :class:`IsoTpFrame` goes out as it is (``counter`` unused)."""
+        if type(value) is IsoTpFrame:
+            fid = self.frame_id(value.name)
+            if not 1 <= len(value.data) <= self._raw_by_id[fid].length:
+                raise ValueError(
+                    f"{value.name}: 1..{self._raw_by_id[fid].length} bytes, got {len(value.data)}"
+                )
+            return fid, bytes(value.data)
         name, signals = _TO[type(value)](value)
         entry = self._by_name[name]
         if signals.get("InputCounterEcho", 0) is None:
@@ -456,7 +501,16 @@ class Matrix:
             return Decoded(FrameStatus.NOT_DATA, None, -1, "")
         entry = None if is_extended_id else self._by_id.get(frame_id)
         if entry is None:
-            return Decoded(FrameStatus.UNKNOWN_ID, None, -1, "")
+            raw = None if is_extended_id else self._raw_by_id.get(frame_id)
+            if raw is None:
+                return Decoded(FrameStatus.UNKNOWN_ID, None, -1, "")
+            try:
+                payload = bytes(data)
+            except (TypeError, ValueError):
+                return Decoded(FrameStatus.BAD_LENGTH, None, -1, raw.name)
+            if not 1 <= len(payload) <= raw.length:
+                return Decoded(FrameStatus.BAD_LENGTH, None, -1, raw.name)
+            return Decoded(FrameStatus.OK, IsoTpFrame(raw.name, payload), -1, raw.name)
         msg = entry.message
         try:
             payload = bytes(data)

@@ -31,9 +31,10 @@ def markdown(db=None) -> str:
     ]
     for m in sorted(db.messages, key=lambda m: m.frame_id):
         cyc = f"{m.cycle_time} ms" if m.cycle_time else f"event, >= {_attr(m, 'GenMsgDelayTime')} ms apart"
+        e2e_id = "none (ISO-TP)" if _attr(m, "MrDiag") else f"0x{int(_attr(m, 'E2EDataId')):04X}"
         out.append(
             f"| 0x{m.frame_id:03X} | {m.name} | {', '.join(m.senders)} | {m.length} | {cyc} | "
-            f"0x{int(_attr(m, 'E2EDataId')):04X} | {m.comment or ''} |"
+            f"{e2e_id} | {m.comment or ''} |"
         )
     out += [
         "",
@@ -46,9 +47,10 @@ def markdown(db=None) -> str:
         for s in m.signals:
             choices = ", ".join(f"{k} {v}" for k, v in sorted(s.choices.items())) if s.choices else ""
             note = choices or (s.comment or "")
+            rng = f"{s.minimum:g} .. {s.maximum:g}" if s.minimum is not None else "raw bytes"
             out.append(
                 f"| {m.name} | {s.name} | {s.start}..{s.start + s.length - 1} | "
-                f"{'yes' if s.is_signed else 'no'} | {s.scale:g} | {s.minimum:g} .. {s.maximum:g} | "
+                f"{'yes' if s.is_signed else 'no'} | {s.scale:g} | {rng} | "
                 f"{s.unit or ''} | {note} |"
             )
     out += ["", "### Worst-case bus load (`mr-ecu busload`)", "", "```", compute(db).table(), "```", "", END]

@@ -4,6 +4,8 @@
     mr-ecu check-config FILE
     mr-ecu replay LOG [--out OUT] [--config FILE] [--with-status]
     mr-ecu busload [--rate HZ] [--bitrate BPS]
+    mr-ecu diag [--interface IF --channel CH] [--secret-file F] info|dtc|clear|read DID|write DID VALUE|
+                monitor [--rate HZ]|routine NAME [start|stop|result] [PARAM ...]
 
 Misuse and bad input give one line on stderr and a non-zero status (2: usage, 1: input).
 """
@@ -50,6 +52,12 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--bitrate", type=int, help="bit rate in bit/s (SocketCAN: set with ip link instead)")
     r.add_argument("--log", type=Path, help="log every frame received and sent (.log, .asc, .blf)")
     r.add_argument("--max-cycles", type=int, help=argparse.SUPPRESS)
+    r.add_argument(
+        "--state-dir",
+        type=Path,
+        help="fault memory, calibration and security state (default: config's [diag])",
+    )
+    r.add_argument("--diag-write-interval-s", type=float, help=argparse.SUPPRESS)
     c = sub.add_parser("check-config", help="validate a TOML configuration")
     c.add_argument("file", type=Path)
     rp = sub.add_parser("replay", help="run a recorded bus log through the ECU offline")
@@ -63,10 +71,40 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "--with-status", action="store_true", help="also write the ECU_Status and ECU_Faults frames"
     )
+    _diag_parser(sub)
     b = sub.add_parser("busload", help="worst-case bus load of the CAN matrix")
     b.add_argument("--rate", type=float, help="control rate in Hz (default: the DBC's)")
     b.add_argument("--bitrate", type=int, help="bit rate in bit/s (default: the DBC's)")
     return p
+
+
+def _diag_parser(sub) -> None:
+    d = sub.add_parser("diag", help="diagnostic tester (UDS on ISO-TP): DTCs, live data, calibration")
+    d.add_argument("--config", type=Path, help="TOML configuration for the bus settings")
+    d.add_argument("--interface", help="python-can interface (as for run)")
+    d.add_argument("--channel", help="bus channel")
+    d.add_argument("--bitrate", type=int, help="bit rate in bit/s")
+    d.add_argument("--secret-file", type=Path, help="SecurityAccess secret of the ECU (for write, routines)")
+    d.add_argument("--timeout", type=float, default=3.0, help="seconds to wait for an answer (default 3)")
+    ds = d.add_subparsers(dest="diag_command", metavar="ACTION", parser_class=_Parser)
+    ds.required = True
+    ds.add_parser("info", help="identification, state, calibration version and CRC")
+    ds.add_parser("dtc", help="stored DTCs with status, counters and snapshots")
+    ds.add_parser("clear", help="clear the fault memory")
+    rd = ds.add_parser("read", help="read a DID (number or name)")
+    rd.add_argument("did")
+    wr = ds.add_parser("write", help="write a DID (opens the session, does the security access)")
+    wr.add_argument("did")
+    wr.add_argument("value")
+    mo = ds.add_parser("monitor", help="live data as a table that refreshes")
+    mo.add_argument("--rate", type=float, default=5.0, help="rows per second (default 5)")
+    mo.add_argument("--count", type=int, help="stop after this many rows")
+    ro = ds.add_parser("routine", help="start / stop / read a routine")
+    ro.add_argument("name")
+    ro.add_argument("action", nargs="?", default="start", choices=("start", "stop", "result"))
+    ro.add_argument(
+        "params", nargs="*", help="start parameters, e.g. actuator_test start CORNER CURRENT_A SECONDS"
+    )
 
 
 def _config(path: Path | None) -> EcuConfig:
@@ -253,6 +291,95 @@ def _bus_open_error(kw: dict, exc: BaseException) -> str:
     return f"cannot open CAN bus ({where}): {exc}"
 
 
+def cmd_diag(args) -> int:
+    import time
+
+    from .diag import report
+    from .diag.security import load_secret
+    from .diag.tester import DiagError, Tester, did_of
+
+    cfg = _config(args.config)
+    secret = None
+    if args.secret_file is not None:
+        secret, why = load_secret(args.secret_file)
+        if secret is None:
+            raise CliError(f"--secret-file: {why}")
+    if args.diag_command == "monitor" and not (args.rate > 0):
+        raise CliError(f"--rate: must be > 0, got {args.rate:g}")
+    bus = _open_bus(args, cfg)
+    try:
+        with Tester.open(bus, secret=secret, timeout_s=args.timeout) as t:
+            a = args.diag_command
+            if a == "info":
+                print(report.info_text(t.info()))
+            elif a == "dtc":
+                print(report.dtc_text(t.dtcs()))
+            elif a == "clear":
+                t.clear()
+                print("fault memory cleared")
+            elif a == "read":
+                d = did_of(args.did)
+                print(report.record_text(d, t.read(d.did)))
+            elif a == "write":
+                d = did_of(args.did)
+                t.write(d.did, args.value)
+                print(report.record_text(d, t.read(d.did)))
+            elif a == "monitor":
+                print(report.monitor_header(), flush=True)
+                refresh = sys.stdout.isatty()  # on a terminal the row is rewritten in place
+                n = 0
+                while args.count is None or n < args.count:
+                    t0 = time.monotonic()
+                    row = report.monitor_row(t.read_many(report.MONITOR_DIDS))
+                    print(f"\r\033[K{row}" if refresh else row, end="" if refresh else "\n", flush=True)
+                    n += 1
+                    time.sleep(max(0.0, 1.0 / args.rate - (time.monotonic() - t0)))
+                if refresh:
+                    print()
+            elif a == "routine":
+                out = t.routine(args.name, args.action, tuple(args.params))
+                print(
+                    f"routine {args.name} {args.action}: ok" + "".join(f", {k} {v:g}" for k, v in out.items())
+                )
+    except DiagError as exc:
+        raise CliError(str(exc)) from None
+    finally:
+        bus.shutdown()
+    return 0
+
+
+def _diag_server(args, cfg: EcuConfig, ecu, stop):
+    """The diagnostic server of ``mr-ecu run`` and a one-line description of it."""
+    import logging
+
+    from .diag import DiagServer
+    from .diag.security import load_secret
+
+    # ISO-TP transport errors (a tester's timeout, a broken sequence) are counted by the server
+    # (DID 0x0106); they are not worth a journal line each
+    logging.getLogger("isotp").addHandler(logging.NullHandler())
+    logging.getLogger("isotp").propagate = False
+    state_dir = args.state_dir or Path(cfg.diag.state_dir)
+    secret, why = load_secret(cfg.diag.secret_file)
+    reset = []
+
+    def on_reset(kind: int) -> None:  # ECUReset: stop; the service manager starts the ECU again
+        reset.append(kind)
+        stop.set()
+
+    kw = {}
+    if args.diag_write_interval_s is not None:
+        kw["routine_write_interval_s"] = args.diag_write_interval_s
+    server = DiagServer(
+        ecu, state_dir=state_dir, secret=secret, serial_number=cfg.diag.serial_number, on_reset=on_reset, **kw
+    )
+    text = (
+        f"{PROG}: diagnostics on 0x{server.phys_id:03X}/0x{server.resp_id:03X}, state in {state_dir}, "
+        f"security access {'enabled' if secret else 'refused (' + why + ')'}"
+    )
+    return server, text, reset
+
+
 def cmd_run(args) -> int:
     from .core import Ecu
     from .logwriter import LogProcess
@@ -282,6 +409,7 @@ def cmd_run(args) -> int:
         old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
         notifier = SystemdNotifier()
         ecu = Ecu(cfg)
+        server, diag_text, reset = _diag_server(args, cfg, ecu, stop)
         # everything built so far lives for the whole run: move it out of the collector's way, so
         # that its passes in the control loop stay short (p99 cycle time, docs/performance.md)
         gc.collect()
@@ -292,6 +420,7 @@ def cmd_run(args) -> int:
             file=sys.stderr,
             flush=True,
         )
+        print(diag_text, file=sys.stderr, flush=True)
         try:
             stats = run_loop(
                 ecu,
@@ -302,8 +431,10 @@ def cmd_run(args) -> int:
                 log=logger,
                 watchdog=notifier.cycle,
                 dead_bus_s=cfg.bus.dead_restart_s,
+                services=[server],
             )
         finally:
+            server.close()
             notifier.stopping()
             for s, h in old.items():
                 signal.signal(s, h)
@@ -320,6 +451,8 @@ def cmd_run(args) -> int:
             file=sys.stderr,
             flush=True,
         )
+        if reset:
+            print(f"{PROG}: stopped for ECUReset (0x{reset[0]:02X}); to be started again", file=sys.stderr)
     finally:
         if logger is not None:
             logger.close()
@@ -332,7 +465,13 @@ def cmd_run(args) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "check-config": cmd_check_config, "replay": cmd_replay, "busload": cmd_busload}
+COMMANDS = {
+    "run": cmd_run,
+    "check-config": cmd_check_config,
+    "replay": cmd_replay,
+    "busload": cmd_busload,
+    "diag": cmd_diag,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,6 +16,9 @@ TOML layout (every key optional; see ``firmware_py/deploy/ecu.toml``)::
                 and a sub-table [inputs.corners] with FL/FR/RL/RR = kind per corner
     [bus]       interface, channel, bitrate (used by ``mr-ecu run`` unless given on the command line),
                 dead_restart_s (a dead bus this long stops the watchdog pings: systemd restarts)
+    [diag]      state_dir (fault memory, calibration, security state; default /var/lib/mr-ecu),
+                secret_file (the SecurityAccess secret of this gateway; none: access refused),
+                serial_number (DID 0xF18C)
 
 Checks that need the CAN matrix (the control rate against DMP_Command's cycle, the sensor timeout
 against the driver's command timeout, the law's output over the velocity signals' range, the slew
@@ -106,6 +109,19 @@ class BusConfig:
         }
 
 
+#: Where ``mr-ecu run`` keeps the fault memory, the calibration and the security state.
+DEFAULT_STATE_DIR = "/var/lib/mr-ecu"
+
+
+@dataclass(frozen=True)
+class DiagConfig:
+    """Settings of the diagnostic interface (firmware_py.diag)."""
+
+    state_dir: str = DEFAULT_STATE_DIR
+    secret_file: str | None = None
+    serial_number: str = ""
+
+
 @dataclass(frozen=True)
 class EcuConfig:
     law: str = "skyhook"
@@ -133,6 +149,7 @@ class EcuConfig:
     rate_override: bool = False
     #: allow timeouts beyond the driver's (a lockstep test bench paced by a simulated plant)
     bench_timing: bool = False
+    diag: DiagConfig = field(default_factory=DiagConfig)
 
     def __post_init__(self) -> None:
         errors = list(_check(self))
@@ -237,6 +254,10 @@ class EcuConfig:
         bus = [f"{k} = {q(v) if isinstance(v, str) else v}" for k, v in self.bus.kwargs().items()]
         bus.append(f"dead_restart_s = {self.bus.dead_restart_s!r}")
         lines += ["[bus]", *bus]
+        d = self.diag
+        lines += ["[diag]", f"state_dir = {q(d.state_dir)}", f"serial_number = {q(d.serial_number)}"]
+        if d.secret_file is not None:
+            lines.append(f"secret_file = {q(d.secret_file)}")
         lines += ["[inputs.corners]"] + [f"{c} = {q(k)}" for c, k in zip(CORNERS, self.input_kinds)]
         return "\n".join(lines) + "\n"
 
@@ -264,6 +285,7 @@ _SECTIONS = {
     },
     "inputs": {"kind", "prefer", "accel_highpass_hz", "max_counter_jump", "corners"},
     "bus": {"interface", "channel", "bitrate", "dead_restart_s"},
+    "diag": {"state_dir", "secret_file", "serial_number"},
 }
 
 
@@ -340,6 +362,7 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
     saf = _table(root.get("safety", {}), "safety")
     inp = _table(root.get("inputs", {}), "inputs")
     bus = _table(root.get("bus", {}), "bus")
+    diag = _table(root.get("diag", {}), "diag")
     out: dict[str, Any] = {}
     if "law" in ctl:
         out["law"] = _str(ctl["law"], "control.law")
@@ -384,6 +407,11 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
             if "dead_restart_s" in bus
             else {}
         ),
+    )
+    out["diag"] = DiagConfig(
+        state_dir=_str(diag.get("state_dir", DEFAULT_STATE_DIR), "diag.state_dir"),
+        secret_file=_str(diag["secret_file"], "diag.secret_file") if "secret_file" in diag else None,
+        serial_number=_str(diag.get("serial_number", ""), "diag.serial_number"),
     )
     return out
 
@@ -473,6 +501,10 @@ def _check(c: EcuConfig):
     e = _range("bus.dead_restart_s", c.bus.dead_restart_s, DEAD_BUS_RESTART_MIN_S, DEAD_BUS_RESTART_MAX_S)
     if e:
         yield e
+    if not c.diag.state_dir:
+        yield "diag.state_dir: must not be empty"
+    if len(c.diag.serial_number) > 16 or not c.diag.serial_number.isascii():
+        yield f"diag.serial_number: must be at most 16 ASCII characters, got {c.diag.serial_number!r}"
     if c.bus.bitrate is not None and not 10_000 <= c.bus.bitrate <= 1_000_000:
         yield f"bus.bitrate: must be in 10000..1000000, got {c.bus.bitrate}"
 

@@ -104,6 +104,8 @@ class Ecu:
         self._hold_us = cfg.intrusion_hold_us
         self._status_period_us = to_us(m.cycle_time_s("ECU_Status") or 0.1)
         self._own_ids = {m.frame_id("DMP_Command"), m.frame_id("ECU_Status"), m.frame_id("ECU_Faults")}
+        self._next_config: EcuConfig | None = None
+        self._override: tuple[int, int] | None = None  # (corner, raw current) of an actuator test
         self._tst_id = m.frame_id("TST_Command")
         self._status_usable = usable_sensor_status(m)
         self._status_saturated = m.value_of("SNS_FL_Velocity", "SensorStatus", "Saturated")
@@ -331,6 +333,41 @@ class Ecu:
         self._fault_latched = self._fault_active
         self._actuator.reset()
 
+    # --- calibration and actuator test (the diagnostic interface calls these) -----------------
+    #: the settings :meth:`request_config` may change while running
+    CALIBRATABLE = ("law", "gains", "failsafe_current_a", "slew_rate_a_per_s")
+
+    def request_config(self, cfg: EcuConfig) -> None:
+        """Take ``cfg`` (an EcuConfig, validated when built) at the start of the next :meth:`tick`:
+        law, gains, fail-safe current and output limits change together, between two cycles.
+        ValueError when ``cfg`` differs in anything else (rate, inputs, timing stay as started)."""
+        same = cfg.replace(**{k: getattr(self.config, k) for k in self.CALIBRATABLE})
+        if same != self.config:
+            raise ValueError(
+                "request_config: only " + ", ".join(self.CALIBRATABLE) + " can change while running"
+            )
+        cfg.validate_for(self.matrix)  # the same checks against this ECU's matrix as at start
+        self._next_config = cfg
+
+    def _take_config(self) -> None:
+        cfg, self._next_config = self._next_config, None
+        self.config = cfg
+        self._law = _bind(law_function(cfg.law), cfg.gains)
+        self.limits = OutputLimits.from_signal(
+            self.matrix.signal("DMP_Command", "CurrentSetpointFL_A"),
+            cfg.slew_rate_a_per_s,
+            cfg.control_rate_hz,
+        )
+        self._fs_raw = self.limits.raw_of(cfg.failsafe_current_a)
+
+    def override_current(self, corner: int | None, current_a: float = 0.0) -> None:
+        """Actuator test: corner ``corner`` at ``current_a`` instead of the law while the ECU is
+        Running (any other state keeps its own output); None ends it."""
+        if corner is None:
+            self._override = None
+        else:
+            self._override = (int(corner), self.limits.raw_of(min(max(current_a, 0.0), self.limits.max_a)))
+
     # --- cycle --------------------------------------------------------------------------------
     def cycle_due(self, now: float) -> bool:
         """Trigger rule of the shell (:mod:`firmware_py.trigger`): every corner that is not stale
@@ -379,6 +416,8 @@ class Ecu:
             return [self._command_message(now)]
 
     def _tick(self, now: float) -> list:
+        if self._next_config is not None:
+            self._take_config()
         cfg = self.config
         now_us = trigger.time_us(now)
         self._cycles += 1
@@ -453,6 +492,8 @@ class Ecu:
             base = EcuState.FAILSAFE
             raw = [self._fs_raw] * 4
         base, raw = apply_verdict(self._actuator.verdict(now), base, raw, self._fs_raw)
+        if self._override is not None and base is EcuState.RUNNING:
+            raw[self._override[0]] = self._override[1]
         self._state = base
         self._raw = raw
         self._actuator.note_command(self.setpoints_a, now)

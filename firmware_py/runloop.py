@@ -58,7 +58,8 @@ MAX_CATCH_UP_CYCLES = 10_000
 
 
 class LoopService(Protocol):
-    """Something else the loop serves (the diagnostic server): frames it wants, frames it sends."""
+    """A service of the loop beside the core (the diagnostic server): it takes the frames it
+    wants (the core does not see them) and returns frames to send, once per loop iteration."""
 
     def wants(self, arbitration_id: int) -> bool: ...
 

@@ -133,7 +133,7 @@ DBC_FACTS = (
     Fact(
         "docs/can-matrix.md",
         r"one cycle is (\d+) bits: at 500 Hz that is ([\d.]+) % of 500 kbit/s, and the slower status "
-        r"frames bring it to ([\d.]+) %",
+        r"frames and the diagnostic frames at their minimum spacing \(docs/diagnostics.md\) bring it to ([\d.]+) %",
         lambda m: _cycle_budget(),
         "bits of a control cycle, their share and the whole load",
     ),
@@ -178,11 +178,19 @@ def cli_options() -> dict[str, dict[str, set[str]]]:
     for prog, parser in (("mr-sim", build_parser()), ("mr-ecu", make_ecu_parser())):
         top = {o for a in parser._actions for o in a.option_strings}
         subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-        by_sub = {
-            name: top | {o for a in p._actions for o in a.option_strings} for name, p in subs.choices.items()
-        }
+        by_sub = {name: top | _options_below(p) for name, p in subs.choices.items()}
         # `mr-sim --params` without a subcommand: the option of any subcommand
         out[prog] = {"": set().union(top, *by_sub.values()), **by_sub}
+    return out
+
+
+def _options_below(parser: argparse.ArgumentParser) -> set[str]:
+    """The options of a (sub)command and of every sub-subcommand under it (``mr-ecu diag monitor``)."""
+    out = {o for a in parser._actions for o in a.option_strings}
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            for p in a.choices.values():
+                out |= _options_below(p)
     return out
 
 

@@ -18,7 +18,7 @@ def db():
 
 def test_dbc_loads_strict_in_cantools(db):
     strict = cantools.database.load_file(str(dbc_path()), strict=True)
-    assert len(strict.messages) == 14
+    assert len(strict.messages) == 17
 
 
 def test_dbc_loads_in_canmatrix_with_same_frames(db):
@@ -41,8 +41,15 @@ def test_nodes_cover_every_party(db):
     assert {n.name for n in db.nodes} == {"ECU", "SNS_FL", "SNS_FR", "SNS_RL", "SNS_RR", "DRV", "TST"}
 
 
+def _is_diag(m) -> bool:
+    a = m.dbc.attributes.get("MrDiag")
+    return bool(a and a.value)
+
+
 def test_every_message_is_e2e_protected_and_timed(db):
     for m in db.messages:
+        if _is_diag(m):
+            continue
         names = [s.name for s in m.signals]
         assert names[:2] == ["Crc", "AliveCounter"], m.name
         assert m.get_signal_by_name("Crc").start == 0 and m.get_signal_by_name("Crc").length == 8
@@ -51,8 +58,23 @@ def test_every_message_is_e2e_protected_and_timed(db):
         assert int(m.dbc.attributes["E2EDataId"].value) > 0
         assert m.cycle_time or int(m.dbc.attributes["GenMsgDelayTime"].value) > 0, m.name
         assert m.comment
-    ids = [int(m.dbc.attributes["E2EDataId"].value) for m in db.messages]
+    ids = [int(m.dbc.attributes["E2EDataId"].value) for m in db.messages if not _is_diag(m)]
     assert len(set(ids)) == len(ids)
+
+
+def test_diagnostic_messages_are_iso_tp_carriers_with_a_send_bound(db):
+    """0x7E0 / 0x7E8 / 0x7DF carry ISO-TP frames (no E2E); each is event traffic with a minimum
+    spacing, so the bus load has a worst case (docs/diagnostics.md)."""
+    roles = {m.dbc.attributes["MrDiag"].value: m for m in db.messages if _is_diag(m)}
+    assert {r: m.frame_id for r, m in roles.items()} == {
+        "PhysicalRequest": 0x7E0,
+        "Response": 0x7E8,
+        "FunctionalRequest": 0x7DF,
+    }
+    for m in roles.values():
+        assert m.length == 8 and m.cycle_time in (None, 0) and m.comment
+        assert int(m.dbc.attributes["GenMsgDelayTime"].value) > 0
+        assert "E2EDataId" not in m.dbc.attributes or int(m.dbc.attributes["E2EDataId"].value) == 0
 
 
 def test_bitrate_attribute(db):
@@ -110,7 +132,10 @@ def test_busload_default_under_budget_and_hand_computed(db):
     # 8-byte frames at 100 Hz (DRV_Status) and 10 Hz (ECU_Status, ECU_Faults); 4-byte ones at
     # 10 Hz (DRV_Faults, and TST_Command at its minimum spacing)
     slow = 135 * 100 + frame_bits_worst_case(4) * 10 + 2 * 135 * 10 + frame_bits_worst_case(4) * 10
-    assert load.bits_per_s == pytest.approx(per_cycle * 500 + slow)
+    # diagnostics, 8-byte ISO-TP frames at their minimum spacing: physical request and response
+    # every 25 ms, functional request every 100 ms
+    diag = 135 * 40 + 135 * 40 + 135 * 10
+    assert load.bits_per_s == pytest.approx(per_cycle * 500 + slow + diag)
     assert load.load <= BUSLOAD_LIMIT
     assert compute(db, control_rate_hz=1000).load > BUSLOAD_LIMIT  # 1 kHz needs 1 Mbit/s
     assert compute(db, bitrate_bps=1_000_000, control_rate_hz=1000).load <= BUSLOAD_LIMIT

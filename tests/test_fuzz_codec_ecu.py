@@ -29,6 +29,7 @@ from can_dbc.codec import (
     DriverStatus,
     EcuStatus,
     FrameStatus,
+    IsoTpFrame,
     default_matrix,
 )
 from firmware_py import Ecu, EcuConfig, EcuState
@@ -38,6 +39,10 @@ M = default_matrix()
 CMD_ID = M.frame_id("DMP_Command")
 TST_ID = M.frame_id("TST_Command")
 MATRIX_IDS = sorted(m.frame_id for m in M.db.messages)
+#: the E2E-protected ones (the diagnostic messages carry ISO-TP frames: MrDiag attribute)
+E2E_IDS = sorted(
+    m.frame_id for m in M.db.messages if not getattr(m.dbc.attributes.get("MrDiag"), "value", "")
+)
 SENSOR_IDS = {M.frame_id(f"SNS_{c}_{k}") for c in CORNERS for k in ("Velocity", "Accel")}
 #: The ECU's own frames: received from the bus, they are a second ECU (a fault, not a no-op)
 OWN_IDS = {M.frame_id(n) for n in ("DMP_Command", "ECU_Status", "ECU_Faults")}
@@ -117,7 +122,7 @@ arbitrary_frame = st.builds(
 # range checks and the OK path get exercised, not only the CRC check
 protected_frame = st.builds(
     lambda fid, raw, ctr: _protected(fid, raw, ctr),
-    st.sampled_from(MATRIX_IDS),
+    st.sampled_from(E2E_IDS),
     st.binary(min_size=8, max_size=8),
     st.integers(0, 15),
 )
@@ -148,6 +153,10 @@ def test_decode_is_total_and_an_ok_frame_re_encodes_to_itself(msg):
         assert d.value is None
         return
     assert not (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame or msg.is_fd)
+    if isinstance(d.value, IsoTpFrame):  # a diagnostic frame: passed through, no E2E counter
+        assert d.counter == -1 and d.value.data == bytes(msg.data)
+        assert M.encode(d.value, 0) == (msg.arbitration_id, bytes(msg.data))
+        return
     assert (
         0 <= d.counter < e2e.COUNTER_MODULO
         and d.name == M.db.get_message_by_frame_id(msg.arbitration_id).name
