@@ -7,34 +7,67 @@ value 0x4B over ASCII "123456789"), computed over the data ID low byte, high byt
 bytes 1..n-1 of the payload. (A stock Profile 1 library runs the same polynomial with an
 effective start value 0x00 and no final XOR; see docs/can-matrix.md.)
 
-The CRC itself comes from the C implementation in the ``autosar-e2e`` package.
+The CRC is table-driven pure Python (one 256-byte table, one lookup per byte), on every
+platform: the base install needs no compiled E2E library and so installs from wheels alone on
+aarch64, armv7l and x86_64. It is bit-identical to the C ``calculate_crc8`` of the
+``autosar-e2e`` package (``tests/test_e2e_crc.py``) and costs a few per cent of an ECU cycle
+more than it (``benchmarks/bench_crc.py``; docs/performance.md).
 """
 
 from __future__ import annotations
 
 import enum
 
-from e2e.crc import calculate_crc8
-
 COUNTER_MODULO = 15  # counter values 0..14
 COUNTER_INVALID = 15
 
+CRC8_J1850_POLY = 0x1D
+CRC8_J1850_INIT = 0xFF
+CRC8_J1850_XOROUT = 0xFF
 
-def crc8_j1850(data: bytes) -> int:
-    """CRC8 SAE J1850 (0x1D, init 0xFF, xorout 0xFF)."""
-    return calculate_crc8(data)
+
+def _crc8_table(poly: int) -> bytes:
+    """Entry b is the register after shifting byte b through the MSB-first CRC8 (no init, no XOR)."""
+    table = bytearray(256)
+    for b in range(256):
+        reg = b
+        for _ in range(8):
+            reg = ((reg << 1) ^ poly) & 0xFF if reg & 0x80 else (reg << 1) & 0xFF
+        table[b] = reg
+    return bytes(table)
+
+
+CRC8_J1850_TABLE = _crc8_table(CRC8_J1850_POLY)
+
+
+def crc8_j1850(data, start_value: int = CRC8_J1850_INIT, first_call: bool = True) -> int:
+    """CRC8 SAE J1850 (0x1D, init 0xFF, xorout 0xFF) of a bytes-like ``data``.
+
+    Same contract as AUTOSAR's ``Crc_CalculateCRC8`` (and ``e2e.crc.calculate_crc8``): with
+    ``first_call`` False the computation continues a sequence from ``start_value``, the result of
+    the previous call, so that crc(a + b) == crc8_j1850(b, crc8_j1850(a), False).
+    """
+    reg = CRC8_J1850_INIT if first_call else (start_value & 0xFF) ^ CRC8_J1850_XOROUT
+    table = CRC8_J1850_TABLE
+    for b in memoryview(data).cast("B"):
+        reg = table[reg ^ b]
+    return reg ^ CRC8_J1850_XOROUT
 
 
 def data_id_crc(data_id: int) -> int:
     """The CRC over the data ID alone (low byte, high byte): the start of every frame's CRC."""
-    return calculate_crc8(bytes((data_id & 0xFF, (data_id >> 8) & 0xFF)))
+    return crc8_j1850(bytes((data_id & 0xFF, (data_id >> 8) & 0xFF)))
 
 
 def frame_crc(data_id: int, payload, id_crc: int | None = None) -> int:
     """CRC of a frame: over the data ID (low byte, high byte) and payload bytes 1..n-1.
     ``id_crc`` (from :func:`data_id_crc`) saves recomputing the data ID part."""
     start = data_id_crc(data_id) if id_crc is None else id_crc
-    return calculate_crc8(memoryview(payload)[1:], start, False)
+    reg = start ^ CRC8_J1850_XOROUT
+    table = CRC8_J1850_TABLE
+    for b in memoryview(payload)[1:]:
+        reg = table[reg ^ b]
+    return reg ^ CRC8_J1850_XOROUT
 
 
 def protect(payload: bytearray, data_id: int, counter: int, id_crc: int | None = None) -> None:

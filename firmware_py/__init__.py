@@ -5,7 +5,7 @@
     ecu.handle(msg, now)            # any can.Message, time in seconds; never raises
     frames = ecu.tick(now)          # one control cycle: DMP_Command (+ ECU_Status when due)
 
-The core and the ``mr-ecu`` shell need only python-can, cantools and autosar-e2e.
+The core and the ``mr-ecu`` shell need only python-can and cantools (pure-Python E2E CRC).
 """
 
 __version__ = "0.1.0"
