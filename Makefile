@@ -34,3 +34,18 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) report build *.egg-info
+
+# The gateway install: wheels for an offline install on WHEEL_ARCH (the gateway's `uname -m`:
+# aarch64, armv7l or x86_64) in wheelhouse/WHEEL_ARCH/; the offline install, the gateway check and
+# the base package's tests in an emulated arm64 (test-armhf: armhf) Debian userland. docs/deploy.md.
+.PHONY: wheelhouse test-arm64 test-armhf
+WHEEL_ARCH ?= aarch64
+
+wheelhouse: $(STAMP)
+	$(BIN)/python scripts/wheelhouse $(WHEEL_ARCH)
+
+test-arm64: $(STAMP)
+	PYTHON=$(BIN)/python scripts/test-arm64
+
+test-armhf: $(STAMP)
+	MR_ARM_ARCH=armhf PYTHON=$(BIN)/python scripts/test-arm64
