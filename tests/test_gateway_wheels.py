@@ -107,3 +107,8 @@ def test_the_wheelhouse_cli_refuses_misuse_with_one_line(wh, tmp_path, capsys):
     assert (tmp_path / "notes.txt").read_text() == "mine"  # a folder that is not a wheelhouse is left alone
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(line.startswith("wheelhouse: ") for line in err)
+
+
+def test_a_malformed_requirement_is_a_one_line_problem_not_a_traceback(wh):
+    problems = wh.check(["aarch64"], ["python-can >>> 4"])
+    assert len(problems) == 1 and problems[0].startswith("bad requirement")
