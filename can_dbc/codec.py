@@ -16,10 +16,12 @@ from __future__ import annotations
 import enum
 from collections.abc import Callable
 from dataclasses import dataclass
+from dataclasses import fields as dataclass_fields
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from . import e2e, load_database
+from .layout import Layout, compile_message
 
 CORNERS = ("FL", "FR", "RL", "RR")  # corner index 0..3 = paper's corners 1..4
 
@@ -111,12 +113,34 @@ class Decoded(NamedTuple):
 # --- field mapping: dataclass <-> signal dict (names only; layout is in the DBC) -------------
 
 
+def _maker(cls: type) -> Callable[..., Any]:
+    """A positional constructor of a frozen dataclass that fills its fields in one step, for the
+    decode path (the generated ``__init__`` sets each field through ``object.__setattr__``). The
+    value is the same as ``cls(*args)``: equal, same hash, same repr; ``tests/test_codec_e2e.py``
+    checks it for every message."""
+    names = tuple(f.name for f in dataclass_fields(cls))
+    new = object.__new__
+
+    def make(*args: Any) -> Any:
+        obj = new(cls)
+        obj.__dict__.update(zip(names, args, strict=True))
+        return obj
+
+    return make
+
+
+_CORNER_OF = {f"SNS_{c}_{kind}": i for i, c in enumerate(CORNERS) for kind in ("Velocity", "Accel")}
+
+
 def _corner_of(name: str) -> int:
-    return CORNERS.index(name.split("_")[1])
+    return _CORNER_OF[name]
+
+
+_make_vel = _maker(CornerVelocity)
 
 
 def _vel_from(name, s):
-    return CornerVelocity(_corner_of(name), s["BodyVelocity_mps"], s["WheelVelocity_mps"], s["SensorStatus"])
+    return _make_vel(_CORNER_OF[name], s["BodyVelocity_mps"], s["WheelVelocity_mps"], s["SensorStatus"])
 
 
 def _vel_to(v: CornerVelocity):
@@ -127,8 +151,11 @@ def _vel_to(v: CornerVelocity):
     }
 
 
+_make_acc = _maker(CornerAccel)
+
+
 def _acc_from(name, s):
-    return CornerAccel(_corner_of(name), s["BodyAccel_mps2"], s["WheelAccel_mps2"], s["SensorStatus"])
+    return _make_acc(_CORNER_OF[name], s["BodyAccel_mps2"], s["WheelAccel_mps2"], s["SensorStatus"])
 
 
 def _acc_to(v: CornerAccel):
@@ -139,23 +166,29 @@ def _acc_to(v: CornerAccel):
     }
 
 
+_SETPOINTS = tuple(f"CurrentSetpoint{c}_A" for c in CORNERS)
+_make_cmd = _maker(DamperCommand)
+
+
 def _cmd_from(name, s):
-    return DamperCommand(
-        tuple(s[f"CurrentSetpoint{c}_A"] for c in CORNERS), s["EcuMode"], s["InputCounterEcho"]
-    )
+    fl, fr, rl, rr = _SETPOINTS
+    return _make_cmd((s[fl], s[fr], s[rl], s[rr]), s["EcuMode"], s["InputCounterEcho"])
 
 
 def _cmd_to(v: DamperCommand):
-    d = {f"CurrentSetpoint{c}_A": v.currents_a[k] for k, c in enumerate(CORNERS)}
+    d = dict(zip(_SETPOINTS, v.currents_a, strict=True))
     d["EcuMode"] = v.mode
     d["InputCounterEcho"] = v.input_counter
     return "DMP_Command", d
 
 
+_COILS = tuple(f"CoilCurrent{c}_A" for c in CORNERS)
+_make_drv = _maker(DriverStatus)
+
+
 def _drv_from(name, s):
-    return DriverStatus(
-        tuple(s[f"CoilCurrent{c}_A"] for c in CORNERS), s["SupplyVoltage_V"], s["DriverState"]
-    )
+    fl, fr, rl, rr = _COILS
+    return _make_drv((s[fl], s[fr], s[rl], s[rr]), s["SupplyVoltage_V"], s["DriverState"])
 
 
 def _drv_to(v: DriverStatus):
@@ -280,6 +313,9 @@ class _Entry(NamedTuple):
     limits: tuple[tuple[str, float, float], ...]  # (signal, min, max) checked on encode
     rx_limits: tuple[tuple[str, float, float], ...]  # those a raw value can exceed: checked on decode
     from_signals: Callable
+    layout: Layout | None  # compiled unpack/pack (None: cantools' general codec)
+    name: str
+    length: int
 
 
 _E2E_SIGNALS = ("Crc", "AliveCounter")  # filled in by encode, checked by CRC and counter rules
@@ -329,7 +365,17 @@ class Matrix:
                 )
             )
             data_id = int(attrs["E2EDataId"].value)
-            entry = _Entry(msg, data_id, e2e.data_id_crc(data_id), limits, rx_limits, _FROM[msg.name])
+            entry = _Entry(
+                msg,
+                data_id,
+                e2e.data_id_crc(data_id),
+                limits,
+                rx_limits,
+                _FROM[msg.name],
+                compile_message(msg),
+                msg.name,
+                msg.length,
+            )
             self._by_id[msg.frame_id] = entry
             self._by_name[msg.name] = entry
         self._self_test(where)
@@ -401,7 +447,11 @@ class Matrix:
             x = signals[sig]
             if not lo <= x <= hi:  # also rejects NaN
                 raise ValueError(f"{name}.{sig} = {x!r} is outside [{lo}, {hi}]")
-        payload = bytearray(entry.message.encode(signals, scaling=True, strict=False))
+        layout = entry.layout
+        if layout is not None:
+            payload = bytearray(layout.pack(signals))
+        else:
+            payload = bytearray(entry.message.encode(signals, scaling=True, strict=False))
         e2e.protect(payload, entry.data_id, counter, entry.id_crc)
         return entry.message.frame_id, bytes(payload)
 
@@ -429,35 +479,40 @@ class Matrix:
         entry = None if is_extended_id else self._by_id.get(frame_id)
         if entry is None:
             return Decoded(FrameStatus.UNKNOWN_ID, None, -1, "")
-        msg = entry.message
+        return self._decode(entry, data)
+
+    def _decode(self, entry: _Entry, data: Any) -> Decoded:
+        name = entry.name
         try:
             payload = bytes(data)
         except (TypeError, ValueError):
-            return Decoded(FrameStatus.BAD_LENGTH, None, -1, msg.name)
-        if len(payload) != msg.length:
-            return Decoded(FrameStatus.BAD_LENGTH, None, -1, msg.name)
-        counter = e2e.counter_of(payload)
+            return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
+        if len(payload) != entry.length:
+            return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
+        counter = payload[1] & 0x0F  # e2e.counter_of
         if payload[0] != e2e.frame_crc(entry.data_id, payload, entry.id_crc):
-            return Decoded(FrameStatus.BAD_CRC, None, counter, msg.name)
+            return Decoded(FrameStatus.BAD_CRC, None, counter, name)
         if counter == e2e.COUNTER_INVALID:
-            return Decoded(FrameStatus.BAD_COUNTER, None, counter, msg.name)
-        signals = msg.decode(payload, decode_choices=False, scaling=True)
+            return Decoded(FrameStatus.BAD_COUNTER, None, counter, name)
+        layout = entry.layout
+        if layout is not None:
+            signals = layout.unpack(payload)
+        else:
+            signals = entry.message.decode(payload, decode_choices=False, scaling=True)
         for sig, lo, hi in entry.rx_limits:  # values from integers: finite; only these can stray
             if not lo - 1e-9 <= signals[sig] <= hi + 1e-9:
-                return Decoded(FrameStatus.OUT_OF_RANGE, None, counter, msg.name)
-        return Decoded(FrameStatus.OK, entry.from_signals(msg.name, signals), counter, msg.name)
+                return Decoded(FrameStatus.OUT_OF_RANGE, None, counter, name)
+        return Decoded(FrameStatus.OK, entry.from_signals(name, signals), counter, name)
 
     def decode_message(self, msg) -> Decoded:
         """Check and decode a ``can.Message`` (or anything with its attributes). Never raises."""
         try:
-            return self.decode(
-                msg.arbitration_id,
-                msg.data,
-                is_extended_id=msg.is_extended_id,
-                is_remote_frame=msg.is_remote_frame,
-                is_error_frame=msg.is_error_frame,
-                is_fd=getattr(msg, "is_fd", False),
-            )
+            if msg.is_error_frame or msg.is_remote_frame or getattr(msg, "is_fd", False):
+                return Decoded(FrameStatus.NOT_DATA, None, -1, "")
+            entry = None if msg.is_extended_id else self._by_id.get(msg.arbitration_id)
+            if entry is None:
+                return Decoded(FrameStatus.UNKNOWN_ID, None, -1, "")
+            return self._decode(entry, msg.data)
         except Exception:  # a foreign object with odd attributes: still a dropped frame, not a crash
             return Decoded(FrameStatus.NOT_DATA, None, -1, "")
 
