@@ -1,0 +1,262 @@
+"""The speed figures of one source tree, measured in one process, in units of that process.
+
+    python benchmarks/speed_probe.py [--cycles N] [--sil-duration S] [--json]
+
+Measures, in this order and in the same process:
+
+- the unit: one cantools ``decode_message`` of an 8-byte frame (DMP_Command), p50;
+- the ECU cycle (``Ecu.handle`` of the cycle's four sensor frames + ``Ecu.tick``: law, output
+  stage, DMP_Command encoded, ECU_Status when due) with velocity and with accelerometer corners:
+  p50, p99, p99.9 and max, also in units of the cantools decode; bytes allocated per cycle
+  (tracemalloc: the net growth over a run, and the peak of one cycle's allocations);
+- the closed loop, lockstep on the virtual bus with the ECU embedded: simulated s per wall s;
+- the floor of that loop per control period: the ECU cycle, the plant's step over one period
+  (``PlantNode.advance``, sensor frames encoded included), and the bus's share (the command
+  decoded by the driver model, five frames through python-can's virtual bus).
+
+``benchmarks/compare_commits.py`` runs this script against two commits side by side. Figures
+from an emulator (qemu-user) are not speed figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import importlib
+import json
+import math
+import platform
+import statistics
+import sys
+import time
+import tracemalloc
+
+
+def _pct(sorted_ns: list[int], q: float) -> float:
+    return sorted_ns[min(len(sorted_ns) - 1, int(q * len(sorted_ns)))] / 1000.0
+
+
+def cantools_decode_us(n: int = 20_000) -> float:
+    from can_dbc.codec import DamperCommand, default_matrix
+
+    m = default_matrix()
+    msg = m.message_for(DamperCommand((0.1, 0.2, 0.3, 0.4), 1, 3), 3)
+    db, fid, data = m.db, msg.arbitration_id, bytes(msg.data)
+    perf = time.perf_counter_ns
+    out = []
+    for _ in range(n):
+        t0 = perf()
+        db.decode_message(fid, data)
+        out.append(perf() - t0)
+    out.sort()
+    return _pct(out, 0.5)
+
+
+def _rows(cycles: int, kind: str) -> list[list]:
+    from firmware_py.testing import SensorFeed
+
+    feed = SensorFeed()
+    w = 2 * math.pi * 1.5
+    rows = []
+    for k in range(cycles):
+        t = k * 0.002
+        row = []
+        for c in range(4):
+            ph = w * t + c
+            if kind == "velocity":
+                row.append(feed.velocity(c, 0.2 * math.sin(ph), 0.3 * math.sin(ph + 1.0), t))
+            else:
+                row.append(feed.accel(c, 0.2 * w * math.cos(ph), 0.3 * w * math.cos(ph + 1.0), t))
+        rows.append(row)
+    return rows
+
+
+def ecu_cycles(cycles: int, kind: str) -> dict:
+    from firmware_py import Ecu, EcuConfig
+
+    def make():
+        return Ecu(EcuConfig(input_kinds=(kind,) * 4))
+
+    warm = _rows(2000, kind)
+    ecu = make()
+    for k, row in enumerate(warm):
+        for msg in row:
+            ecu.handle(msg, k * 0.002)
+        ecu.tick(k * 0.002)
+    rows = _rows(cycles, kind)
+    ecu = make()
+    gc.collect()
+    gc.freeze()  # as `mr-ecu run` does after start-up
+    handle, tick, perf = ecu.handle, ecu.tick, time.perf_counter_ns
+    ns = []
+    for k, row in enumerate(rows):
+        now = k * 0.002
+        t0 = perf()
+        for msg in row:
+            handle(msg, now)
+        tick(now)
+        ns.append(perf() - t0)
+    gc.unfreeze()
+    state = getattr(ecu.state, "name", str(ecu.state))
+    ns.sort()
+    # allocations: net growth over a second run, and one cycle's peak (tracemalloc slows the run)
+    ecu2 = make()
+    for k, row in enumerate(warm):
+        for msg in row:
+            ecu2.handle(msg, k * 0.002)
+        ecu2.tick(k * 0.002)
+    n_alloc = min(cycles, 5000)
+    tracemalloc.start()
+    base, _ = tracemalloc.get_traced_memory()
+    peaks = []
+    t_off = len(warm) * 0.002
+    for k, row in enumerate(rows[:n_alloc]):
+        now = t_off + k * 0.002
+        tracemalloc.reset_peak()
+        before, _ = tracemalloc.get_traced_memory()
+        for msg in row:
+            ecu2.handle(msg, now)
+        ecu2.tick(now)
+        _, peak = tracemalloc.get_traced_memory()
+        peaks.append(peak - before)
+    end, _ = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return {
+        "state": state,
+        "p50_us": _pct(ns, 0.5),
+        "p99_us": _pct(ns, 0.99),
+        "p999_us": _pct(ns, 0.999),
+        "max_us": ns[-1] / 1000.0,
+        "mean_us": statistics.fmean(ns) / 1000.0,
+        "alloc_peak_bytes_per_cycle_p50": statistics.median(peaks),
+        "alloc_net_bytes_per_cycle": (end - base) / n_alloc,
+    }
+
+
+def _sil_api():
+    """``run_sil`` and ``ControllerSpec`` wherever this tree keeps them."""
+    for mod in ("sim_plant.closedloop.session", "sim_plant.cli.sil"):
+        try:
+            run_sil = importlib.import_module(mod).run_sil
+            break
+        except (ImportError, AttributeError):
+            continue
+    else:
+        raise ImportError("no run_sil in this tree")
+    for mod in ("sim_plant.closedloop.session", "sim_plant.offline.spec", "sim_plant.cli.options"):
+        try:
+            spec = importlib.import_module(mod).ControllerSpec
+            break
+        except (ImportError, AttributeError):
+            continue
+    else:
+        raise ImportError("no ControllerSpec in this tree")
+    return run_sil, spec
+
+
+def closed_loop(duration_s: float) -> dict:
+    from firmware_py.laws import LawGains
+    from sim_plant.physics.roads import Harmonic
+
+    run_sil, ControllerSpec = _sil_api()
+    road, spec = Harmonic(0.02, 0.02, 1.5, 0.17), ControllerSpec("skyhook", LawGains())
+    run_sil(road, spec, 0.2, 500.0)  # warm-up: imports, numba cache
+    t0 = time.perf_counter()
+    res = run_sil(road, spec, duration_s, 500.0, bus="virtual")
+    wall = time.perf_counter() - t0
+    return {"sim_per_wall": duration_s / wall, "cycles": res.stats.cycles, "wall_s": wall}
+
+
+def floor_parts(n: int = 2000) -> dict:
+    """Per control period (2 ms): the plant's step with its sensor frames, the driver's decode of
+    the command, and five frames through a pair of python-can virtual buses."""
+    import can
+
+    from can_dbc.codec import DamperCommand, default_matrix
+    from sim_plant.closedloop.node import PlantNode
+    from sim_plant.physics.plant import Plant
+    from sim_plant.physics.roads import Harmonic
+
+    m = default_matrix()
+    node = PlantNode(Plant(Harmonic(0.02, 0.02, 1.5, 0.17), record_dt_s=None))
+    node.sensor_frames()
+    node.advance(0.002)
+    perf = time.perf_counter_ns
+    adv = []
+    for _ in range(n):
+        t0 = perf()
+        node.sensor_frames()
+        node.advance(0.002)
+        adv.append(perf() - t0)
+    cmd = m.message_for(DamperCommand((0.1, 0.2, 0.3, 0.4), 1, 3), 3)
+    dec = []
+    for _ in range(n):
+        t0 = perf()
+        node.handle(cmd)
+        dec.append(perf() - t0)
+    a = can.Bus(interface="virtual", channel="probe", receive_own_messages=False)
+    b = can.Bus(interface="virtual", channel="probe", receive_own_messages=False)
+    frames = node.sensor_frames() + [cmd]
+    bus_ns = []
+    for _ in range(n // 4):
+        t0 = perf()
+        for f in frames:
+            a.send(f)
+        for _ in frames:
+            b.recv(0)
+        bus_ns.append(perf() - t0)
+    a.shutdown()
+    b.shutdown()
+    return {
+        "plant_advance_us": statistics.median(adv) / 1000.0,
+        "driver_decode_us": statistics.median(dec) / 1000.0,
+        "virtual_bus_5_frames_us": statistics.median(bus_ns) / 1000.0,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cycles", type=int, default=20_000, help="ECU cycles per kind (default 20000)")
+    ap.add_argument("--sil-duration", type=float, default=4.0, help="closed-loop simulated s (default 4)")
+    ap.add_argument("--no-sil", action="store_true", help="skip the closed loop and its floor")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args(argv)
+    if args.cycles < 100 or not args.sil_duration > 0:
+        ap.error("--cycles must be >= 100 and --sil-duration > 0")
+    unit = cantools_decode_us()
+    out: dict = {
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "cantools_decode_us": unit,
+        "ecu": {k: ecu_cycles(args.cycles, k) for k in ("velocity", "accel")},
+    }
+    out["cantools_decode_us_after"] = cantools_decode_us()
+    if not args.no_sil:
+        out["sil"] = closed_loop(args.sil_duration)
+        out["floor"] = floor_parts()
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"python {out['python']} on {out['machine']}; one cantools decode (8 bytes) p50 {unit:.2f} us")
+    for kind, r in out["ecu"].items():
+        print(
+            f"ECU cycle, {kind}: p50 {r['p50_us']:.1f} us = {r['p50_us'] / unit:.1f} decodes, "
+            f"p99 {r['p99_us']:.1f} us = {r['p99_us'] / unit:.1f}, p99.9 {r['p999_us']:.1f} us, "
+            f"max {r['max_us']:.0f} us; allocated per cycle: peak {r['alloc_peak_bytes_per_cycle_p50']:.0f} B, "
+            f"net {r['alloc_net_bytes_per_cycle']:.1f} B ({r['state']})"
+        )
+    if "sil" in out:
+        s, f = out["sil"], out["floor"]
+        ecu_us = out["ecu"]["velocity"]["p50_us"]
+        floor_us = ecu_us + f["plant_advance_us"] + f["driver_decode_us"] + f["virtual_bus_5_frames_us"]
+        print(
+            f"closed loop, lockstep, virtual bus, ECU embedded: {s['sim_per_wall']:.2f} sim s per wall s; "
+            f"floor per 2 ms period {floor_us:.0f} us (ECU {ecu_us:.0f} + plant {f['plant_advance_us']:.0f} + "
+            f"driver decode {f['driver_decode_us']:.0f} + virtual bus {f['virtual_bus_5_frames_us']:.0f}) "
+            f"= at most {2000 / floor_us:.1f} sim s per wall s"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
