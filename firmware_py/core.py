@@ -601,6 +601,13 @@ class Ecu:
         return frozenset(out)
 
     @property
+    def coil_currents_a(self) -> tuple[float, float, float, float] | None:
+        """The coil currents the damper driver measured, from its last valid DRV_Status (None
+        before the first one)."""
+        st = self._actuator.last_status
+        return None if st is None else tuple(st.coil_currents_a)  # type: ignore[return-value]
+
+    @property
     def actuator_counters(self) -> ActuatorCounters:
         """Driver faults and DRV frames counted by the actuator monitor (firmware_py.actuator)."""
         return self._actuator.counters

@@ -197,3 +197,10 @@ def test_any_sequence_of_driver_frames_keeps_the_output_in_range_and_faulty_chan
                 assert i == pytest.approx(fs) and cmd.mode == EcuState.FAILSAFE
         assert cmd.mode == int(ecu.state)
     assert ecu.counters.handler_errors == 0
+
+
+def test_the_measured_coil_currents_are_those_of_the_last_valid_drv_status():
+    ecu, feed, t = running()
+    ecu.handle(feed.message(DriverStatus((0.1, 0.2, 0.3, 0.4), 12.0, 1), t), t)
+    assert ecu.coil_currents_a == pytest.approx((0.1, 0.2, 0.3, 0.4), abs=0.0005)
+    assert Ecu(EcuConfig()).coil_currents_a is None

@@ -173,11 +173,6 @@ def test_shell_link_down_is_reported_stops_the_watchdog_and_up_again_resumes(vca
     )
 
 
-@pytest.mark.xfail(
-    reason="detecting a second sender of the ECU's own frame IDs is the core's part (SecondEcu in "
-    "ECU_Faults), not in this version of firmware_py.core",
-    strict=False,
-)
 def test_shell_two_ecus_on_one_bus_each_report_second_ecu(vcan_channel, tmp_path):
     logs = [tmp_path / "ecu1.log", tmp_path / "ecu2.log"]
     ecus = [Ecu(vcan_channel, EcuConfig(), log_path=p) for p in logs]

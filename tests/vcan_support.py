@@ -17,11 +17,12 @@ import time
 import can
 import pytest
 
-from can_dbc.codec import default_matrix
+from can_dbc.codec import DriverFaults, DriverStatus, default_matrix
 from firmware_py.testing import SensorFeed
 
 M = default_matrix()
 CMD_ID = M.frame_id("DMP_Command")
+DRIVER_ACTIVE = M.value_of("DRV_Status", "DriverState", "Active")
 FAULTS_ID = M.frame_id("ECU_Faults")
 PERIOD_S = M.cycle_time_s("DMP_Command")
 READY_ID, END_ID = 0x7FF, 0x7FE
@@ -173,10 +174,14 @@ class Ecu:
 
 def send_bursts(channel: str, duration_s: float, on_burst=None, body_mps: float = 0.2) -> dict:
     """Velocity frames of the four corners every period for ``duration_s`` of wall time, paced
-    by receive timeouts on the bus; a burst that is late is skipped, not sent twice. Send errors
-    (a link that is down) are counted. ``on_burst(k, t)`` is called before burst k."""
+    by receive timeouts on the bus; a burst that is late is skipped, not sent twice. With them, a
+    healthy damper driver: DRV_Status every 10 ms measuring the last DMP_Command it received,
+    DRV_Faults every 100 ms without a fault bit (the DBC's cycle times). Send errors (a link that
+    is down) are counted. ``on_burst(k, t)`` is called before burst k."""
     feed = SensorFeed()
     out = {"bursts": 0, "send_errors": 0}
+    currents = (0.25,) * 4  # the fail-safe current of a starting ECU
+    due = {"DRV_Status": 0.0, "DRV_Faults": 0.0}  # next send time of each driver frame
     with can.Bus(interface="socketcan", channel=channel) as bus:
         t0 = time.monotonic()
         k = 0
@@ -184,13 +189,26 @@ def send_bursts(channel: str, duration_s: float, on_burst=None, body_mps: float 
             t_next = t0 + k * PERIOD_S
             if now < t_next:
                 try:
-                    bus.recv(t_next - now)
+                    m = bus.recv(t_next - now)
                 except can.CanError:
-                    pass
+                    m = None
+                if m is not None and m.arbitration_id == CMD_ID:
+                    d = M.decode_message(m)
+                    if d.value is not None:
+                        currents = d.value.currents_a
                 continue
             if on_burst is not None:
                 on_burst(k, now)
-            for m in feed.velocity_frames((body_mps,) * 4, (0.0,) * 4, now):
+            frames = feed.velocity_frames((body_mps,) * 4, (0.0,) * 4, now)
+            # at their cycle times on the clock (a late burst skips grid steps, never a driver frame)
+            if now >= due["DRV_Status"]:
+                frames.append(feed.message(DriverStatus(currents, 12.0, DRIVER_ACTIVE), now))
+                due["DRV_Status"] = now + M.cycle_time_s("DRV_Status")
+            if now >= due["DRV_Faults"]:
+                no_fault = (False,) * 4
+                frames.append(feed.message(DriverFaults(no_fault, no_fault, no_fault, False), now))
+                due["DRV_Faults"] = now + M.cycle_time_s("DRV_Faults")
+            for m in frames:
                 try:
                     bus.send(m)
                 except can.CanError:

@@ -53,7 +53,10 @@ DRIVER_FAULT = _M.value_of("DRV_Status", "DriverState", "Fault")
 #: InputCounterEcho of an ECU that has accepted no sensor frame yet (the DBC's NoInput value).
 NO_ECHO = _M.no_input_counter
 #: Command timeout of the driver: the DBC's MrRxTimeoutTime of DMP_Command.
-COMMAND_TIMEOUT_S = _M.rx_timeout_s("DMP_Command")
+_rx_timeout_s = _M.rx_timeout_s("DMP_Command")
+if _rx_timeout_s is None:  # pragma: no cover - the project's DBC has it (tests/test_dbc_facts.py)
+    raise ValueError("the DBC gives DMP_Command no MrRxTimeoutTime: the driver model needs its timeout")
+COMMAND_TIMEOUT_S: float = _rx_timeout_s
 
 
 @dataclass(frozen=True)
