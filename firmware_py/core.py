@@ -145,6 +145,7 @@ class Ecu:
         self._bus_code = m.value_table("ECU_Faults", "BusState")
         self._bus_state = self._bus_code["Ok"]
         self._missed_cycles = 0
+        self._backlog = False  # frames read after a stall, until the next cycle
         stale_s = cfg.sensor_timeout_us / 1e6  # the corners' staleness bound
         self._actuator = ActuatorMonitor(m, grace_s=cfg.startup_timeout_s, min_lost_s=stale_s)
         self._drv_ids = self._actuator.frame_ids
@@ -216,7 +217,7 @@ class Ecu:
                 return
             st = self._tracker.update(frame_id, dec.counter, now_us)
             counter_ok = st is e2e.CounterStatus.OK or st is e2e.CounterStatus.INITIAL
-            if self._senders.observe(frame_id, now_us, counter_ok):  # before the frame is used
+            if not self._backlog and self._senders.observe(frame_id, now_us, counter_ok):  # before use
                 self._second_sender(corner, now_us)
                 if counter_ok:  # else counted under its counter's reason just below
                     self._reject(V.SECOND_SENDER, corner, src)
@@ -405,6 +406,7 @@ class Ecu:
 
     def tick(self, now: float) -> list:
         """One control cycle at time ``now``: [DMP_Command] or [DMP_Command, ECU_Status]."""
+        self._backlog = False  # frames read after this cycle are live again
         try:
             return self._tick(now)
         except Exception:
@@ -570,9 +572,14 @@ class Ecu:
         self._bus_state = int(code)
 
     def note_missed_cycles(self, n: int) -> None:
-        """Control cycles the shell did not run (a stall, a clock jump): counted, never replayed."""
+        """Control cycles the shell did not run (a stall, a clock jump): counted, never replayed.
+        The frames the shell then reads until the next cycle are a backlog queued during the
+        stall: they arrive together because the ECU was not running, not because a second node
+        sends them, so their timing is no evidence of a second sender (their counters are still
+        checked, each frame by its own rule)."""
         if n > 0:
             self._missed_cycles += int(n)
+            self._backlog = True
 
     @property
     def active_faults(self) -> frozenset[str]:

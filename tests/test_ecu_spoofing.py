@@ -18,7 +18,7 @@ from can_dbc.codec import CornerVelocity, DiagnosticRequest, default_matrix
 from firmware_py import Ecu, EcuConfig, EcuState
 from firmware_py import TesterCommand as Cmd
 from firmware_py.runloop import Cadence
-from firmware_py.testing import commands
+from firmware_py.testing import SensorFeed, commands
 
 M = default_matrix()
 CFG = EcuConfig(input_kinds=("velocity",) * 4)
@@ -305,3 +305,30 @@ def test_a_lockstep_bench_paces_the_frames_itself_so_the_density_check_is_off(be
             bus.genuine(t)
         t += 500
     assert (ecu.counters.second_sender_events == 0) is bench
+
+
+def _backlog_with_a_lost_frame(ecu: Ecu, t_us: int, feed: SensorFeed) -> None:
+    """Six FL frames read at one instant (a queue drained after a stall), one of them lost in the
+    kernel's queue: their counters skip once."""
+    frames = [feed.velocity(0, 0.2, 0.0) for _ in range(7)]
+    del frames[3]
+    for f in frames:
+        ecu.handle(f, t_us / 1e6)
+
+
+def test_a_backlog_read_after_a_stall_is_no_evidence_of_a_second_sender():
+    """After the shell reports missed cycles, the frames read until the next cycle came together
+    because the ECU was stopped: with a frame lost among them they would look like two senders
+    (dense, a counter out of sequence). They are not taken as such; the same frames without a
+    stall are."""
+    for stalled in (True, False):
+        ecu = Ecu(EcuConfig())
+        feed = SensorFeed()
+        t, _ = feed.drive(ecu, 20)
+        t_us = round(t * 1e6)
+        if stalled:
+            ecu.note_missed_cycles(150)
+        _backlog_with_a_lost_frame(ecu, t_us, feed)
+        ecu.tick(t_us / 1e6)
+        assert ("second_sender:FL" in ecu.active_faults) is not stalled
+        assert (ecu.counters.second_sender_events == 0) is stalled
