@@ -6,16 +6,13 @@ candump or process exits, each bounded; never on sleeps.
 
 from __future__ import annotations
 
-import os
-import shutil
-import signal
 import subprocess
 import sys
-import time
 
 import can
 import numpy as np
 import pytest
+from vcan_support import TIMEOUT_S, Capture
 
 from can_dbc import dbc_path
 from can_dbc.codec import CornerVelocity, DamperCommand, FrameStatus, default_matrix
@@ -35,50 +32,6 @@ SKYHOOK = ControllerSpec("skyhook", LawGains())
 RATE_HZ = 500.0
 PERIOD_S = 1.0 / RATE_HZ
 LSB_A = default_matrix().signal("DMP_Command", "CurrentSetpointFL_A").scale
-READY_ID, END_ID = 0x7FF, 0x7FE
-TIMEOUT_S = 30.0
-
-
-def _candump_path() -> str:
-    path = shutil.which("candump")
-    if path is None:
-        pytest.fail("candump (Debian package can-utils) is not installed") if os.environ.get(
-            "MR_VCAN"
-        ) else pytest.skip("candump is not installed")
-    return path
-
-
-class Capture:
-    """``candump -L`` writing to a file in the background, started and stopped on frames."""
-
-    def __init__(self, channel: str, path) -> None:
-        self.channel, self.path = channel, path
-        self.out = open(path, "wb")
-        self.proc = subprocess.Popen(
-            [_candump_path(), "-L", "-r", str(1 << 23), channel], stdout=self.out, stderr=subprocess.PIPE
-        )
-        self.bus = can.Bus(interface="socketcan", channel=channel)
-
-    def _wait_for(self, can_id: int, send: can.Message | None) -> None:
-        deadline = time.monotonic() + TIMEOUT_S
-        tag = f" {can_id:03X}#".encode()
-        while tag not in self.path.read_bytes():
-            assert time.monotonic() < deadline, f"candump never wrote a frame {can_id:03X}"
-            if send is not None:
-                self.bus.send(send)
-            self.bus.recv(timeout=0.01)  # paces the probe on the bus itself
-
-    def start(self) -> None:
-        self._wait_for(READY_ID, can.Message(arbitration_id=READY_ID, data=b"\x01", is_extended_id=False))
-
-    def stop(self) -> list[can.Message]:
-        self.bus.send(can.Message(arbitration_id=END_ID, data=b"\xee", is_extended_id=False))
-        self._wait_for(END_ID, None)
-        self.proc.send_signal(signal.SIGINT)
-        self.proc.communicate(timeout=TIMEOUT_S)
-        self.out.close()
-        self.bus.shutdown()
-        return [m for m in can.CanutilsLogReader(self.path) if m.arbitration_id not in (READY_ID, END_ID)]
 
 
 def _steady_rms(trace, start_s=3.0):

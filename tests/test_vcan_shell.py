@@ -186,7 +186,8 @@ def test_shell_two_ecus_on_one_bus_each_report_second_ecu(vcan_channel, tmp_path
         reader = can.LogReader(str(p))
         own = [m for m in reader if not m.is_rx]
         faults = decode(own, FAULTS_ID)
-        assert faults and faults[-1][1].second_ecu, p
+        # while both ran (the last frames may come after the other one stopped and its hold ended)
+        assert any(f.second_ecu for _, f in faults), p
 
 
 def test_shell_error_frames_on_the_bus_make_bus_off_and_error_passive_in_ecu_faults(vcan_channel):
