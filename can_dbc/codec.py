@@ -142,10 +142,6 @@ def _maker(cls: type) -> Callable[..., Any]:
 _CORNER_OF = {f"SNS_{c}_{kind}": i for i, c in enumerate(CORNERS) for kind in ("Velocity", "Accel")}
 
 
-def _corner_of(name: str) -> int:
-    return _CORNER_OF[name]
-
-
 _make_vel = _maker(CornerVelocity)
 
 
@@ -575,7 +571,7 @@ class Matrix:
             return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
         if len(payload) != entry.length:
             return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
-        counter = payload[1] & 0x0F  # e2e.counter_of
+        counter = e2e.counter_of(payload)
         if payload[0] != e2e.frame_crc(entry.data_id, payload, entry.id_crc):
             return Decoded(FrameStatus.BAD_CRC, None, counter, name)
         if counter == e2e.COUNTER_INVALID:
