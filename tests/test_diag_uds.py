@@ -4,6 +4,7 @@ tester and ``mr-ecu diag`` in the test. Waits are on answers, each bounded."""
 
 from __future__ import annotations
 
+import io
 import threading
 import uuid
 
@@ -17,7 +18,7 @@ from firmware_py.cli import main
 from firmware_py.diag import DiagServer
 from firmware_py.diag import definitions as D
 from firmware_py.diag.tester import DiagError, Tester
-from firmware_py.runloop import run_loop
+from firmware_py.runloop import BusErrorReporter, run_loop
 from firmware_py.testing import SensorFeed
 
 M = default_matrix()
@@ -54,7 +55,16 @@ class LiveEcu:
             t.start()
 
     def _loop(self) -> None:
-        run_loop(self.ecu, self._ecu_bus, self.stop, services=[self.server])
+        # the rig's loop reports (stalls on a loaded machine) to its own stream, not to the stderr
+        # where the tests read the tester's one-line errors
+        self.loop_report = io.StringIO()
+        run_loop(
+            self.ecu,
+            self._ecu_bus,
+            self.stop,
+            services=[self.server],
+            reporter=BusErrorReporter(self.loop_report),
+        )
 
     def _sensors(self) -> None:
         k = 0
