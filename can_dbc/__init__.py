@@ -9,6 +9,10 @@ from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from cantools.database.can import Database
 
 DBC_NAME = "mr_suspension.dbc"
 
@@ -18,8 +22,11 @@ def dbc_path() -> Path:
     return Path(str(resources.files(__package__).joinpath(DBC_NAME)))
 
 
-def load_database(path: str | Path | None = None):
+def load_database(path: str | Path | None = None) -> Database:
     """The matrix as a strict ``cantools`` database (overlapping signals are an error)."""
     import cantools
 
-    return cantools.database.load_file(str(path or dbc_path()), strict=True)
+    db = cantools.database.load_file(str(path or dbc_path()), strict=True)
+    if not isinstance(db, cantools.database.can.Database):
+        raise ValueError(f"{path or dbc_path()}: not a CAN matrix (a DBC file is expected)")
+    return db

@@ -13,6 +13,9 @@ either its velocity frame or its accelerometer frame): only the heaviest of a gr
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
+
+from cantools.database.can import Database, Message
 
 #: The usual ceiling for sustained load on classic CAN (rule of thumb).
 BUSLOAD_LIMIT = 0.70
@@ -66,22 +69,25 @@ class BusLoad:
         return "\n".join(rows)
 
 
-def _attr(msg, name, default=None):
+def _attr(msg: Message, name: str, default: Any = None) -> Any:
     a = (msg.dbc.attributes if msg.dbc else {}).get(name)
     return a.value if a is not None else default
 
 
-def control_cycle_ms(db) -> int:
+def control_cycle_ms(db: Database) -> int:
     """The control cycle of the matrix: the cycle time of the damper command frame."""
-    return db.get_message_by_name("DMP_Command").cycle_time
+    cycle = db.get_message_by_name("DMP_Command").cycle_time
+    if cycle is None:
+        raise ValueError("DMP_Command has no cycle time in the matrix")
+    return int(cycle)
 
 
-def bitrate_of(db) -> int:
+def bitrate_of(db: Database) -> int:
     a = db.dbc.attributes.get("Baudrate") if db.dbc else None
     return int(a.value) if a is not None else 500_000
 
 
-def compute(db, bitrate_bps: int | None = None, control_rate_hz: float | None = None) -> BusLoad:
+def compute(db: Database, bitrate_bps: int | None = None, control_rate_hz: float | None = None) -> BusLoad:
     """Worst-case load of the cyclic and rate-limited event traffic of ``db``."""
     bitrate = int(bitrate_bps or bitrate_of(db))
     base_ms = control_cycle_ms(db)

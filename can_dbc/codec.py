@@ -18,10 +18,14 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from dataclasses import fields as dataclass_fields
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
 from . import e2e, load_database
-from .layout import Layout, compile_message
+from .layout import Layout, Signals, compile_message
+
+if TYPE_CHECKING:
+    import can
+    from cantools.database.can import Message, Signal
 
 CORNERS = ("FL", "FR", "RL", "RR")  # corner index 0..3 = paper's corners 1..4
 
@@ -37,6 +41,7 @@ class FrameStatus(enum.IntEnum):
 
 
 Quad = tuple[float, float, float, float]
+Bools4 = tuple[bool, bool, bool, bool]
 
 
 @dataclass(frozen=True)
@@ -72,17 +77,17 @@ class DriverStatus:
 
 @dataclass(frozen=True)
 class DriverFaults:
-    open_load: tuple[bool, bool, bool, bool]
-    short: tuple[bool, bool, bool, bool]
-    over_temp: tuple[bool, bool, bool, bool]
+    open_load: Bools4
+    short: Bools4
+    over_temp: Bools4
     command_timeout: bool
 
 
 @dataclass(frozen=True)
 class EcuStatus:
     state: int
-    corner_stale: tuple[bool, bool, bool, bool]
-    corner_invalid: tuple[bool, bool, bool, bool]
+    corner_stale: Bools4
+    corner_invalid: Bools4
     control_law: int
     internal_fault: bool
     tester_failsafe: bool
@@ -132,7 +137,7 @@ def _maker(cls: type) -> Callable[..., Any]:
     new = object.__new__
 
     def make(*args: Any) -> Any:
-        obj = new(cls)
+        obj: Any = new(cls)
         obj.__dict__.update(zip(names, args, strict=True))
         return obj
 
@@ -145,11 +150,11 @@ _CORNER_OF = {f"SNS_{c}_{kind}": i for i, c in enumerate(CORNERS) for kind in ("
 _make_vel = _maker(CornerVelocity)
 
 
-def _vel_from(name, s):
+def _vel_from(name: str, s: Signals) -> Any:
     return _make_vel(_CORNER_OF[name], s["BodyVelocity_mps"], s["WheelVelocity_mps"], s["SensorStatus"])
 
 
-def _vel_to(v: CornerVelocity):
+def _vel_to(v: CornerVelocity) -> tuple[str, Signals]:
     return f"SNS_{CORNERS[v.corner]}_Velocity", {
         "SensorStatus": v.sensor_status,
         "BodyVelocity_mps": v.body_velocity_mps,
@@ -160,11 +165,11 @@ def _vel_to(v: CornerVelocity):
 _make_acc = _maker(CornerAccel)
 
 
-def _acc_from(name, s):
+def _acc_from(name: str, s: Signals) -> Any:
     return _make_acc(_CORNER_OF[name], s["BodyAccel_mps2"], s["WheelAccel_mps2"], s["SensorStatus"])
 
 
-def _acc_to(v: CornerAccel):
+def _acc_to(v: CornerAccel) -> tuple[str, Signals]:
     return f"SNS_{CORNERS[v.corner]}_Accel", {
         "SensorStatus": v.sensor_status,
         "BodyAccel_mps2": v.body_accel_mps2,
@@ -176,12 +181,12 @@ _SETPOINTS = tuple(f"CurrentSetpoint{c}_A" for c in CORNERS)
 _make_cmd = _maker(DamperCommand)
 
 
-def _cmd_from(name, s):
+def _cmd_from(name: str, s: Signals) -> Any:
     fl, fr, rl, rr = _SETPOINTS
     return _make_cmd((s[fl], s[fr], s[rl], s[rr]), s["EcuMode"], s["InputCounterEcho"])
 
 
-def _cmd_to(v: DamperCommand):
+def _cmd_to(v: DamperCommand) -> tuple[str, Signals]:
     d: dict[str, Any] = dict(zip(_SETPOINTS, v.currents_a, strict=True))
     d["EcuMode"] = v.mode
     d["InputCounterEcho"] = v.input_counter  # None: filled in by Matrix.encode (NoInput)
@@ -192,12 +197,12 @@ _COILS = tuple(f"CoilCurrent{c}_A" for c in CORNERS)
 _make_drv = _maker(DriverStatus)
 
 
-def _drv_from(name, s):
+def _drv_from(name: str, s: Signals) -> Any:
     fl, fr, rl, rr = _COILS
     return _make_drv((s[fl], s[fr], s[rl], s[rr]), s["SupplyVoltage_V"], s["DriverState"])
 
 
-def _drv_to(v: DriverStatus):
+def _drv_to(v: DriverStatus) -> tuple[str, Signals]:
     d = {f"CoilCurrent{c}_A": v.coil_currents_a[k] for k, c in enumerate(CORNERS)}
     d.update(SupplyVoltage_V=v.supply_voltage_v, DriverState=v.state)
     return "DRV_Status", d
@@ -206,22 +211,28 @@ def _drv_to(v: DriverStatus):
 _FAULTS = (("open_load", "OpenLoad"), ("short", "Short"), ("over_temp", "OverTemp"))
 
 
-def _flt_from(name, s):
-    kw = {f: tuple(bool(s[f"{p}{c}"]) for c in CORNERS) for f, p in _FAULTS}
-    return DriverFaults(command_timeout=bool(s["CommandTimeout"]), **kw)
+def _flags(s: Signals, prefix: str) -> Bools4:
+    fl, fr, rl, rr = (bool(s[prefix + c]) for c in CORNERS)
+    return (fl, fr, rl, rr)
 
 
-def _flt_to(v: DriverFaults):
+def _flt_from(name: str, s: Signals) -> Any:
+    return DriverFaults(
+        _flags(s, "OpenLoad"), _flags(s, "Short"), _flags(s, "OverTemp"), bool(s["CommandTimeout"])
+    )
+
+
+def _flt_to(v: DriverFaults) -> tuple[str, Signals]:
     d = {f"{p}{c}": int(getattr(v, f)[k]) for f, p in _FAULTS for k, c in enumerate(CORNERS)}
     d["CommandTimeout"] = int(v.command_timeout)
     return "DRV_Faults", d
 
 
-def _ecu_from(name, s):
+def _ecu_from(name: str, s: Signals) -> Any:
     return EcuStatus(
         s["EcuState"],
-        tuple(bool(s[f"CornerStale{c}"]) for c in CORNERS),
-        tuple(bool(s[f"CornerInvalid{c}"]) for c in CORNERS),
+        _flags(s, "CornerStale"),
+        _flags(s, "CornerInvalid"),
         s["ControlLaw"],
         bool(s["InternalFault"]),
         bool(s["TesterFailSafe"]),
@@ -230,7 +241,7 @@ def _ecu_from(name, s):
     )
 
 
-def _ecu_to(v: EcuStatus):
+def _ecu_to(v: EcuStatus) -> tuple[str, Signals]:
     d = {f"CornerStale{c}": int(v.corner_stale[k]) for k, c in enumerate(CORNERS)}
     d.update({f"CornerInvalid{c}": int(v.corner_invalid[k]) for k, c in enumerate(CORNERS)})
     d.update(
@@ -244,7 +255,7 @@ def _ecu_to(v: EcuStatus):
     return "ECU_Status", d
 
 
-def _efl_from(name, s):
+def _efl_from(name: str, s: Signals) -> Any:
     return EcuFaults(
         s["BusState"],
         tuple(s[f"CornerFault{c}"] for c in CORNERS),
@@ -254,7 +265,7 @@ def _efl_from(name, s):
     )
 
 
-def _efl_to(v: EcuFaults):
+def _efl_to(v: EcuFaults) -> tuple[str, Signals]:
     d = {f"CornerFault{c}": v.corner_fault[k] for k, c in enumerate(CORNERS)}
     d.update(
         BusState=v.bus_state,
@@ -265,15 +276,15 @@ def _efl_to(v: EcuFaults):
     return "ECU_Faults", d
 
 
-def _tst_from(name, s):
+def _tst_from(name: str, s: Signals) -> Any:
     return DiagnosticRequest(s["TesterCommand"])
 
 
-def _tst_to(v: DiagnosticRequest):
+def _tst_to(v: DiagnosticRequest) -> tuple[str, Signals]:
     return "TST_Command", {"TesterCommand": v.command}
 
 
-_FROM: dict[str, Callable] = {
+_FROM: dict[str, Callable[[str, Signals], Any]] = {
     "DMP_Command": _cmd_from,
     "DRV_Status": _drv_from,
     "DRV_Faults": _flt_from,
@@ -284,7 +295,7 @@ _FROM: dict[str, Callable] = {
 for _c in CORNERS:
     _FROM[f"SNS_{_c}_Velocity"] = _vel_from
     _FROM[f"SNS_{_c}_Accel"] = _acc_from
-_TO: dict[type, Callable] = {
+_TO: dict[type, Callable[[Any], tuple[str, Signals]]] = {
     CornerVelocity: _vel_to,
     CornerAccel: _acc_to,
     DamperCommand: _cmd_to,
@@ -313,12 +324,12 @@ _SAMPLES = tuple(
 
 
 class _Entry(NamedTuple):
-    message: Any  # cantools Message
+    message: Message
     data_id: int
     id_crc: int  # CRC over the data ID alone, the start of every frame's CRC
     limits: tuple[tuple[str, float, float], ...]  # (signal, min, max) checked on encode
     rx_limits: tuple[tuple[str, float, float], ...]  # those a raw value can exceed: checked on decode
-    from_signals: Callable
+    from_signals: Callable[[str, Signals], Any]
     layout: Layout | None  # compiled unpack/pack (None: cantools' general codec)
     name: str
     length: int
@@ -327,7 +338,7 @@ class _Entry(NamedTuple):
 _E2E_SIGNALS = ("Crc", "AliveCounter")  # filled in by encode, checked by CRC and counter rules
 
 
-def _raw_range(s) -> tuple[float, float]:
+def _raw_range(s: Any) -> tuple[float, float]:
     """Physical values the signal's raw bits can carry."""
     lo, hi = (-(1 << (s.length - 1)), (1 << (s.length - 1)) - 1) if s.is_signed else (0, (1 << s.length) - 1)
     a, b = lo * s.scale + s.offset, hi * s.scale + s.offset
@@ -355,7 +366,7 @@ class Matrix:
         self._diag: dict[str, int] = {}  # MrDiag role -> frame ID
         for msg in self.db.messages:
             attrs = msg.dbc.attributes if msg.dbc else {}
-            role = attrs["MrDiag"].value if "MrDiag" in attrs else ""
+            role = str(attrs["MrDiag"].value) if "MrDiag" in attrs else ""
             if role:  # an ISO-TP carrier: passed through raw, no E2E
                 if role in self._diag:
                     raise ValueError(f"{where}: two messages have MrDiag {role!r}")
@@ -423,7 +434,7 @@ class Matrix:
                 )
 
     # -- queries ---------------------------------------------------------------------------
-    def message(self, name: str):
+    def message(self, name: str) -> Message:
         return self._by_name[name].message
 
     def data_id(self, name: str) -> int:
@@ -434,9 +445,9 @@ class Matrix:
         if entry is None:
             for m in self._raw_by_id.values():
                 if m.name == name:
-                    return m.frame_id
+                    return int(m.frame_id)
             raise KeyError(name)
-        return entry.message.frame_id
+        return int(entry.message.frame_id)
 
     def diag_id(self, role: str) -> int:
         """Frame ID of the diagnostic message with ``MrDiag`` = ``role`` (PhysicalRequest,
@@ -451,12 +462,12 @@ class Matrix:
                 return a.value / 1000.0 if a is not None and a.value else None
         raise KeyError(name)
 
-    def signal(self, message_name: str, signal_name: str):
+    def signal(self, message_name: str, signal_name: str) -> Signal:
         return self._by_name[message_name].message.get_signal_by_name(signal_name)
 
     def value_of(self, message_name: str, signal_name: str, label: str) -> int:
         """The raw value that the signal's value table gives ``label`` (KeyError when absent)."""
-        choices = self.signal(message_name, signal_name).choices or {}
+        choices: dict[int, Any] = dict(self.signal(message_name, signal_name).choices or {})
         for raw, text in choices.items():
             if str(text) == label:
                 return int(raw)
@@ -464,10 +475,10 @@ class Matrix:
 
     def value_table(self, message_name: str, signal_name: str) -> dict[str, int]:
         """The signal's value table as label -> raw value."""
-        choices = self.signal(message_name, signal_name).choices or {}
+        choices: dict[int, Any] = dict(self.signal(message_name, signal_name).choices or {})
         return {str(text): int(raw) for raw, text in choices.items()}
 
-    def attribute(self, name: str, attribute: str):
+    def attribute(self, name: str, attribute: str) -> Any:
         """The value of a message attribute of the DBC (its BA_DEF_DEF_ default when the
         message does not set it), None when the DBC does not define the attribute."""
         msg = self._by_name[name].message
@@ -524,7 +535,7 @@ class Matrix:
         e2e.protect(payload, entry.data_id, counter, entry.id_crc)
         return entry.message.frame_id, bytes(payload)
 
-    def message_for(self, value: Any, counter: int, timestamp: float = 0.0):
+    def message_for(self, value: Any, counter: int, timestamp: float = 0.0) -> can.Message:
         """A ``can.Message`` carrying ``value``."""
         import can
 
@@ -535,7 +546,7 @@ class Matrix:
     def decode(
         self,
         frame_id: int,
-        data,
+        data: Any,
         *,
         is_extended_id: bool = False,
         is_remote_frame: bool = False,
@@ -577,16 +588,18 @@ class Matrix:
         if counter == e2e.COUNTER_INVALID:
             return Decoded(FrameStatus.BAD_COUNTER, None, counter, name)
         layout = entry.layout
+        signals: Signals
         if layout is not None:
             signals = layout.unpack(payload)
         else:
-            signals = entry.message.decode(payload, decode_choices=False, scaling=True)
+            # a message without multiplexed containers decodes to a signal dict
+            signals = cast(Signals, entry.message.decode(payload, decode_choices=False, scaling=True))
         for sig, lo, hi in entry.rx_limits:  # values from integers: finite; only these can stray
             if not lo - 1e-9 <= signals[sig] <= hi + 1e-9:
                 return Decoded(FrameStatus.OUT_OF_RANGE, None, counter, name)
         return Decoded(FrameStatus.OK, entry.from_signals(name, signals), counter, name)
 
-    def decode_message(self, msg) -> Decoded:
+    def decode_message(self, msg: Any) -> Decoded:
         """Check and decode a ``can.Message`` (or anything with its attributes). Never raises."""
         try:
             if msg.is_error_frame or msg.is_remote_frame or getattr(msg, "is_fd", False):

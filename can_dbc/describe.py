@@ -6,6 +6,9 @@ docs/can-matrix.md holds this output between marker lines; a test keeps them in 
 from __future__ import annotations
 
 import sys
+from typing import Any
+
+from cantools.database.can import Database
 
 from . import load_database
 from .busload import compute
@@ -14,12 +17,12 @@ BEGIN = "<!-- BEGIN GENERATED: python -m can_dbc.describe -->"
 END = "<!-- END GENERATED -->"
 
 
-def _attr(obj, name):
+def _attr(obj: Any, name: str) -> Any:
     a = (obj.dbc.attributes if obj.dbc else {}).get(name)
     return a.value if a is not None else ""
 
 
-def markdown(db=None) -> str:
+def markdown(db: Database | None = None) -> str:
     db = db or load_database()
     out = [
         BEGIN,

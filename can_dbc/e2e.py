@@ -18,6 +18,9 @@ from __future__ import annotations
 
 import enum
 
+#: What the CRC functions take: any buffer of bytes.
+BytesLike = bytes | bytearray | memoryview
+
 COUNTER_MODULO = 15  # counter values 0..14
 COUNTER_INVALID = 15
 
@@ -40,7 +43,7 @@ def _crc8_table(poly: int) -> bytes:
 CRC8_J1850_TABLE = _crc8_table(CRC8_J1850_POLY)
 
 
-def crc8_j1850(data, start_value: int = CRC8_J1850_INIT, first_call: bool = True) -> int:
+def crc8_j1850(data: BytesLike, start_value: int = CRC8_J1850_INIT, first_call: bool = True) -> int:
     """CRC8 SAE J1850 (0x1D, init 0xFF, xorout 0xFF) of a bytes-like ``data``.
 
     Same contract as AUTOSAR's ``Crc_CalculateCRC8`` (and ``e2e.crc.calculate_crc8``): with
@@ -59,7 +62,7 @@ def data_id_crc(data_id: int) -> int:
     return crc8_j1850(bytes((data_id & 0xFF, (data_id >> 8) & 0xFF)))
 
 
-def frame_crc(data_id: int, payload, id_crc: int | None = None) -> int:
+def frame_crc(data_id: int, payload: BytesLike, id_crc: int | None = None) -> int:
     """CRC of a frame: over the data ID (low byte, high byte) and payload bytes 1..n-1.
     ``id_crc`` (from :func:`data_id_crc`) saves recomputing the data ID part."""
     start = data_id_crc(data_id) if id_crc is None else id_crc
@@ -76,12 +79,12 @@ def protect(payload: bytearray, data_id: int, counter: int, id_crc: int | None =
     payload[0] = frame_crc(data_id, payload, id_crc)
 
 
-def crc_ok(payload, data_id: int) -> bool:
+def crc_ok(payload: BytesLike, data_id: int) -> bool:
     return len(payload) >= 2 and payload[0] == frame_crc(data_id, payload)
 
 
-def counter_of(payload) -> int:
-    return payload[1] & 0x0F
+def counter_of(payload: BytesLike) -> int:
+    return int(payload[1]) & 0x0F
 
 
 def next_counter(counter: int) -> int:

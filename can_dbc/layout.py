@@ -25,6 +25,10 @@ from cantools.database.conversion import (
 
 #: name -> physical value (int or float, as cantools gives it)
 Signals = dict[str, Any]
+#: physical -> raw, as cantools rounds it (an int for every conversion this module compiles)
+ToRaw = Callable[[float], int | float]
+Unpack = Callable[[bytes], Signals]
+Pack = Callable[[Signals], bytes]
 
 
 class SignalLayout(NamedTuple):
@@ -34,15 +38,15 @@ class SignalLayout(NamedTuple):
     sign_bit: int  # 1 << (length - 1) for a signed signal, 0 for an unsigned one
     scale: float
     offset: float
-    to_raw: Callable[[float], int]  # physical -> raw, as cantools rounds it
+    to_raw: ToRaw
     kind: str  # "identity", "integer" or "linear": which cantools conversion
 
 
 class Layout(NamedTuple):
     length: int  # payload bytes
     signals: tuple[SignalLayout, ...]
-    unpack: Callable[[bytes], Signals]
-    pack: Callable[[Signals], bytes]
+    unpack: Unpack
+    pack: Pack
 
 
 def _numeric(conv: Any) -> Any:
@@ -52,7 +56,7 @@ def _numeric(conv: Any) -> Any:
     return conv
 
 
-def _to_raw_of(conv: Any) -> Callable[[float], int] | None:
+def _to_raw_of(conv: Any) -> ToRaw | None:
     if isinstance(conv, IdentityConversion) and not conv.is_float:
         return round
     if isinstance(conv, LinearIntegerConversion | LinearConversion) and not conv.is_float:
@@ -92,7 +96,7 @@ def compile_message(message: Any) -> Layout | None:
     return Layout(message.length, signals, unpack, pack)
 
 
-def _generate(name: str, length: int, rows: tuple[SignalLayout, ...]) -> tuple[Callable, Callable]:
+def _generate(name: str, length: int, rows: tuple[SignalLayout, ...]) -> tuple[Unpack, Pack]:
     """Straight-line unpack and pack functions for one message, as Python source compiled once
     (the way ``collections.namedtuple`` builds its classes): no loop, no per-signal lookups."""
     env: dict[str, Any] = {"_from_bytes": int.from_bytes}
