@@ -39,6 +39,7 @@ out of range, the driver in Fault or its frames lost, every corner gets the fail
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 from can_dbc import e2e
@@ -187,7 +188,9 @@ class ActuatorMonitor:
         self._counts = {f.name: 0 for f in fields(ActuatorCounters)}
 
     # --- input -------------------------------------------------------------------------------
-    def on_frame(self, frame_id: int, value, counter: int, now_s: float) -> str | None:
+    def on_frame(
+        self, frame_id: int, value: DriverStatus | DriverFaults, counter: int, now_s: float
+    ) -> str | None:
         """One DRV frame that the codec found valid; returns the reason when it is dropped."""
         t = us(now_s)
         timed = isinstance(t, int)
@@ -203,7 +206,7 @@ class ActuatorMonitor:
             return SKIPPED_COUNTER
         if timed:
             self._last_valid_us[frame_id] = t
-        if frame_id == self._status_id:
+        if isinstance(value, DriverStatus):  # the codec gives DRV_Status frames this type
             self._counts["status_frames"] += 1
             self.last_status = value
             if timed:
@@ -280,7 +283,8 @@ class ActuatorMonitor:
         """The measured current lies within the tolerance of the commands of the last lag window
         (the command in force at the window's start included, and at least the last LAG_COMMANDS).
         No command yet: nothing to judge."""
-        lo = hi = None
+        lo: float | None = None
+        hi: float | None = None
         start = t - self._lag_us
         n = 0
         for tc, cur in reversed(self._commands):
@@ -292,11 +296,11 @@ class ActuatorMonitor:
             n += 1
             if tc <= start and n >= LAG_COMMANDS:
                 break
-        if lo is None:
+        if lo is None or hi is None:
             return True
         return lo - self._tol_a - _EPS_A <= measured_a <= hi + self._tol_a + _EPS_A
 
-    def note_command(self, currents_a, now_s: float) -> None:
+    def note_command(self, currents_a: Sequence[float], now_s: float) -> None:
         """The currents the ECU commanded at ``now_s`` (the DMP_Command just built)."""
         t = us(now_s)
         if not isinstance(t, int):

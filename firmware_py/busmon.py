@@ -283,7 +283,7 @@ class LinkProbe:
             return
         if use_netlink:
             try:
-                from pyroute2 import IPRoute  # type: ignore[import-untyped]  # optional: `gateway` extra
+                from pyroute2 import IPRoute  # optional: `gateway` extra
 
                 self._ipr = IPRoute()
                 self.source = "netlink"

@@ -26,6 +26,7 @@ import struct
 import sys
 import threading
 from collections.abc import Callable
+from typing import Any, cast
 
 import can
 
@@ -48,7 +49,7 @@ class LogWriter:
             raise ValueError(f"capacity: must be >= 1, got {capacity}")
         self._sink = sink
         self._close = close
-        self._q: queue.Queue = queue.Queue(maxsize=capacity)
+        self._q: queue.Queue[object] = queue.Queue(maxsize=capacity)
         self.queued = 0  # frames accepted by put
         self.written = 0  # frames the sink took
         self.dropped = 0  # frames refused because the queue was full
@@ -59,7 +60,7 @@ class LogWriter:
         self._thread.start()
 
     @classmethod
-    def to_file(cls, path: str, **kw) -> LogWriter:
+    def to_file(cls, path: str, **kw: Any) -> LogWriter:
         """A writer to a python-can ``Logger`` for ``path`` (format by extension)."""
         logger = can.Logger(path)
         return cls(logger.on_message_received, close=logger.stop, **kw)
@@ -86,7 +87,7 @@ class LogWriter:
             if msg is _STOP:
                 return
             try:
-                self._sink(msg)
+                self._sink(cast(can.Message, msg))
                 self.written += 1
             except Exception as exc:  # a full disk: count, keep draining, report at the end
                 self.write_errors += 1

@@ -9,8 +9,12 @@ the nearest LSB; limit the step from the previous setpoint to ``max_step_raw`` L
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from .laws import I_MAX_A
+
+if TYPE_CHECKING:
+    from cantools.database.can import Signal
 
 _INF = float("inf")
 
@@ -25,7 +29,7 @@ class OutputLimits:
     max_step_raw: int  # slew limit per cycle in LSBs; 0 = no limit
 
     @classmethod
-    def from_signal(cls, signal, slew_rate_a_per_s: float, control_rate_hz: float) -> OutputLimits:
+    def from_signal(cls, signal: Signal, slew_rate_a_per_s: float, control_rate_hz: float) -> OutputLimits:
         lsb = float(signal.scale)
         hi = min(I_MAX_A, float(signal.maximum)) if signal.maximum is not None else I_MAX_A
         raw_max = int(hi / lsb + 1e-9)

@@ -119,7 +119,7 @@ class Cadence:
                 return 0
             last = d - self.period_s - self.margin_s
         n = math.ceil(us(t - last) / us(self.period_s)) - 1
-        return max(n, 0)
+        return max(int(n), 0)
 
     def before(self, t: float) -> Due:
         ecu = self.ecu
@@ -487,7 +487,7 @@ def _shift(msg: can.Message, t0: float) -> can.Message:
     return msg
 
 
-def _tx(frames: list) -> list:
+def _tx(frames: list[can.Message]) -> list[can.Message]:
     for f in frames:
         f.is_rx = False
     return frames

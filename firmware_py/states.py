@@ -9,8 +9,12 @@ from __future__ import annotations
 import enum
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from .laws import LAW_NAMES
+
+if TYPE_CHECKING:
+    from can_dbc.codec import Matrix
 
 
 class EcuState(enum.IntEnum):
@@ -36,7 +40,7 @@ LAW_CODES = {name: code for code, name in enumerate(LAW_NAMES)}
 SENSOR_STATUS_USABLE_LABELS = ("Ok", "Saturated")
 
 
-def usable_sensor_status(matrix) -> frozenset[int]:
+def usable_sensor_status(matrix: Matrix) -> frozenset[int]:
     """The SensorStatus values (from the matrix's value table) whose frames the ECU uses."""
     return frozenset(
         matrix.value_of("SNS_FL_Velocity", "SensorStatus", label) for label in SENSOR_STATUS_USABLE_LABELS

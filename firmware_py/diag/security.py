@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import hmac
 import secrets
+from collections.abc import Callable
 from pathlib import Path
 
 SEED_BYTES = 8
@@ -46,7 +47,13 @@ def load_secret(path: str | Path | None) -> tuple[bytes | None, str]:
 
 
 class SecurityAccess:
-    def __init__(self, secret: bytes | None, attempts: int = 0, *, random_bytes=secrets.token_bytes) -> None:
+    def __init__(
+        self,
+        secret: bytes | None,
+        attempts: int = 0,
+        *,
+        random_bytes: Callable[[int], bytes] = secrets.token_bytes,
+    ) -> None:
         self.secret = secret
         self.attempts = max(0, min(int(attempts), MAX_ATTEMPTS))
         self.unlocked = False

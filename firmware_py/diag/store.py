@@ -19,16 +19,17 @@ import threading
 import zlib
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 MAGIC = "MRECU-STATE 1"
 
 
-def encode_state(obj) -> bytes:
+def encode_state(obj: object) -> bytes:
     payload = json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()
     return f"{MAGIC} {zlib.crc32(payload):08x} {len(payload)}\n".encode() + payload
 
 
-def decode_state(blob: bytes):
+def decode_state(blob: bytes) -> Any:
     """The object of a state file's bytes; ValueError with the reason when it is not intact."""
     head, sep, payload = blob.partition(b"\n")
     parts = head.decode("ascii", "replace").rsplit(" ", 2)
@@ -158,7 +159,7 @@ class Schedule:
 
     def __init__(self, writer: Writer) -> None:
         self.writer = writer
-        self._files: dict[str, dict] = {}
+        self._files: dict[str, dict[str, Any]] = {}
 
     def add(self, name: str, content: Callable[[], object], min_interval_s: float) -> None:
         self._files[name] = {
@@ -176,11 +177,11 @@ class Schedule:
         f["want"] += 1
         if interval_s is not None:
             f["soonest"] = min(f["soonest"], interval_s)
-        return f["want"]
+        return int(f["want"])
 
     def pending(self, name: str) -> bool:
         f = self._files[name]
-        return f["want"] > f["sent"]
+        return bool(f["want"] > f["sent"])
 
     def pump(self, now_s: float, *, force: bool = False) -> int:
         n = 0
