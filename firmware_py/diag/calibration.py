@@ -9,13 +9,14 @@ at start it is laid over the TOML configuration, through the same checks.
 from __future__ import annotations
 
 import zlib
+from typing import Any
 
 from ..config import ConfigError, EcuConfig
 from ..laws import LAW_NAMES
 from . import definitions as D
 
 
-def value_of(cfg: EcuConfig, did: D.Did):
+def value_of(cfg: EcuConfig, did: D.Did) -> Any:
     """The physical value of a calibration DID in ``cfg`` (law: its code)."""
     path = did.config_path
     if path == "law":
@@ -41,8 +42,8 @@ def crc_of(cfg: EcuConfig) -> int:
 def with_values(cfg: EcuConfig, values: dict[str, float]) -> EcuConfig:
     """``cfg`` with the calibration ``values`` (by DID name); ValueError/ConfigError naming the
     field when a value is outside its DID range or the configuration rules."""
-    changes: dict = {}
-    gains: dict = {}
+    changes: dict[str, Any] = {}
+    gains: dict[str, Any] = {}
     for name, v in values.items():
         did = D.DID_BY_NAME.get(name)
         if did is None or not did.config_path:

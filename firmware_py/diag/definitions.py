@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 from can_dbc.codec import CORNERS
 
@@ -53,7 +55,7 @@ class Field:
             return -(1 << (bits - 1)), (1 << (bits - 1)) - 1
         return 0, (1 << bits) - 1
 
-    def to_raw(self, value, check_range: bool = True):
+    def to_raw(self, value: Any, check_range: bool = True) -> Any:
         """Raw value of a physical one; ValueError (with the reason) outside the range (or, with
         ``check_range`` False, only when it does not fit the field: the tester leaves the
         judgement to the ECU)."""
@@ -74,7 +76,7 @@ class Field:
             raise ValueError(f"{self.name}: {value:g} does not fit the {self.fmt} field")
         return raw
 
-    def from_raw(self, raw):
+    def from_raw(self, raw: Any) -> Any:
         if self.is_text:
             return bytes(raw).rstrip(b" \x00").decode("ascii", "replace")
         return round(raw * self.scale, 9) if self.scale != 1.0 else raw
@@ -87,11 +89,11 @@ def _fmt(fields: tuple[Field, ...]) -> str:
     return ">" + "".join(f.fmt for f in fields)
 
 
-def encode_fields(fields: tuple[Field, ...], values, check_range: bool = True) -> bytes:
+def encode_fields(fields: tuple[Field, ...], values: Iterable[Any], check_range: bool = True) -> bytes:
     return struct.pack(_fmt(fields), *(f.to_raw(v, check_range) for f, v in zip(fields, values)))
 
 
-def decode_fields(fields: tuple[Field, ...], data: bytes) -> dict:
+def decode_fields(fields: tuple[Field, ...], data: bytes) -> dict[str, Any]:
     raws = struct.unpack(_fmt(fields), bytes(data))
     return {f.name: f.from_raw(r) for f, r in zip(fields, raws)}
 
@@ -129,7 +131,17 @@ def _corners(prefix: str, fmt: str, scale: float, unit: str) -> tuple[Field, ...
     return tuple(Field(f"{prefix}_{c}", fmt, scale, unit) for c in CORNERS)
 
 
-def _calib(did: int, name: str, path: str, fmt: str, scale: float, unit: str, lo, hi, text: str) -> Did:
+def _calib(
+    did: int,
+    name: str,
+    path: str,
+    fmt: str,
+    scale: float,
+    unit: str,
+    lo: float | None,
+    hi: float | None,
+    text: str,
+) -> Did:
     return Did(
         did,
         name,
@@ -720,7 +732,7 @@ SERVICE_SESSIONS = {
 NRC_SUPPRESSED_WHEN_FUNCTIONAL = frozenset((0x11, 0x12, 0x31, 0x7E, 0x7F))
 
 
-def encode_saturated(fields: tuple[Field, ...], values) -> bytes:
+def encode_saturated(fields: tuple[Field, ...], values: Iterable[Any]) -> bytes:
     """Like :func:`encode_fields` for live data: numbers clipped to what the field can carry."""
     out = []
     for f, v in zip(fields, values):

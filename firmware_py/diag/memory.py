@@ -21,8 +21,20 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from . import definitions as D
+
+if TYPE_CHECKING:
+    from ..core import Ecu
+
+Quad = tuple[float, float, float, float]
+
+
+def _quad(xs: Iterable[float]) -> Quad:
+    a, b, c, d = xs
+    return (a, b, c, d)
+
 
 CLEARED_STATUS = D.TEST_NOT_COMPLETED_SINCE_LAST_CLEAR | D.TEST_NOT_COMPLETED_THIS_OPERATION_CYCLE
 #: A gap between two updates longer than this counts as this long (a stalled loop is not a
@@ -39,7 +51,7 @@ class Snapshot:
     wheel_mps: tuple[float, float, float, float]
     commanded_a: tuple[float, float, float, float]
 
-    def values(self) -> tuple:
+    def values(self) -> tuple[float | int, ...]:
         """In the field order of DID 0xDF00."""
         return (
             max(0.0, min(self.time_s, 4294967.0)),
@@ -50,7 +62,7 @@ class Snapshot:
             *self.commanded_a,
         )
 
-    def to_json(self) -> list:
+    def to_json(self) -> list[float | int]:
         return [
             self.time_s,
             self.operation_cycle,
@@ -61,27 +73,27 @@ class Snapshot:
         ]
 
     @classmethod
-    def from_json(cls, v: list) -> Snapshot:
+    def from_json(cls, v: Any) -> Snapshot:
         if not isinstance(v, list) or len(v) != 15:
             raise ValueError("snapshot: 15 values expected")
         x = [float(a) for a in v]
-        return cls(x[0], int(x[1]), int(x[2]), tuple(x[3:7]), tuple(x[7:11]), tuple(x[11:15]))  # type: ignore[arg-type]
+        return cls(x[0], int(x[1]), int(x[2]), _quad(x[3:7]), _quad(x[7:11]), _quad(x[11:15]))
 
 
 def _clip(v: float, lim: float) -> float:
     return max(-lim, min(lim, v)) if v == v else 0.0
 
 
-def snapshot_of(ecu, now_s: float, operation_cycle: int) -> Snapshot:
+def snapshot_of(ecu: Ecu, now_s: float, operation_cycle: int) -> Snapshot:
     """The snapshot of the ECU now: state, the law's velocities and the setpoints, every corner."""
     cs = ecu.corners
     return Snapshot(
         now_s,
         operation_cycle,
         int(ecu.state),
-        tuple(c.body_velocity_mps for c in cs),  # type: ignore[arg-type]
-        tuple(c.wheel_velocity_mps for c in cs),  # type: ignore[arg-type]
-        tuple(ecu.setpoints_a),  # type: ignore[arg-type]
+        _quad(c.body_velocity_mps for c in cs),
+        _quad(c.wheel_velocity_mps for c in cs),
+        _quad(ecu.setpoints_a),
     )
 
 
@@ -96,7 +108,7 @@ class DtcRecord:
     absent_s: float = field(default=0.0, compare=False)
     seen: bool = field(default=False, compare=False)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {
             "status": self.status,
             "occurrences": self.occurrences,
@@ -106,7 +118,7 @@ class DtcRecord:
         }
 
     @classmethod
-    def from_json(cls, d: dict) -> DtcRecord:
+    def from_json(cls, d: Any) -> DtcRecord:
         status, occ, aging = int(d["status"]), int(d["occurrences"]), int(d["aging"])
         if not (0 <= status <= 0xFF and 0 <= occ <= 255 and 0 <= aging <= 255):
             raise ValueError("record out of range")
@@ -217,13 +229,13 @@ class FaultMemory:
         ]
 
     # --- persistence -----------------------------------------------------------------------
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return {
             "operation_cycle": self.operation_cycle,
             "records": {f"{n:06X}": r.to_json() for n, r in self.records.items() if r != DtcRecord()},
         }
 
-    def load_json(self, data: dict) -> None:
+    def load_json(self, data: Any) -> None:
         """Take a stored memory (ValueError/KeyError/TypeError on a malformed one: nothing taken)."""
         cycle = int(data["operation_cycle"])
         records = {}

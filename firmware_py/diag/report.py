@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from can_dbc.codec import CORNERS
 
 from ..laws import LAW_NAMES
@@ -10,11 +12,11 @@ from . import definitions as D
 from .tester import DtcReport, status_text
 
 
-def _v(x) -> str:
+def _v(x: object) -> str:
     return f"{x:g}" if isinstance(x, float) else str(x)
 
 
-def info_text(info: dict) -> str:
+def info_text(info: dict[str, Any]) -> str:
     law = info.get("law")
     rows = [
         ("part number", info.get("part_number", "")),
@@ -30,12 +32,12 @@ def info_text(info: dict) -> str:
     return "\n".join(f"{k:<20} {_v(v)}" for k, v in rows)
 
 
-def record_text(did: D.Did, values: dict) -> str:
+def record_text(did: D.Did, values: dict[str, Any]) -> str:
     units = {f.name: f.unit for f in did.fields}
     return "\n".join(f"{k:<20} {_v(v)} {units.get(k, '')}".rstrip() for k, v in values.items())
 
 
-def _snap_text(label: str, snap: dict | None) -> list[str]:
+def _snap_text(label: str, snap: dict[str, Any] | None) -> list[str]:
     if not snap:
         return [f"    {label}: none"]
     s = snap
@@ -73,7 +75,7 @@ def monitor_header() -> str:
     return " ".join(f"{c:>9}" for c in cols)
 
 
-def monitor_row(values: dict) -> str:
+def monitor_row(values: dict[str, Any]) -> str:
     st = values["ecu_state"]
     vel = values["corner_velocities"]
     cur = values["currents_commanded"]
