@@ -17,17 +17,26 @@ import gc
 import signal
 import sys
 import threading
+from collections.abc import Iterator
 from pathlib import Path
+from types import FrameType
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from . import __version__
 from .config import ConfigError, EcuConfig
+
+if TYPE_CHECKING:
+    import can
+
+    from .core import Ecu
+    from .diag import DiagServer
 
 PROG = "mr-ecu"
 LOG_SUFFIXES = (".log", ".asc", ".blf")
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, no usage block
+    def error(self, message: str) -> NoReturn:  # one line, no usage block
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
@@ -78,7 +87,7 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _diag_parser(sub) -> None:
+def _diag_parser(sub: Any) -> None:
     d = sub.add_parser("diag", help="diagnostic tester (UDS on ISO-TP): DTCs, live data, calibration")
     d.add_argument("--config", type=Path, help="TOML configuration for the bus settings")
     d.add_argument("--interface", help="python-can interface (as for run)")
@@ -135,7 +144,7 @@ def _suffix(path: Path, what: str) -> str:
 # --- commands ------------------------------------------------------------------------------------
 
 
-def cmd_check_config(args) -> int:
+def cmd_check_config(args: argparse.Namespace) -> int:
     from can_dbc.busload import BUSLOAD_LIMIT, compute
     from can_dbc.codec import default_matrix
 
@@ -157,7 +166,7 @@ def cmd_check_config(args) -> int:
     return 0
 
 
-def cmd_busload(args) -> int:
+def cmd_busload(args: argparse.Namespace) -> int:
     from can_dbc.busload import BUSLOAD_LIMIT, compute
     from can_dbc.codec import default_matrix
 
@@ -170,7 +179,7 @@ def cmd_busload(args) -> int:
     return 0 if load.load <= BUSLOAD_LIMIT else 1
 
 
-def cmd_replay(args) -> int:
+def cmd_replay(args: argparse.Namespace) -> int:
     import can
 
     from .core import Ecu
@@ -199,7 +208,7 @@ def cmd_replay(args) -> int:
         raise CliError(f"{args.log}: cannot read log: {exc}") from None
     try:
 
-        def counted():
+        def counted() -> Iterator[can.Message]:
             nonlocal n_in
             for m in reader:
                 n_in += 1
@@ -242,7 +251,7 @@ def _has_frame(path: Path, frame_id: int) -> bool:
             stop()
 
 
-def _open_bus(args, cfg: EcuConfig):
+def _open_bus(args: argparse.Namespace, cfg: EcuConfig) -> can.BusABC:
     import can
 
     if args.interface:
@@ -263,7 +272,7 @@ def _open_bus(args, cfg: EcuConfig):
         raise CliError(_bus_open_error(kw, exc)) from None
 
 
-def _bus_open_error(kw: dict, exc: BaseException) -> str:
+def _bus_open_error(kw: dict[str, Any], exc: BaseException) -> str:
     """One line: what failed and what to do about it."""
     import errno
 
@@ -291,7 +300,7 @@ def _bus_open_error(kw: dict, exc: BaseException) -> str:
     return f"cannot open CAN bus ({where}): {exc}"
 
 
-def cmd_diag(args) -> int:
+def cmd_diag(args: argparse.Namespace) -> int:
     import time
 
     from .diag import report
@@ -348,7 +357,9 @@ def cmd_diag(args) -> int:
     return 0
 
 
-def _diag_server(args, cfg: EcuConfig, ecu, stop):
+def _diag_server(
+    args: argparse.Namespace, cfg: EcuConfig, ecu: Ecu, stop: threading.Event
+) -> tuple[DiagServer, str, list[int]]:
     """The diagnostic server of ``mr-ecu run`` and a one-line description of it."""
     import logging
 
@@ -361,13 +372,13 @@ def _diag_server(args, cfg: EcuConfig, ecu, stop):
     logging.getLogger("isotp").propagate = False
     state_dir = args.state_dir or Path(cfg.diag.state_dir)
     secret, why = load_secret(cfg.diag.secret_file)
-    reset = []
+    reset: list[int] = []
 
     def on_reset(kind: int) -> None:  # ECUReset: stop; the service manager starts the ECU again
         reset.append(kind)
         stop.set()
 
-    kw = {}
+    kw: dict[str, Any] = {}
     if args.diag_write_interval_s is not None:
         kw["routine_write_interval_s"] = args.diag_write_interval_s
     server = DiagServer(
@@ -380,7 +391,7 @@ def _diag_server(args, cfg: EcuConfig, ecu, stop):
     return server, text, reset
 
 
-def cmd_run(args) -> int:
+def cmd_run(args: argparse.Namespace) -> int:
     from .core import Ecu
     from .logwriter import LogProcess
     from .runloop import BusErrorReporter, run_loop
@@ -403,7 +414,7 @@ def cmd_run(args) -> int:
             logger = LogProcess(str(log_path), channel=channel if isinstance(channel, str) else None)
         stop = threading.Event()
 
-        def on_signal(signum, frame):
+        def on_signal(signum: int, frame: FrameType | None) -> None:
             stop.set()
 
         old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}

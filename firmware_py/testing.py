@@ -7,6 +7,11 @@ feed.drive(ecu, cycles=20)   # steady frames on every corner and a healthy drive
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING
+
+import can
+
 from can_dbc import e2e
 from can_dbc.codec import (
     CornerAccel,
@@ -18,6 +23,12 @@ from can_dbc.codec import (
     default_matrix,
 )
 
+if TYPE_CHECKING:
+    from .core import Ecu
+
+Quad = Sequence[float]
+_ZERO4 = (0.0, 0.0, 0.0, 0.0)
+
 
 class SensorFeed:
     """Per-frame-ID alive counters, so that consecutive frames pass the receiver's checks."""
@@ -27,22 +38,32 @@ class SensorFeed:
         self._counters: dict[str, int] = {}
         self._driver_due: dict[str, float] = {}
 
-    def message(self, value, t: float = 0.0):
+    def message(self, value: object, t: float = 0.0) -> can.Message:
         key = type(value).__name__ + str(getattr(value, "corner", ""))
         k = self._counters.get(key, 0)
         self._counters[key] = e2e.next_counter(k)
         return self.matrix.message_for(value, k, t)
 
-    def velocity(self, corner: int, body_mps: float, wheel_mps: float, t: float = 0.0, status: int = 0):
+    def velocity(
+        self, corner: int, body_mps: float, wheel_mps: float, t: float = 0.0, status: int = 0
+    ) -> can.Message:
         return self.message(CornerVelocity(corner, body_mps, wheel_mps, status), t)
 
-    def accel(self, corner: int, body_mps2: float, wheel_mps2: float, t: float = 0.0, status: int = 0):
+    def accel(
+        self, corner: int, body_mps2: float, wheel_mps2: float, t: float = 0.0, status: int = 0
+    ) -> can.Message:
         return self.message(CornerAccel(corner, body_mps2, wheel_mps2, status), t)
 
-    def velocity_frames(self, body_mps=(0.0,) * 4, wheel_mps=(0.0,) * 4, t: float = 0.0, corners=range(4)):
+    def velocity_frames(
+        self,
+        body_mps: Quad = _ZERO4,
+        wheel_mps: Quad = _ZERO4,
+        t: float = 0.0,
+        corners: Iterable[int] = range(4),
+    ) -> list[can.Message]:
         return [self.velocity(c, body_mps[c], wheel_mps[c], t) for c in corners]
 
-    def driver_frames(self, ecu, t: float) -> list:
+    def driver_frames(self, ecu: Ecu, t: float) -> list[can.Message]:
         """A healthy damper driver's frames due at ``t`` (DRV_Status and DRV_Faults at their DBC
         cycle times, from the first call): the ECU's last setpoints as the measured currents, 12 V,
         state Active, no fault bits."""
@@ -51,27 +72,30 @@ class SensorFeed:
             due = self._driver_due.get(name)
             if due is not None and t + 1e-9 < due:
                 continue
-            self._driver_due[name] = t + self.matrix.cycle_time_s(name)
+            self._driver_due[name] = t + (self.matrix.cycle_time_s(name) or 0.0)
+            value: DriverStatus | DriverFaults
             if name == "DRV_Status":
-                value = DriverStatus(tuple(ecu.setpoints_a), 12.0, 1)
+                a, b, c, d = ecu.setpoints_a
+                value = DriverStatus((a, b, c, d), 12.0, 1)
             else:
-                value = DriverFaults((False,) * 4, (False,) * 4, (False,) * 4, False)
+                ok = (False, False, False, False)
+                value = DriverFaults(ok, ok, ok, False)
             out.append(self.message(value, t))
         return out
 
     def drive(
         self,
-        ecu,
+        ecu: Ecu,
         cycles: int,
         t0: float = 0.0,
-        body_mps=(0.0,) * 4,
-        wheel_mps=(0.0,) * 4,
-        corners=range(4),
+        body_mps: Quad = _ZERO4,
+        wheel_mps: Quad = _ZERO4,
+        corners: Iterable[int] = range(4),
         driver: bool = True,
-    ) -> tuple[float, list]:
+    ) -> tuple[float, list[can.Message]]:
         """``cycles`` control cycles with velocity frames on ``corners`` (and a healthy driver's
         frames unless ``driver`` is False); returns (next t, frames)."""
-        out = []
+        out: list[can.Message] = []
         t = t0
         dt = ecu.config.period_s
         for _ in range(cycles):
@@ -85,7 +109,7 @@ class SensorFeed:
         return t, out
 
 
-def with_driver(rows, ecu, period_s: float) -> list[list]:
+def with_driver(rows: Iterable[Iterable[can.Message]], ecu: Ecu, period_s: float) -> list[list[can.Message]]:
     """Per-cycle frame lists ``rows`` (cycle k at ``k * period_s``) with a healthy driver's frames
     added, their measured currents the commands ``ecu`` sends for these very rows (``ecu`` is run
     over them once). Replayed to a fresh ECU of the same configuration, the rows give the same
@@ -104,7 +128,7 @@ def with_driver(rows, ecu, period_s: float) -> list[list]:
     return out
 
 
-def commands(matrix: Matrix, frames) -> list[DamperCommand]:
+def commands(matrix: Matrix, frames: Iterable[can.Message]) -> list[DamperCommand]:
     """The decoded DMP_Command values among ``frames`` (raises on a frame that does not decode)."""
     fid = matrix.frame_id("DMP_Command")
     out = []

@@ -27,6 +27,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import can
 import isotp
@@ -39,6 +40,9 @@ from . import definitions as D
 from .memory import FaultMemory, snapshot_of
 from .security import MAX_ATTEMPTS, SecurityAccess
 from .store import Schedule, Writer, read_state
+
+if TYPE_CHECKING:
+    from ..core import Ecu
 
 #: Server timing (ISO 14229-2): P2 (first answer), P2* (after a responsePending), S3 (session).
 P2_S = 0.050
@@ -78,7 +82,7 @@ class DiagServer:
 
     def __init__(
         self,
-        ecu,
+        ecu: Ecu,
         *,
         state_dir: str | Path | None = None,
         secret: bytes | None = None,
@@ -86,7 +90,7 @@ class DiagServer:
         writer: Writer | None = None,
         on_reset: Callable[[int], None] | None = None,
         routine_write_interval_s: float = ROUTINE_WRITE_INTERVAL_S,
-        random_bytes=None,
+        random_bytes: Callable[[int], bytes] | None = None,
     ) -> None:
         self.ecu = ecu
         m = ecu.matrix
@@ -104,7 +108,7 @@ class DiagServer:
         self.dropped_frames = 0
         self.last_rejection = ""
         # transport
-        self._inbox: deque = deque()
+        self._inbox: deque[isotp.CanMessage] = deque()
         self._functional: deque[bytes] = deque()
         self._outbox: deque[can.Message] = deque()
         self._last_tx_s: float | None = None
@@ -128,7 +132,7 @@ class DiagServer:
         self.session = D.DEFAULT_SESSION
         self._last_request_s: float | None = None
         self.dtc_setting_on = True
-        self._pending: dict | None = None
+        self._pending: dict[str, Any] | None = None
         self._next_monitor_s: float | None = None
         self._now_s = 0.0
         self._started = False
@@ -162,6 +166,7 @@ class DiagServer:
     # --- state files ---------------------------------------------------------------------------
     def _load(self) -> int:
         d = self.state_dir
+        assert d is not None  # called only with a state directory
         for name in FILES:  # temporary files of writes cut short (kill -9, power loss)
             for tmp in d.glob(f"{name}.*.tmp"):
                 try:
@@ -172,7 +177,7 @@ class DiagServer:
         try:
             if obj is None:
                 raise ValueError(problem)
-            self.memory.load_json(obj)  # type: ignore[arg-type]
+            self.memory.load_json(obj)
         except (ValueError, KeyError, TypeError, AttributeError):
             self.memory = FaultMemory()
             self._once_faults.add("fault_memory_lost")
@@ -201,7 +206,7 @@ class DiagServer:
         except (KeyError, TypeError, ValueError):
             return MAX_ATTEMPTS
 
-    def _calibration_json(self) -> dict:
+    def _calibration_json(self) -> dict[str, Any]:
         return {"version": self.cal_version, "values": CAL.values_of(self.config)}
 
     def _mark(self, name: str, interval_s: float | None = None) -> tuple[str, int] | None:
@@ -220,11 +225,11 @@ class DiagServer:
         """Submit every pending write now and wait for the disk (tests, ECUReset)."""
         if self._schedule is not None:
             self._schedule.pump(now_s, force=True)
-            self.writer.flush()
+            self._schedule.writer.flush()
 
     # --- the loop service ---------------------------------------------------------------------
     def wants(self, arbitration_id: int) -> bool:
-        return arbitration_id == self.phys_id or arbitration_id == self.func_id
+        return bool(arbitration_id == self.phys_id or arbitration_id == self.func_id)
 
     def on_frame(self, msg: can.Message, now_s: float) -> None:
         if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame or getattr(msg, "is_fd", False):
@@ -244,10 +249,10 @@ class DiagServer:
             return
         self._inbox.append(isotp.CanMessage(arbitration_id=msg.arbitration_id, dlc=len(data), data=data))
 
-    def _rx(self, timeout: float):
+    def _rx(self, timeout: float) -> isotp.CanMessage | None:
         return self._inbox.popleft() if self._inbox else None
 
-    def _tx(self, m) -> None:
+    def _tx(self, m: isotp.CanMessage) -> None:
         if len(self._outbox) >= MAX_OUTBOX_FRAMES:
             self.dropped_frames += 1
             return
@@ -255,7 +260,7 @@ class DiagServer:
             can.Message(arbitration_id=m.arbitration_id, data=bytes(m.data), is_extended_id=False)
         )
 
-    def _tp_error(self, error) -> None:
+    def _tp_error(self, error: Exception) -> None:
         self.dropped_frames += 1
 
     def poll(self, now_s: float) -> list[can.Message]:
@@ -515,7 +520,7 @@ class DiagServer:
         if did.config_path:
             return CAL.record_of(self.config, did)
         if name == "calibration_info":
-            values: tuple = (self.cal_version & 0xFFFFFFFF, CAL.crc_of(self.config))
+            values: tuple[Any, ...] = (self.cal_version & 0xFFFFFFFF, CAL.crc_of(self.config))
         elif name == "part_number":
             values = (D.PART_NUMBER,)
         elif name == "software_version":
@@ -663,7 +668,7 @@ class DiagServer:
                     current_a=values["current_a"],
                     end_s=now_s + values["duration_s"],
                 )
-                self.ecu.override_current(a["corner"], a["current_a"])
+                self.ecu.override_current(int(a["corner"]), a["current_a"])
             return _Reply(head)
         if not r.stoppable:
             return _nrc(0x31, 0x12)
@@ -694,7 +699,7 @@ class DiagServer:
         self.dtc_setting_on = sub == 0x01
         return _Reply(bytes((0xC5, sub)))
 
-    _SERVICES: dict[int, Callable] = {
+    _SERVICES: dict[int, Callable[[DiagServer, bytes, float], _Reply]] = {
         0x10: _session_control,
         0x11: _ecu_reset,
         0x14: _clear,

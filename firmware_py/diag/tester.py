@@ -13,8 +13,10 @@ by the DBC's minimum spacing of the physical request message (the bus-load bound
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, cast
 
 import isotp
 import udsoncan
@@ -27,6 +29,12 @@ from can_dbc.codec import default_matrix
 from . import definitions as D
 from .security import key_of
 from .server import PADDING_BYTE
+
+if TYPE_CHECKING:
+    import can
+    from udsoncan.configs import ClientConfig
+
+    from can_dbc.codec import Matrix
 
 #: Status mask of ``dtcs``: testFailed, ...ThisOperationCycle, pending, confirmed, ...SinceLastClear.
 DTC_REPORT_MASK = (
@@ -46,7 +54,7 @@ class _Codec(udsoncan.DidCodec):
     def __init__(self, did: D.Did) -> None:
         self.did = did
 
-    def encode(self, value) -> bytes:
+    def encode(self, value: Any) -> bytes:
         if isinstance(value, (bytes, bytearray)):
             return bytes(value)
         if isinstance(value, dict):
@@ -55,7 +63,7 @@ class _Codec(udsoncan.DidCodec):
             value = (value,)
         return D.encode_fields(self.did.fields, value, check_range=False)
 
-    def decode(self, data: bytes) -> dict:
+    def decode(self, data: bytes) -> dict[str, Any]:
         return D.decode_fields(self.did.fields, data)
 
     def __len__(self) -> int:
@@ -86,8 +94,8 @@ def describe_nrc(code: int) -> str:
 class DtcReport:
     number: int
     status: int
-    first: dict | None
-    last: dict | None
+    first: dict[str, Any] | None
+    last: dict[str, Any] | None
     occurrences: int
     aging: int
 
@@ -109,7 +117,14 @@ class Tester:
 
     @classmethod
     @contextmanager
-    def open(cls, bus, *, secret: bytes | None = None, timeout_s: float = 3.0, matrix=None):
+    def open(
+        cls,
+        bus: can.BusABC,
+        *,
+        secret: bytes | None = None,
+        timeout_s: float = 3.0,
+        matrix: Matrix | None = None,
+    ) -> Iterator[Tester]:
         m = matrix or default_matrix()
         phys, resp = m.diag_id("PhysicalRequest"), m.diag_id("Response")
         spacing = m.min_spacing_s(m.db.get_message_by_frame_id(phys).name) or 0.0
@@ -124,7 +139,7 @@ class Tester:
             },
         )
         conn = PythonIsoTpConnection(stack)
-        config = dict(udsoncan.configs.default_client_config)
+        config: dict[str, Any] = dict(udsoncan.configs.default_client_config)
         config.update(
             data_identifiers={d.did: _Codec(d) for d in D.DIDS},
             use_server_timing=False,
@@ -135,11 +150,11 @@ class Tester:
             security_algo=lambda level, seed, params: key_of(params, seed),
             security_algo_params=secret,
         )
-        with Client(conn, config=config) as client:
+        with Client(conn, config=cast("ClientConfig", config)) as client:
             yield cls(client, secret=secret, spacing_s=spacing)
 
     # --- plumbing ------------------------------------------------------------------------------
-    def _call(self, what: str, fn, *args):
+    def _call(self, what: str, fn: Callable[..., Any], *args: Any) -> Any:
         if self._last_s is not None:
             wait = self.spacing_s - (time.monotonic() - self._last_s)
             if wait > 0:
@@ -147,7 +162,7 @@ class Tester:
         try:
             return fn(*args)
         except NegativeResponseException as exc:
-            raise DiagError(f"{what}: negative response {describe_nrc(exc.response.code)}") from None
+            raise DiagError(f"{what}: negative response {describe_nrc(exc.response.code or 0)}") from None
         except TimeoutException:
             raise DiagError(f"{what}: no response from the ECU") from None
         except UnexpectedResponseException as exc:
@@ -169,20 +184,20 @@ class Tester:
         self._call("SecurityAccess level 1", self.client.unlock_security_access, 1)
 
     # --- functions -----------------------------------------------------------------------------
-    def read(self, did: str | int) -> dict:
+    def read(self, did: str | int) -> dict[str, Any]:
         d = did_of(did)
         r = self._call(
             f"ReadDataByIdentifier 0x{d.did:04X} {d.name}", self.client.read_data_by_identifier, d.did
         )
-        return r.service_data.values[d.did]
+        return cast("dict[str, Any]", r.service_data.values[d.did])
 
-    def read_many(self, dids) -> dict:
+    def read_many(self, dids: Iterable[str | int]) -> dict[str, Any]:
         ds = [did_of(x) for x in dids]
         r = self._call("ReadDataByIdentifier", self.client.read_data_by_identifier, [d.did for d in ds])
         return {d.name: r.service_data.values[d.did] for d in ds}
 
-    def info(self) -> dict:
-        out = {}
+    def info(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
         for name in ("part_number", "software_version", "serial_number", "vin"):
             out.update(self.read(name))
         out.update(self.read("calibration_info"))
@@ -190,7 +205,7 @@ class Tester:
         out.update({k: st[k] for k in ("state", "law", "active_faults")})
         return out
 
-    def write(self, did: str | int, value) -> None:
+    def write(self, did: str | int, value: Any) -> None:
         d = did_of(did)
         if not d.writable:
             raise DiagError(f"DID 0x{d.did:04X} {d.name} is read-only")
@@ -260,7 +275,7 @@ class Tester:
     def clear(self) -> None:
         self._call("ClearDiagnosticInformation", self.client.clear_dtc, 0xFFFFFF)
 
-    def routine(self, name: str, action: str = "start", params: tuple = ()) -> dict:
+    def routine(self, name: str, action: str = "start", params: tuple[Any, ...] = ()) -> dict[str, Any]:
         r = D.ROUTINE_BY_NAME.get(name)
         if r is None:
             raise DiagError(f"unknown routine {name!r} (known: {', '.join(x.name for x in D.ROUTINES)})")
