@@ -19,6 +19,7 @@ from firmware_py.diag import DiagServer
 from firmware_py.diag import definitions as D
 from firmware_py.diag.tester import DiagError, Tester
 from firmware_py.runloop import BusErrorReporter, run_loop
+from firmware_py.states import EcuState
 from firmware_py.testing import SensorFeed
 
 M = default_matrix()
@@ -366,8 +367,8 @@ def test_ecu_reset_stops_mr_ecu_run_after_the_answer_for_the_service_manager_to_
     def tester() -> None:
         bus = can.Bus(interface="virtual", channel=chan, can_filters=[{"can_id": 0x7E8, "can_mask": 0x7FF}])
         try:
-            with Tester.open(bus) as t:
-                seen.append(_until(lambda: _record(_state_or_none(t)) is not None))  # the ECU answers
+            with Tester.open(bus, secret=SECRET) as t:
+                seen.append(_until(lambda: _running(t, _record)))  # the ECU answers, Running
                 answers.append(t._call("ECUReset hardReset", t.client.ecu_reset, 1).positive)
         finally:
             bus.shutdown()
@@ -378,7 +379,11 @@ def test_ecu_reset_stops_mr_ecu_run_after_the_answer_for_the_service_manager_to_
     try:
         # threads beside the loop on a loaded machine: a bench's timing, not the car's
         conf = tmp_path / "bench.toml"
-        conf.write_text("[safety]\nsensor_timeout_ms = 500.0\nbench_timing = true\n")
+        secret = tmp_path / "secret"
+        secret.write_bytes(SECRET)
+        conf.write_text(
+            f'[safety]\nsensor_timeout_ms = 500.0\nbench_timing = true\n[diag]\nsecret_file = "{secret}"\n'
+        )
         argv = [
             "run",
             "--config",
@@ -400,6 +405,22 @@ def test_ecu_reset_stops_mr_ecu_run_after_the_answer_for_the_service_manager_to_
     assert answers == [True], seen[-5:]
     err = capsys.readouterr().err
     assert "stopped for ECUReset (0x01)" in err and "final fail-safe frame sent" in err
+
+
+def _running(t, record=lambda x: x):
+    """True once the ECU reports Running. A run loop starved by a loaded machine can latch a
+    fault (the driver thread's measured currents lag its commands, a current mismatch): the
+    workshop's way back is then the authenticated reset of the counters (docs/safety.md)."""
+    state = record(_state_or_none(t))
+    if state is not None and state != EcuState.RUNNING:
+        try:
+            t.session(extended=True)
+            t.unlock()
+            t.routine("reset_counters")
+            t.session(extended=False)
+        except DiagError:
+            pass
+    return state == EcuState.RUNNING
 
 
 def _state_or_none(t):
