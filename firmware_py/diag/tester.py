@@ -109,6 +109,8 @@ def status_text(status: int) -> str:
 
 
 class Tester:
+    __test__ = False  # a UDS tester, not a test class (pytest collects names starting with Test)
+
     def __init__(self, client: Client, *, secret: bytes | None = None, spacing_s: float = 0.0) -> None:
         self.client = client
         self.secret = secret
