@@ -43,6 +43,20 @@ ACCEL_HIGHPASS_HZ = 0.1
 #: Bounds that keep a configuration physically sensible.
 RATE_MIN_HZ, RATE_MAX_HZ = 1.0, 2000.0
 GAIN_EXPONENT_MAX = 10.0
+#: Bounds of the accelerometer bias time constant, s (shorter would eat the 1 Hz body motion).
+BIAS_TAU_MIN_S, BIAS_TAU_MAX_S = 0.5, 600.0
+#: Largest switching band of the laws (firmware_py.laws), m/s.
+SWITCH_BAND_MAX_MPS = 0.1
+
+
+#: Switch band of the laws in the ECU's default configuration, m/s (chosen by benchmarks/sensors.py,
+#: docs/sensors.md); LawGains alone defaults to 0, the paper's Eq. 5 exactly.
+ECU_SWITCH_BAND_MPS = 0.0
+
+
+def ecu_default_gains() -> LawGains:
+    """The gains of the ECU's default configuration: LawGains with the ECU's switch band."""
+    return LawGains(switch_band_mps=ECU_SWITCH_BAND_MPS)
 
 
 class ConfigError(ValueError):
@@ -75,7 +89,7 @@ class BusConfig:
 @dataclass(frozen=True)
 class EcuConfig:
     law: str = "skyhook"
-    gains: LawGains = field(default_factory=LawGains)
+    gains: LawGains = field(default_factory=ecu_default_gains)
     control_rate_hz: float = field(default_factory=dbc_control_rate_hz)
     backup_margin_s: float = 0.0005  # timer back-up fires at period + margin after the last cycle
     #: a cycle's sensor frames must all be this recent to trigger it (None: half a period; 0: any age)
@@ -91,6 +105,11 @@ class EcuConfig:
     #: largest alive-counter step accepted (AUTOSAR's MaxDeltaCounter): 1 = every lost frame also
     #: costs the next one; 2 lets a frame after one lost frame through, and so on
     max_counter_jump: int = 1
+    # --- real sensors (docs/sensors.md) ---
+    #: time constant of the accelerometer bias estimate, s (None: 1/(2*pi*accel_highpass_hz))
+    accel_bias_tau_s: float | None = None
+    #: plausibility checks of the sensor values (range, rate, rigid-body residual; firmware_py.plausibility)
+    plausibility: bool = True
     bus: BusConfig = field(default_factory=BusConfig)
 
     def __post_init__(self) -> None:
@@ -151,7 +170,10 @@ class EcuConfig:
             f"prefer = {q(self.auto_prefer)}",
             f"accel_highpass_hz = {self.accel_highpass_hz!r}",
             f"max_counter_jump = {self.max_counter_jump}",
+            f"plausibility = {'true' if self.plausibility else 'false'}",
         ]
+        if self.accel_bias_tau_s is not None:
+            lines.append(f"accel_bias_tau_s = {self.accel_bias_tau_s!r}")
         bus = [f"{k} = {q(v) if isinstance(v, str) else v}" for k, v in self.bus.kwargs().items()]
         if bus:
             lines += ["[bus]", *bus]
@@ -165,7 +187,15 @@ _GAIN_NAMES = tuple(f.name for f in fields(LawGains))
 _SECTIONS = {
     "control": {"law", "rate_hz", "backup_margin_s", "gather_window_s", "slew_rate_a_per_s", *_GAIN_NAMES},
     "safety": {"failsafe_current_a", "stale_cycles", "recovery_frames", "startup_timeout_s"},
-    "inputs": {"kind", "prefer", "accel_highpass_hz", "max_counter_jump", "corners"},
+    "inputs": {
+        "kind",
+        "prefer",
+        "accel_highpass_hz",
+        "max_counter_jump",
+        "corners",
+        "accel_bias_tau_s",
+        "plausibility",
+    },
     "bus": {"interface", "channel", "bitrate"},
 }
 
@@ -218,7 +248,7 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
             out[name] = _num(ctl[key], f"control.{key}")
     gains = {g: _num(ctl[g], f"control.{g}") for g in _GAIN_NAMES if g in ctl}
     if gains:
-        out["gains"] = LawGains().replace(**gains)
+        out["gains"] = ecu_default_gains().replace(**gains)
     for key in ("failsafe_current_a", "startup_timeout_s"):
         if key in saf:
             out[key] = _num(saf[key], f"safety.{key}")
@@ -236,6 +266,12 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
         out["accel_highpass_hz"] = _num(inp["accel_highpass_hz"], "inputs.accel_highpass_hz")
     if "max_counter_jump" in inp:
         out["max_counter_jump"] = _int(inp["max_counter_jump"], "inputs.max_counter_jump")
+    if "accel_bias_tau_s" in inp:
+        out["accel_bias_tau_s"] = _num(inp["accel_bias_tau_s"], "inputs.accel_bias_tau_s")
+    if "plausibility" in inp:
+        if not isinstance(inp["plausibility"], bool):
+            raise ConfigError(f"inputs.plausibility: must be true or false, got {inp['plausibility']!r}")
+        out["plausibility"] = inp["plausibility"]
     out["bus"] = BusConfig(
         interface=_str(bus["interface"], "bus.interface") if "interface" in bus else None,
         channel=str(bus["channel"]) if "channel" in bus else None,
@@ -325,6 +361,16 @@ def _check(c: EcuConfig):
     for corner, kind in zip(CORNERS, c.input_kinds):
         if kind not in INPUT_KINDS:
             yield f"inputs.corners.{corner}: must be one of {', '.join(INPUT_KINDS)}, got {kind!r}"
+    # --- real sensors ---
+    if c.accel_bias_tau_s is not None:
+        e = _range("inputs.accel_bias_tau_s", c.accel_bias_tau_s, BIAS_TAU_MIN_S, BIAS_TAU_MAX_S)
+        if e:
+            yield e
+    if not isinstance(c.plausibility, bool):
+        yield f"inputs.plausibility: must be true or false, got {c.plausibility!r}"
+    e = _range("control.switch_band_mps", g.switch_band_mps, 0.0, SWITCH_BAND_MAX_MPS)
+    if e:
+        yield e
     if c.auto_prefer not in ("velocity", "accel"):
         yield f"inputs.prefer: must be velocity or accel, got {c.auto_prefer!r}"
     if c.bus.bitrate is not None and not 10_000 <= c.bus.bitrate <= 1_000_000:

@@ -39,6 +39,7 @@ from can_dbc.codec import (
 from . import trigger
 from . import validity as V
 from .config import EcuConfig
+from .estimator import MAX_GAP_PERIODS, periods_between
 from .laws import law_function
 from .output import OutputLimits, setpoint_raw
 from .states import LAW_CODES, SENSOR_STATUS_USABLE, EcuCounters, EcuState, TesterCommand
@@ -87,6 +88,13 @@ class Ecu:
         self._status_period_s = m.cycle_time_s("ECU_Status") or 0.1
         self._own_ids = {m.frame_id("DMP_Command"), m.frame_id("ECU_Status")}
         self._tst_id = m.frame_id("TST_Command")
+        self._sat_code = m.value_of("SNS_FL_Accel", "SensorStatus", "Saturated")
+        # sample period of each sensor frame: its DBC cycle time (the control period if none)
+        self._sample_s = {
+            m.frame_id(f"SNS_{c}_{k}"): m.cycle_time_s(f"SNS_{c}_{k}") or cfg.period_s
+            for c in CORNERS
+            for k in ("Velocity", "Accel")
+        }
         self._corners = tuple(V.Corner(i, k, cfg.auto_prefer, cfg) for i, k in enumerate(cfg.input_kinds))
         self._source_of_id: dict[int, tuple[V.Corner, str]] = {}
         for c in self._corners:
@@ -184,9 +192,9 @@ class Ecu:
             if value.sensor_status not in SENSOR_STATUS_USABLE:
                 self._reject(V.SENSOR_NOT_OK, corner, src)
                 return
-            if value.sensor_status == 2:
+            if value.sensor_status == self._sat_code:
                 self._saturated += 1
-            self._accept(corner, src, value, now)
+            self._accept(corner, src, value, now, dec.counter, self._sample_s.get(frame_id))
             self._input_counter = dec.counter
         elif frame_id == self._tst_id:
             if self._counter_ok(frame_id, dec.counter, None, None, allow_skip=True):
@@ -216,20 +224,39 @@ class Ecu:
             return False
         return True
 
-    def _accept(self, corner: V.Corner, src: V.Source, value, now: float) -> None:
+    def _accept(self, corner: V.Corner, src: V.Source, value, now: float, counter: int, sample_s) -> None:
         if type(value) is CornerVelocity:
             src.body_mps = value.body_velocity_mps
             src.wheel_mps = value.wheel_velocity_mps
         elif type(value) is CornerAccel:
+            # integrate over the true interval: counter step x the frame's DBC cycle time
             eb, ew = src.est_body, src.est_wheel
-            if src.missed_cycles >= self.config.stale_cycles and src.good_run == 0:
+            dt = None
+            if (
+                src.missed_cycles >= self.config.stale_cycles
+                and src.good_run == 0
+                or src.last_counter is None
+            ):
                 # cold start of the integrator: from the last velocity frame if there is one
                 vel = corner.sources.get("velocity")
                 known = vel is not None and vel.frames > 0
                 eb.seed(vel.body_mps if known else 0.0)
                 ew.seed(vel.wheel_mps if known else 0.0)
-            src.body_mps = eb.step(value.body_accel_mps2)
-            src.wheel_mps = ew.step(value.wheel_accel_mps2)
+            else:
+                last_t = src.last_sample_time_s
+                n = periods_between(
+                    counter - src.last_counter, None if last_t is None else now - last_t, sample_s
+                )
+                if n > MAX_GAP_PERIODS:
+                    eb.seed(0.0)
+                    ew.seed(0.0)
+                else:
+                    dt = n * sample_s
+            sat = value.sensor_status == self._sat_code
+            src.body_mps = eb.step(value.body_accel_mps2, dt, saturated=sat)
+            src.wheel_mps = ew.step(value.wheel_accel_mps2, dt, saturated=sat)
+            src.last_counter = counter
+            src.last_sample_time_s = now if now == now else None
         src.fresh = True
         src.good_run += 1
         src.frames += 1

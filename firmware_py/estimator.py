@@ -1,24 +1,41 @@
-"""Absolute velocity from an accelerometer: an integrator between two high-pass filters.
+"""Absolute velocity from an accelerometer: bias removal, then a leaky integrator.
 
-Continuous model, per signal (body or wheel acceleration a, estimated velocity v):
+Continuous model, per signal (measured acceleration a = a_true + b, estimated velocity v):
 
-    V(s) / A(s) = H(s) = s / (s + wc)^2 = [s / (s + wc)] * [1 / s] * [s / (s + wc)]
+    b_hat' = (a - b_hat) / tau_b           bias estimate (a slow low-pass of the measurement)
+    v'     = -wc*v + (a - b_hat)           leaky integral of the bias-free acceleration
 
-that is, a high-pass at wc on the acceleration, an integrator, and a high-pass at wc on the
-velocity. DC gain is zero, so a constant accelerometer bias (or a slow drift) gives no lasting
-velocity offset: the response to a bias step b is b*t*exp(-wc*t), peak b/(e*wc) at t = 1/wc.
-Above wc it is the integrator with a phase lead of 2*atan(wc/w) and a gain of 1/(1 + (wc/w)^2).
+    V(s) / A(s) = H(s) = [s / (s + wb)] * [1 / (s + wc)],   wb = 1/tau_b
 
-State-space form (x1: leaky integral of a, x2: its low-passed copy, v = x1 - x2):
+The first factor is the bias estimator seen from the signal (a first-order high-pass at wb), the
+second an integrator that forgets at wc. DC gain is zero, so a constant accelerometer bias (or a
+slow drift) gives no lasting velocity offset. With wb = wc this is the double high-pass of the
+previous design, s/(s + wc)^2; what changes is that the bias lives in its own state:
 
-    x1' = -wc*x1 + a,   x2' = wc*x1 - wc*x2
+- it is *kept* across an outage of the corner: after the outage the integrator restarts from the
+  last velocity frame (or 0) with the bias already removed, so the bias transient b/(e*wc) does not
+  come back (a 0.2 m/s^2 bias gave 0.12 m/s for seconds after every outage before);
+- it starts as a running mean (weight 1/n for the n-th sample until n reaches tau_b/T), so a car
+  that starts still has its bias removed within a few samples instead of the 1/wc transient;
+- it is not fed with samples the sensor flagged Saturated (their mean is not the bias).
 
-discretised exactly at the control period T (Phi = exp(A*T), Gamma = int_0^T exp(A*t) B dt, in
-closed form), with the acceleration over each period taken as the mean of the samples at its
-two ends: x[k+1] = Phi*x[k] + Gamma*(a[k] + a[k+1])/2. Holding a[k] alone (zero-order hold)
-would add a lag of w*T/2 (4 deg at the 11 Hz wheel hop); the mean removes it, at the cost of a
-gain cos(w*T/2) (0.9998 at 11 Hz). :func:`frequency_response` gives the discrete filter's exact
-response; docs/firmware.md tabulates it.
+Gain and phase against the true velocity: gain 1/sqrt((1 + (fb/f)^2)(1 + (fc/f)^2)), lead
+atan(fb/f) + atan(fc/f); at the defaults fb = fc = 0.1 Hz (tau_b = 1.59 s) that is 11.4 deg of lead
+and -1.0 % of gain at 1 Hz, 5.7 deg and -0.25 % at 2 Hz (``error_vs_integrator``).
+
+**True interval.** Each sample is integrated over the time since the previous one: the alive counter
+step times the frame's cycle time (from the DBC), so a lost frame does not shrink the estimate and
+a sensor faster than the control rate does not inflate it. :func:`periods_between` resolves the
+counter's wrap (modulo 15) with the arrival times. The acceleration over an interval is the mean of
+the samples at its two ends (linear interpolation between samples): holding a[k] alone would add a
+lag of w*T/2. A sensor faster than the control rate is integrated sample by sample: the integrator
+is the decimation filter (the velocity at a control cycle is the integral of every sample up to
+it, no sample dropped, no aliasing of the acceleration into the velocity beyond the 1/(s + wc)
+weighting).
+
+Discretisation over an interval dt (exact for the integrator with the interval's mean input):
+v <- p*v + (1 - p)/wc * u, p = exp(-wc*dt). :func:`frequency_response` gives the discrete filter's
+response at a fixed sample period; docs/firmware.md and docs/sensors.md tabulate it.
 
 Pure Python floats only (no numpy on the gateway).
 """
@@ -28,70 +45,121 @@ from __future__ import annotations
 import cmath
 import math
 
+#: Alive counter modulo (values 0..14), as in can_dbc.e2e.
+COUNTER_MODULO = 15
+#: Longest gap between two integrated samples, in sensor periods; a longer gap restarts the
+#: integrator (the corner has been silent: its velocity is unknown).
+MAX_GAP_PERIODS = 60
+
+
+def periods_between(counter_step: int, elapsed_s: float | None, sample_s: float) -> int:
+    """Sensor periods between two accepted frames: the counter step (modulo 15), made unambiguous
+    with the arrival times when they are known: the count congruent to the step that is nearest
+    to ``elapsed_s / sample_s``. At least 1."""
+    step = counter_step % COUNTER_MODULO or COUNTER_MODULO
+    if elapsed_s is None or not math.isfinite(elapsed_s) or elapsed_s <= 0 or not sample_s > 0:
+        return step
+    by_time = elapsed_s / sample_s
+    k = round((by_time - step) / COUNTER_MODULO)
+    return max(1, step + COUNTER_MODULO * max(k, 0))
+
 
 class VelocityEstimator:
     """One acceleration signal in, one velocity estimate out; one :meth:`step` per sample."""
 
-    __slots__ = ("corner_hz", "period_s", "_p", "_wt", "_g1", "_g2", "x1", "x2", "last_accel_mps2")
+    __slots__ = (
+        "corner_hz",
+        "period_s",
+        "bias_tau_s",
+        "_wc",
+        "_coef",
+        "v",
+        "bias_mps2",
+        "bias_samples",
+        "last_accel_mps2",
+    )
 
-    def __init__(self, corner_hz: float, period_s: float) -> None:
+    def __init__(self, corner_hz: float, period_s: float, bias_tau_s: float | None = None) -> None:
         if not (corner_hz > 0 and period_s > 0 and math.isfinite(corner_hz) and math.isfinite(period_s)):
             raise ValueError(f"corner frequency and period must be > 0, got {corner_hz!r}, {period_s!r}")
+        if bias_tau_s is None:
+            bias_tau_s = 1.0 / (2.0 * math.pi * corner_hz)
+        if not (bias_tau_s > 0 and math.isfinite(bias_tau_s)):
+            raise ValueError(f"bias time constant must be > 0, got {bias_tau_s!r}")
         self.corner_hz = corner_hz
-        self.period_s = period_s
-        wc = 2.0 * math.pi * corner_hz
-        p = math.exp(-wc * period_s)
-        self._p = p
-        self._wt = wc * period_s * p  # Phi[1][0]
-        self._g1 = (1.0 - p) / wc  # Gamma[0]
-        self._g2 = (1.0 - p * (1.0 + wc * period_s)) / wc  # Gamma[1]
-        self.x1 = 0.0
-        self.x2 = 0.0
+        self.period_s = period_s  # default sample period (when a step gives none)
+        self.bias_tau_s = bias_tau_s
+        self._wc = 2.0 * math.pi * corner_hz
+        self._coef: dict[float, tuple[float, float, float]] = {}
+        self.v = 0.0
+        self.bias_mps2 = 0.0
+        self.bias_samples = 0  # samples in the bias estimate (its running-mean start)
         self.last_accel_mps2: float | None = None
 
     @property
     def velocity_mps(self) -> float:
-        return self.x1 - self.x2
+        return self.v
 
-    def step(self, accel_mps2: float) -> float:
-        """Advance by one period to the sample ``accel_mps2``; returns the new estimate."""
+    def _coefficients(self, dt_s: float) -> tuple[float, float, float]:
+        c = self._coef.get(dt_s)
+        if c is None:
+            p = math.exp(-self._wc * dt_s)
+            c = (p, (1.0 - p) / self._wc, 1.0 - math.exp(-dt_s / self.bias_tau_s))
+            if len(self._coef) < 64:
+                self._coef[dt_s] = c
+        return c
+
+    def step(self, accel_mps2: float, dt_s: float | None = None, *, saturated: bool = False) -> float:
+        """Advance by ``dt_s`` (default one period) to the sample ``accel_mps2``; returns the new
+        estimate. A ``saturated`` sample is integrated (its sign is right) but does not move the
+        bias estimate."""
+        dt = self.period_s if dt_s is None else dt_s
+        if not (dt > 0 and math.isfinite(dt)):
+            dt = self.period_s
+        p, g, kb = self._coefficients(dt)
         prev = self.last_accel_mps2
-        u = accel_mps2 if prev is None else 0.5 * (prev + accel_mps2)
+        a_mean = accel_mps2 if prev is None else 0.5 * (prev + accel_mps2)
         self.last_accel_mps2 = accel_mps2
-        x1, x2, p = self.x1, self.x2, self._p
-        self.x1 = p * x1 + self._g1 * u
-        self.x2 = self._wt * x1 + p * x2 + self._g2 * u
-        return self.x1 - self.x2
+        if self.bias_samples == 0 and not saturated:
+            self.bias_mps2 = accel_mps2  # the first sample is the best guess there is
+        # the interval's input with the bias known before this sample (centred like the mean)
+        self.v = p * self.v + g * (a_mean - self.bias_mps2)
+        if not saturated:
+            n = self.bias_samples + 1
+            self.bias_samples = n if n < (1 << 30) else n - 1
+            w = 1.0 / n if 1.0 / n > kb else kb
+            self.bias_mps2 += w * (accel_mps2 - self.bias_mps2)
+        return self.v
 
     def seed(self, velocity_mps: float) -> None:
-        """Start from a known velocity (bumpless switch from a velocity sensor), or 0.
-
-        The state is chosen so that the estimate is ``velocity_mps`` with the slope of the
-        input (v' = a): x1 = -v, x2 = -2v. Left alone it then fades as v*(1 + wc*t)*exp(-wc*t)
-        (0.07 % after 60 ms at 0.1 Hz), the filter's own forgetting of a constant velocity."""
-        v = velocity_mps if math.isfinite(velocity_mps) else 0.0
-        self.x1 = -v
-        self.x2 = -2.0 * v
+        """Restart the integrator from a known velocity (bumpless switch from a velocity sensor,
+        or 0 after an outage). The bias estimate is kept."""
+        self.v = velocity_mps if math.isfinite(velocity_mps) else 0.0
         self.last_accel_mps2 = None
 
 
-def frequency_response(f_hz: float, corner_hz: float, period_s: float) -> complex:
-    """V/A of the discrete filter at ``f_hz``: C (zI - Phi)^-1 Gamma (1 + z)/2, z = exp(j*w*T)."""
+def frequency_response(
+    f_hz: float, corner_hz: float, period_s: float, bias_corner_hz: float | None = None
+) -> complex:
+    """V/A of the discrete filter at ``f_hz`` in steady state (bias weight 1 - exp(-T/tau_b)),
+    with the interval mean (1 + z^-1)/2 of the input: B(z) * G(z) * (1 + z^-1)/2."""
+    fb = corner_hz if bias_corner_hz is None else bias_corner_hz
     wc = 2.0 * math.pi * corner_hz
     p = math.exp(-wc * period_s)
-    phi10 = wc * period_s * p
-    g1 = (1.0 - p) / wc
-    g2 = (1.0 - p * (1.0 + wc * period_s)) / wc
+    g = (1.0 - p) / wc
+    kb = 1.0 - math.exp(-2.0 * math.pi * fb * period_s)
     z = cmath.exp(1j * 2.0 * math.pi * f_hz * period_s)
-    # (zI - Phi) is lower triangular: [[z - p, 0], [-phi10, z - p]]
-    x1 = g1 / (z - p)
-    x2 = (g2 + phi10 * x1) / (z - p)
-    return (x1 - x2) * (1.0 + z) / 2.0
+    # bias: b[k] = (1 - kb) b[k-1] + kb a[k]; the input of interval k is mean(a) - b[k-1]
+    b_over_a = kb / z / (1.0 - (1.0 - kb) / z)
+    u_over_a = (1.0 + 1.0 / z) / 2.0 - b_over_a
+    return g * u_over_a / (1.0 - p / z)
 
 
-def error_vs_integrator(f_hz: float, corner_hz: float, period_s: float) -> tuple[float, float]:
+def error_vs_integrator(
+    f_hz: float, corner_hz: float, period_s: float, bias_corner_hz: float | None = None
+) -> tuple[float, float]:
     """(gain ratio, phase error in degrees, lead > 0) of the estimate against the true velocity
     at the sample instants (the ideal integrator 1/(j*w))."""
     w = 2.0 * math.pi * f_hz
-    ratio = frequency_response(f_hz, corner_hz, period_s) * (1j * w)
+    ratio = frequency_response(f_hz, corner_hz, period_s, bias_corner_hz) * (1j * w)
     return abs(ratio), math.degrees(cmath.phase(ratio))

@@ -46,6 +46,10 @@ class LawGains:
     alpha: float = 0.7
     # constant current
     constant_a: float = 0.0
+    #: chatter remedy of the switching laws (skyhook, on-off, groundhook, hybrid), m/s: the switch
+    #: goes from off to on linearly while the switching product (e.g. v_s*(v_s - v_u)) goes from 0
+    #: to band^2, instead of jumping at 0. 0 is the paper's law exactly (Eq. 5).
+    switch_band_mps: float = 0.0
 
     def replace(self, **changes: Any) -> LawGains:
         known = {f.name for f in fields(self)}
@@ -60,15 +64,28 @@ class LawGains:
 _EPS_MPS = 1e-3  # regularises v_s/v_rel in the Karnopp law near v_rel = 0
 
 
+def switch(product, band_mps: float):
+    """The on/off switch of a law from its switching product (v_s*(v_s - v_u) for skyhook).
+
+    band 0: 1 when product > 0, else 0 (the paper's step). band > 0: a boundary layer, the
+    saturated ramp clip(product/band^2, 0, 1), continuous, so that noise on a velocity estimate
+    near a sign change moves the current a little instead of switching it fully (chatter)."""
+    if band_mps == 0:
+        return product > 0
+    x = product / (band_mps * band_mps)
+    return x * ((x > 0) & (x < 1)) + (x >= 1)
+
+
 def modified_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
-    """Eq. 5 of the paper: i = kd*|v_s|^m when v_s*(v_s - v_u) > 0, else 0."""
-    on = v_body_mps * (v_body_mps - v_wheel_mps) > 0
+    """Eq. 5 of the paper: i = kd*|v_s|^m when v_s*(v_s - v_u) > 0, else 0 (with
+    ``switch_band_mps`` > 0 the switch is the ramp of :func:`switch`)."""
+    on = switch(v_body_mps * (v_body_mps - v_wheel_mps), g.switch_band_mps)
     return g.kd * abs(v_body_mps) ** g.m * on
 
 
 def onoff_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
-    """Two-state skyhook: i_on when v_s*(v_s - v_u) > 0, else i_off."""
-    on = v_body_mps * (v_body_mps - v_wheel_mps) > 0
+    """Two-state skyhook: i_on when v_s*(v_s - v_u) > 0, else i_off (ramp with a switch band)."""
+    on = switch(v_body_mps * (v_body_mps - v_wheel_mps), g.switch_band_mps)
     return g.i_off_a + (g.i_on_a - g.i_off_a) * on
 
 
@@ -84,7 +101,7 @@ def karnopp_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
 
 def groundhook(v_body_mps, v_wheel_mps, g: LawGains):
     """Groundhook: i = kd_ground*|v_u|^m when -v_u*(v_s - v_u) > 0 (damper force opposes v_u)."""
-    on = -v_wheel_mps * (v_body_mps - v_wheel_mps) > 0
+    on = switch(-v_wheel_mps * (v_body_mps - v_wheel_mps), g.switch_band_mps)
     return g.kd_ground * abs(v_wheel_mps) ** g.m * on
 
 

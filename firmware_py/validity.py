@@ -77,9 +77,11 @@ class Source:
         "est_body",
         "est_wheel",
         "frames",
+        "last_counter",
+        "last_sample_time_s",
     )
 
-    def __init__(self, kind: str, stale_cycles: int, estimator_args: tuple[float, float] | None) -> None:
+    def __init__(self, kind: str, stale_cycles: int, estimator_args: tuple | None) -> None:
         self.kind = kind
         self.fresh = False
         self.missed_cycles = stale_cycles  # starts stale
@@ -89,6 +91,8 @@ class Source:
         self.body_mps = 0.0
         self.wheel_mps = 0.0
         self.frames = 0  # valid frames accepted
+        self.last_counter: int | None = None  # alive counter of the last sample integrated
+        self.last_sample_time_s: float | None = None
         if estimator_args is not None:
             self.est_body: VelocityEstimator | None = VelocityEstimator(*estimator_args)
             self.est_wheel: VelocityEstimator | None = VelocityEstimator(*estimator_args)
@@ -174,7 +178,7 @@ class Corner:
             self.order = (prefer, "accel" if prefer == "velocity" else "velocity")
         else:
             self.order = (input_kind,)
-        est = (cfg.accel_highpass_hz, cfg.period_s)
+        est = (cfg.accel_highpass_hz, cfg.period_s, cfg.accel_bias_tau_s)
         self.sources = {k: Source(k, cfg.stale_cycles, est if k == "accel" else None) for k in self.order}
         self.active: Source | None = None
         self.rejected: dict[str, int] = {}

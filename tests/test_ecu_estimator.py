@@ -7,7 +7,7 @@ import math
 import pytest
 
 from firmware_py import Ecu, EcuConfig, EcuState
-from firmware_py.estimator import VelocityEstimator, error_vs_integrator, frequency_response
+from firmware_py.estimator import VelocityEstimator, error_vs_integrator, frequency_response, periods_between
 from firmware_py.testing import SensorFeed
 
 T = 0.002
@@ -58,16 +58,45 @@ def test_sinusoid_at_1_5_hz_amplitude_and_phase():
     assert abs(h) == pytest.approx(gain / (2 * math.pi * 1.5), rel=1e-12)
 
 
-def test_constant_bias_does_not_wind_up():
-    bias = 0.5  # m/s^2, a large accelerometer offset
+def test_a_bias_present_from_the_start_is_removed_within_samples():
+    bias = 0.5  # m/s^2, a large accelerometer offset, the car still
+    est = VelocityEstimator(FC, T)
+    vals = [est.step(bias) for _ in range(round(10 / T))]
+    assert max(abs(v) for v in vals) < 1e-12  # the running-mean start takes it at once
+    assert est.bias_mps2 == pytest.approx(bias, rel=1e-12)
+
+
+def test_a_bias_step_while_running_peaks_at_b_over_e_wc_and_dies_out():
+    bias = 0.5
     wc = 2 * math.pi * FC
     est = VelocityEstimator(FC, T)
+    for _ in range(round(20 / T)):  # bias estimate settled at 0 (still car, ideal sensor)
+        est.step(0.0)
     vals = [est.step(bias) for _ in range(round(60 / T))]
-    peak = max(vals)
-    assert peak == pytest.approx(bias / (math.e * wc), rel=0.01)  # b*t*exp(-wc t) at t = 1/wc
+    assert max(vals) == pytest.approx(bias / (math.e * wc), rel=0.01)  # b*t*exp(-wc t) at t = 1/wc
     assert abs(vals[-1]) < 1e-4 * bias  # gone after 60 s; a plain integrator would be at 30 m/s
     out, times = run_sine(1.5, bias=bias, seconds=60.0)
     assert abs(sum(out) / len(out)) < 1e-4
+
+
+def test_the_bias_estimate_survives_a_restart_of_the_integrator():
+    bias = 0.2  # the figure of docs/sensors.md
+    est = VelocityEstimator(FC, T)
+    for _ in range(round(10 / T)):
+        est.step(bias)
+    est.seed(0.0)  # an outage: the integrator restarts, the bias stays
+    vals = [est.step(bias) for _ in range(round(5 / T))]
+    assert max(abs(v) for v in vals) < 1e-9
+    assert est.bias_mps2 == pytest.approx(bias, rel=1e-9)
+
+
+def test_a_saturated_sample_does_not_move_the_bias():
+    est = VelocityEstimator(FC, T)
+    for _ in range(100):
+        est.step(0.1)
+    est.step(50.0, saturated=True)
+    assert est.bias_mps2 == pytest.approx(0.1, rel=1e-12)
+    assert est.velocity_mps > 0.04  # but it is integrated: its sign is right
 
 
 def test_slow_drift_gives_a_bounded_offset():
@@ -79,11 +108,43 @@ def test_slow_drift_gives_a_bounded_offset():
     assert max(vals) <= rate / wc**2 * 1.001
 
 
-def test_seed_gives_a_bumpless_start():
+def test_seed_gives_a_bumpless_start_then_fades_at_wc():
+    wc = 2 * math.pi * FC
     est = VelocityEstimator(FC, T)
     est.seed(0.3)
     assert est.velocity_mps == 0.3
-    assert est.step(0.0) == pytest.approx(0.3, rel=1e-3)
+    assert est.step(0.0) == pytest.approx(0.3 * math.exp(-wc * T), rel=1e-9)
+    for _ in range(round(1.0 / T) - 1):
+        est.step(0.0)
+    assert est.velocity_mps == pytest.approx(0.3 * math.exp(-wc * 1.0), rel=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("step", "elapsed_s", "sample_s", "expected"),
+    [
+        (1, 0.002, 0.002, 1),
+        (3, 0.006, 0.002, 3),
+        (1, None, 0.002, 1),
+        (0, None, 0.002, 15),  # a whole turn of the counter
+        (2, 0.034, 0.002, 17),  # the counter wrapped: 17 periods by the clock, 2 by the counter
+        (2, 0.0045, 0.002, 2),  # jitter does not change the count
+        (1, 0.0005, 0.0005, 1),  # 2 kHz
+        (-14, 0.002, 0.002, 1),  # counter difference taken modulo 15
+        (1, float("nan"), 0.002, 1),
+        (1, -1.0, 0.002, 1),
+    ],
+)
+def test_periods_between_frames_from_the_counter_and_the_clock(step, elapsed_s, sample_s, expected):
+    assert periods_between(step, elapsed_s, sample_s) == expected
+
+
+@pytest.mark.parametrize("f_hz", [1.0, 2.0])
+def test_stated_phase_cost_of_the_bias_tracking_at_1_to_2_hz(f_hz):
+    """docs/sensors.md: tau_b = 1/(2 pi fc) = 1.59 s costs atan(fb/f) of lead: 5.7 deg at 1 Hz,
+    2.9 deg at 2 Hz; against the integrator without a bias stage."""
+    with_bias = error_vs_integrator(f_hz, FC, T)[1]
+    without = error_vs_integrator(f_hz, FC, T, bias_corner_hz=1e-9)[1]
+    assert with_bias - without == pytest.approx(math.degrees(math.atan(FC / f_hz)), abs=0.02)
 
 
 # --- through the ECU ------------------------------------------------------------------------
@@ -140,8 +201,10 @@ def test_auto_corner_switches_from_velocity_to_accel_bumplessly():
         t += T
     assert all(s == EcuState.RUNNING for s, _ in states)  # the corner never goes unhealthy
     assert states[-1][1] == "accel"
-    assert ecu.corners[0].body_velocity_mps == pytest.approx(0.2, rel=1e-3)  # seeded from the last frame
-    assert ecu.setpoints_a[0] == pytest.approx(0.12, abs=0.001)
+    # seeded from the last frame, then fading at wc (no acceleration says it still moves)
+    wc = 2 * math.pi * FC
+    assert ecu.corners[0].body_velocity_mps == pytest.approx(0.2 * math.exp(-wc * 30 * T), rel=1e-3)
+    assert ecu.setpoints_a[0] == pytest.approx(3 * ecu.corners[0].body_velocity_mps ** 2, abs=0.001)
 
 
 @pytest.mark.parametrize("prefer", ["velocity", "accel"])
