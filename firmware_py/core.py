@@ -100,6 +100,9 @@ class Ecu:
         for c in self._corners:
             for kind, suffix in (("velocity", "Velocity"), ("accel", "Accel")):
                 self._source_of_id[m.frame_id(f"SNS_{CORNERS[c.index]}_{suffix}")] = (c, kind)
+        # sensors faster than the control rate: one cycle per control period, not one per burst
+        fastest_s = min(self._sample_s.values())
+        self._min_spacing_s = cfg.period_s - fastest_s / 2 if fastest_s < cfg.period_s else 0.0
         self._tracker = e2e.CounterTracker(self.config.max_counter_jump)
         self._state = EcuState.STARTUP
         self._left_startup = False
@@ -300,6 +303,7 @@ class Ecu:
             margin_s=cfg.backup_margin_s,
             stale_cycles=cfg.stale_cycles,
             gather_window_s=cfg.gather_window,
+            min_spacing_s=self._min_spacing_s,
         )
 
     def timer_due(self, now: float) -> bool:

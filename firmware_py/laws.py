@@ -70,22 +70,31 @@ def switch(product, band_mps: float):
     band 0: 1 when product > 0, else 0 (the paper's step). band > 0: a boundary layer, the
     saturated ramp clip(product/band^2, 0, 1), continuous, so that noise on a velocity estimate
     near a sign change moves the current a little instead of switching it fully (chatter)."""
-    if band_mps == 0:
-        return product > 0
-    x = product / (band_mps * band_mps)
-    return x * ((x > 0) & (x < 1)) + (x >= 1)
+    bb = band_mps * band_mps
+    x = product / (bb + (bb == 0))  # no division by zero; the ramp is not used when bb == 0
+    return (product > 0) * (bb == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (bb > 0)
+
+
+# The laws below spell the switch out (the same expression as :func:`switch`): the simulator
+# compiles each law from its own code with numba, which cannot call a plain Python helper.
 
 
 def modified_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
     """Eq. 5 of the paper: i = kd*|v_s|^m when v_s*(v_s - v_u) > 0, else 0 (with
     ``switch_band_mps`` > 0 the switch is the ramp of :func:`switch`)."""
-    on = switch(v_body_mps * (v_body_mps - v_wheel_mps), g.switch_band_mps)
+    prod = v_body_mps * (v_body_mps - v_wheel_mps)
+    bb = g.switch_band_mps * g.switch_band_mps
+    x = prod / (bb + (bb == 0))
+    on = (prod > 0) * (bb == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (bb > 0)
     return g.kd * abs(v_body_mps) ** g.m * on
 
 
 def onoff_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
     """Two-state skyhook: i_on when v_s*(v_s - v_u) > 0, else i_off (ramp with a switch band)."""
-    on = switch(v_body_mps * (v_body_mps - v_wheel_mps), g.switch_band_mps)
+    prod = v_body_mps * (v_body_mps - v_wheel_mps)
+    bb = g.switch_band_mps * g.switch_band_mps
+    x = prod / (bb + (bb == 0))
+    on = (prod > 0) * (bb == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (bb > 0)
     return g.i_off_a + (g.i_on_a - g.i_off_a) * on
 
 
@@ -101,7 +110,10 @@ def karnopp_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
 
 def groundhook(v_body_mps, v_wheel_mps, g: LawGains):
     """Groundhook: i = kd_ground*|v_u|^m when -v_u*(v_s - v_u) > 0 (damper force opposes v_u)."""
-    on = switch(-v_wheel_mps * (v_body_mps - v_wheel_mps), g.switch_band_mps)
+    prod = -v_wheel_mps * (v_body_mps - v_wheel_mps)
+    bb = g.switch_band_mps * g.switch_band_mps
+    x = prod / (bb + (bb == 0))
+    on = (prod > 0) * (bb == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (bb > 0)
     return g.kd_ground * abs(v_wheel_mps) ** g.m * on
 
 

@@ -36,12 +36,18 @@ def cycle_due(
     margin_s: float,
     stale_cycles: int,
     gather_window_s: float,
+    min_spacing_s: float = 0.0,
 ) -> bool:
-    """The trigger rule. ``corner_sources``: per corner, its sensor sources (``validity.Source``)."""
+    """The trigger rule. ``corner_sources``: per corner, its sensor sources (``validity.Source``).
+    ``min_spacing_s``: sensors faster than the control rate send several bursts per period; only
+    one that comes at least this long after the last cycle triggers one (the others are integrated
+    by the estimator, not given a cycle each)."""
     if last_cycle_s is None or not now == now or us(now - last_cycle_s) < 0:
         return True  # before the first cycle, on a NaN time, or when time went backwards
     if timer_due(last_cycle_s, now, period_s, margin_s):
         return True
+    if min_spacing_s > 0 and us(now - last_cycle_s) < us(min_spacing_s):
+        return False
     window_us = us(gather_window_s) if gather_window_s > 0 else math.inf
     waiting = False
     for sources in corner_sources:

@@ -165,7 +165,7 @@ def run_sil(
             can.Bus(interface="virtual", channel=chan) as plant_bus,
             can.Bus(interface="virtual", channel=chan) as ecu_bus,
         ):
-            ecu = Ecu(cfg)
+            ecu = Ecu(cfg, matrix=node.sensors.matrix)  # the sensors' cycle times (sensor_matrix)
             stats = sil.run(
                 node,
                 plant_bus,
@@ -243,6 +243,29 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     n.add_argument("--velocity-bias", type=float, default=0.0, help="velocity sensors: bias, m/s")
     n.add_argument("--accel-noise", type=float, default=0.0, help="accelerometers: white noise std, m/s^2")
     n.add_argument("--accel-bias", type=float, default=0.0, help="accelerometers: bias, m/s^2")
+    n.add_argument(
+        "--accel-bias-drift", type=float, default=0.0, help="accelerometers: bias drift, m/s^2 per s"
+    )
+    n.add_argument(
+        "--random-bias-signs",
+        action="store_true",
+        help="each corner and axis gets the bias with its own seeded sign (independent sensors)",
+    )
+    n.add_argument(
+        "--sensor-rate",
+        type=float,
+        help="sensors free-running at this rate, Hz (whole ms per frame; the DBC's cycle time follows)",
+    )
+    n.add_argument(
+        "--sensor-phase",
+        help="first sample time per corner, s: one value or FL,FR,RL,RR (free-running sensors)",
+    )
+    n.add_argument(
+        "--switch-band",
+        type=float,
+        default=0.0,
+        help="chatter remedy of the switching laws, m/s (0: the paper's Eq. 5 exactly; docs/sensors.md)",
+    )
     return p
 
 
@@ -256,6 +279,19 @@ def _sensor_model(args) -> SensorModel:
     for name in ("velocity_noise", "accel_noise"):
         if not getattr(args, name) >= 0:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
+    phase = (0.0,) * 4
+    text = getattr(args, "sensor_phase", None)
+    if text:
+        try:
+            ph = [float(x) for x in text.split(",")]
+        except ValueError:
+            raise ValueError(f"--sensor-phase takes numbers, got {text!r}") from None
+        phase = tuple(ph * 4 if len(ph) == 1 else ph)
+        if len(phase) != 4:
+            raise ValueError(f"--sensor-phase takes one value or four (FL,FR,RL,RR), got {text!r}")
+    rate = getattr(args, "sensor_rate", None)
+    if rate is None and phase != (0.0,) * 4:
+        raise ValueError("--sensor-phase needs --sensor-rate")
     return SensorModel(
         kinds=tuple(kinds),
         velocity_noise_mps=args.velocity_noise,
@@ -263,6 +299,10 @@ def _sensor_model(args) -> SensorModel:
         accel_noise_mps2=args.accel_noise,
         accel_bias_mps2=args.accel_bias,
         seed=args.seed,
+        accel_bias_drift_mps2_per_s=getattr(args, "accel_bias_drift", 0.0),
+        random_bias_signs=getattr(args, "random_bias_signs", False),
+        rate_hz=rate,
+        phase_s=phase,
     )
 
 
@@ -272,6 +312,8 @@ def run(args: argparse.Namespace) -> int:
     params = params_from_args(args)
     road = road_from_args(args, params)
     spec = controller_spec_from_args(args)
+    if args.switch_band and spec.gains is not None:
+        spec = type(spec)(spec.name, spec.gains.replace(switch_band_mps=args.switch_band))
     base = None
     if args.ecu_config:
         from firmware_py import EcuConfig

@@ -71,6 +71,45 @@ class EmbeddedEcu:
             self.bus.send(frame)
 
 
+def _run_free(node, bus, ecu: EmbeddedEcu, n_cycles: int, period: float, on_cycle, send, take, stats) -> None:
+    """Free-running sensors: each corner samples and sends on its own schedule (rate and phase of
+    its :class:`SensorModel`); the plant is integrated from one sample time to the next, the ECU
+    is served after each sample and its command applies from then on (the driver holds it).
+    Control cycles of ``period`` still pace ``on_cycle`` and the missed-command count."""
+    dt = node.plant.dt_s
+    steps_per_cycle = int(round(period / dt))
+    sched = node.sensors.sample_steps(dt, n_cycles * steps_per_cycle)
+    i = 0
+    for k in range(n_cycles):
+        if on_cycle is not None:
+            on_cycle(k)
+        end = (k + 1) * steps_per_cycle
+        got = False
+        while i < len(sched) and sched[i][0] < end:
+            step, corners = sched[i]
+            i += 1
+            here = node.step_index()
+            if step > here:
+                send(node.advance((step - here) * dt), node.t_s)
+            t_s = node.t_s
+            while (msg := bus.recv(0)) is not None:  # nothing left over: the ECU is served below
+                take(msg, t_s)
+            send(node.sensor_frames(corners), t_s)
+            ecu.serve(t_s)
+            while (msg := bus.recv(0)) is not None:
+                got = take(msg, t_s) or got
+        here = node.step_index()
+        if end > here:
+            t_s = node.t_s
+            ecu.serve(t_s)
+            while (msg := bus.recv(0)) is not None:
+                got = take(msg, t_s) or got
+            send(node.advance((end - here) * dt), t_s)
+        if not got:
+            stats.missed_commands += 1
+        stats.cycles += 1
+
+
 class _Recorder:
     """Every frame the plant side sends or receives, to a python-can Logger (lossless)."""
 
@@ -122,6 +161,9 @@ def run(
         raise ValueError(f"pace must be one of {', '.join(PACINGS)}, got {pace!r}")
     if pace == "realtime" and ecu is not None:
         raise ValueError("realtime pacing needs an ECU on the bus (external), not an embedded one")
+    free = getattr(node.sensors.model, "free_running", False)
+    if free and ecu is None:
+        raise ValueError("free-running sensors (own rate or phase) need the embedded ECU")
     period = 1.0 / rate_hz
     n_cycles = int(round(duration_s * rate_hz))
     stats = SilStats()
@@ -150,6 +192,9 @@ def run(
             rec(m, t_s, False)
 
     try:
+        if free:
+            _run_free(node, bus, ecu, n_cycles, period, on_cycle, send, take, stats)
+            return stats
         for k in range(n_cycles):
             if on_cycle is not None:
                 on_cycle(k)
