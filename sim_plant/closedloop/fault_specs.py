@@ -153,6 +153,38 @@ class StuckSensor(FaultSpec):
 
 
 @dataclass(frozen=True)
+class OffsetSensor(FaultSpec):
+    """The corner's values gain a constant offset (body, wheel; in the frame's unit), re-encoded
+    with valid E2E: a sensor whose zero has moved."""
+
+    body: float = 0.0
+    wheel: float = 0.0
+
+    def _validate(self):
+        _check(self.corner is not None, "OffsetSensor needs a corner (0..3)")
+        _check(
+            math.isfinite(self.body) and math.isfinite(self.wheel),
+            "OffsetSensor: body and wheel must be finite",
+        )
+
+
+@dataclass(frozen=True)
+class ScaleSensor(FaultSpec):
+    """The corner's values are multiplied (body, wheel), re-encoded with valid E2E: a sensor whose
+    gain has changed (1.0 leaves a value alone)."""
+
+    body: float = 1.0
+    wheel: float = 1.0
+
+    def _validate(self):
+        _check(self.corner is not None, "ScaleSensor needs a corner (0..3)")
+        _check(
+            math.isfinite(self.body) and math.isfinite(self.wheel),
+            "ScaleSensor: body and wheel must be finite",
+        )
+
+
+@dataclass(frozen=True)
 class SensorSilent(FaultSpec):
     """The corner's sensor stops sending."""
 
@@ -214,6 +246,8 @@ _KINDS = {
     "freeze": (FreezeCounter, {}),
     "skip": (SkipCounter, {"jump": "jump", "rate": "rate"}),
     "stuck": (StuckSensor, {"body": "body", "wheel": "wheel"}),
+    "offset": (OffsetSensor, {"body": "body", "wheel": "wheel"}),
+    "scale": (ScaleSensor, {"body": "body", "wheel": "wheel"}),
     "silent": (SensorSilent, {}),
     "cmdlost": (CommandLost, {"rate": "rate"}),
     "babble": (Babbler, {"rate": "rate_per_cycle", "id": "frame_id", "dlc": "dlc"}),

@@ -36,7 +36,9 @@ from sim_plant.closedloop.fault_specs import (
     ErrorFrames,
     FaultSpec,
     FreezeCounter,
+    OffsetSensor,
     Reorder,
+    ScaleSensor,
     SensorSilent,
     SkipCounter,
     StuckSensor,
@@ -59,6 +61,8 @@ class InjectorCounters:
     counter_frozen: int = 0
     counter_skipped: int = 0
     stuck: int = 0
+    offset: int = 0  # OffsetSensor frames re-encoded
+    scaled: int = 0  # ScaleSensor frames re-encoded
     silenced: int = 0
     commands_lost: int = 0
     injected: int = 0  # babbler frames
@@ -332,6 +336,60 @@ class FaultInjector:
         self.counters.stuck += 1
         return out
 
+    def _altered(self, m, change):
+        """A sensor frame with its (body, wheel) values passed through ``change``, re-encoded with
+        its own counter and a valid CRC; a value beyond the DBC range is clipped and the frame
+        flagged Saturated, as the sensor itself would. Other frames pass unchanged."""
+        d = self.matrix.decode_message(m)
+        if d.status is not FrameStatus.OK or not isinstance(d.value, (CornerVelocity, CornerAccel)):
+            return None
+        v = d.value
+        if isinstance(v, CornerVelocity):
+            fb, fw, msg_name, sb, sw = (
+                "body_velocity_mps",
+                "wheel_velocity_mps",
+                "SNS_FL_Velocity",
+                "BodyVelocity_mps",
+                "WheelVelocity_mps",
+            )
+        else:
+            fb, fw, msg_name, sb, sw = (
+                "body_accel_mps2",
+                "wheel_accel_mps2",
+                "SNS_FL_Accel",
+                "BodyAccel_mps2",
+                "WheelAccel_mps2",
+            )
+        body, wheel = change(getattr(v, fb), getattr(v, fw))
+        status = v.sensor_status
+        out_vals = []
+        for x, sig in ((body, sb), (wheel, sw)):
+            s = self.matrix.signal(msg_name, sig)
+            if x < s.minimum or x > s.maximum:
+                x = min(max(x, s.minimum), s.maximum)
+                status = self.matrix.value_of(msg_name, "SensorStatus", "Saturated")
+            out_vals.append(x)
+        new = replace(v, **{fb: out_vals[0], fw: out_vals[1]}, sensor_status=status)
+        out = self.matrix.message_for(new, d.counter, timestamp=m.timestamp)
+        out.channel = m.channel
+        return out
+
+    def _offset(self, st, m, t_s):
+        f = st.spec
+        out = self._altered(m, lambda b, w: (b + f.body, w + f.wheel))
+        if out is None:
+            return m
+        self.counters.offset += 1
+        return out
+
+    def _scale(self, st, m, t_s):
+        f = st.spec
+        out = self._altered(m, lambda b, w: (b * f.body, w * f.wheel))
+        if out is None:
+            return m
+        self.counters.scaled += 1
+        return out
+
     def _silent(self, st, m, t_s):
         self.counters.silenced += 1
         return None
@@ -350,6 +408,8 @@ _FRAME_FAULTS = {
     FreezeCounter: FaultInjector._freeze,
     SkipCounter: FaultInjector._skip,
     StuckSensor: FaultInjector._stuck,
+    OffsetSensor: FaultInjector._offset,
+    ScaleSensor: FaultInjector._scale,
     SensorSilent: FaultInjector._silent,
     CommandLost: FaultInjector._command_lost,
 }
@@ -370,6 +430,8 @@ __all__ = [
     "SensorSilent",
     "SkipCounter",
     "StuckSensor",
+    "OffsetSensor",
+    "ScaleSensor",
     "parse_fault",
     "parse_faults",
 ]
