@@ -42,6 +42,7 @@ from .config import EcuConfig
 from .estimator import MAX_GAP_PERIODS, periods_between
 from .laws import law_function
 from .output import OutputLimits, setpoint_raw
+from .plausibility import IMPLAUSIBLE, PlausibilityMonitor
 from .states import LAW_CODES, SENSOR_STATUS_USABLE, EcuCounters, EcuState, TesterCommand
 
 __all__ = ["Ecu", "EcuCounters", "EcuState", "LAW_CODES", "TesterCommand"]
@@ -57,6 +58,16 @@ _BUS_FAULT_KEYS = {
     "LinkDown": "link_down",
     "SendFailing": "send_failing",
 }
+
+
+#: Rejection reason of a frame whose value fails the range or rate check (firmware_py.plausibility).
+IMPLAUSIBLE_VALUE = "implausible_value"
+
+
+def _body_wheel(value) -> tuple[float, float]:
+    if type(value) is CornerVelocity:
+        return value.body_velocity_mps, value.wheel_velocity_mps
+    return value.body_accel_mps2, value.wheel_accel_mps2
 
 
 def _bind(raw_law, gains):
@@ -103,6 +114,8 @@ class Ecu:
         # sensors faster than the control rate: one cycle per control period, not one per burst
         fastest_s = min(self._sample_s.values())
         self._min_spacing_s = cfg.period_s - fastest_s / 2 if fastest_s < cfg.period_s else 0.0
+        self._plaus = PlausibilityMonitor(cfg.period_s) if cfg.plausibility else None
+        self._verdicts: tuple = (None,) * 4
         self._tracker = e2e.CounterTracker(self.config.max_counter_jump)
         self._state = EcuState.STARTUP
         self._left_startup = False
@@ -195,8 +208,14 @@ class Ecu:
             if value.sensor_status not in SENSOR_STATUS_USABLE:
                 self._reject(V.SENSOR_NOT_OK, corner, src)
                 return
-            if value.sensor_status == self._sat_code:
+            sat = value.sensor_status == self._sat_code
+            if sat:
                 self._saturated += 1
+            if self._plaus is not None and not self._plaus.check_sample(
+                corner.index, kind, *_body_wheel(value), now, sat
+            ):
+                self._reject(IMPLAUSIBLE_VALUE, corner, src)
+                return
             self._accept(corner, src, value, now, dec.counter, self._sample_s.get(frame_id))
             self._input_counter = dec.counter
         elif frame_id == self._tst_id:
@@ -354,6 +373,8 @@ class Ecu:
                 if c.active is None and s.usable:
                     c.active = s
             healthy += c.active is not None
+        if self._plaus is not None:
+            healthy -= self._plausibility()
         # state without the internal fault
         if self._forced:
             base = EcuState.FAILSAFE
@@ -407,6 +428,23 @@ class Ecu:
             out.append(self._faults_message(now))
         return out
 
+    def _plausibility(self) -> int:
+        """This cycle's plausibility verdicts (firmware_py.plausibility); a flagged corner loses its
+        active source (fail-safe current). Returns how many healthy corners that took."""
+        values = []
+        for c in self._corners:
+            s = next((c.sources[k] for k in c.order if c.sources[k].usable), None)
+            values.append(None if s is None else (s.kind, s.body_mps))
+        self._verdicts = self._plaus.update(values)
+        removed = 0
+        for c, v in zip(self._corners, self._verdicts):
+            if v is not None:
+                c.invalid_since_status = True
+                if c.active is not None:
+                    c.active = None
+                    removed += 1
+        return removed
+
     def _status_due(self, now: float) -> bool:
         due, self._next_status_s = trigger.periodic_due(self._next_status_s, self._status_period_s, now)
         return due
@@ -440,6 +478,9 @@ class Ecu:
         """CornerFault value (DBC value table) of the fault that holds corner ``c``, 0 when none."""
         if self._stale(c):
             return self._fault_code["SensorLost"]
+        v = self._verdicts[c.index]
+        if v is not None:
+            return self._fault_code["SensorImplausible" if v == IMPLAUSIBLE else "SensorSaturated"]
         if c.active is None:
             return self._fault_code["SensorInvalid"]
         return self._fault_code["None"]
@@ -474,8 +515,11 @@ class Ecu:
         out: set[str] = set()
         for c in self._corners:
             name = CORNERS[c.index]
+            v = self._verdicts[c.index]
             if self._stale(c):
                 out.add(f"sensor_lost:{name}")
+            elif v is not None:
+                out.add(f"sensor_{'implausible' if v == IMPLAUSIBLE else 'saturated'}:{name}")
             elif c.active is None and self._left_startup:
                 out.add(f"sensor_invalid:{name}")
         if self._fault_active:
@@ -486,6 +530,12 @@ class Ecu:
             if self._bus_state == self._bus_code.get(label):
                 out.add(key)
         return frozenset(out)
+
+    @property
+    def plausibility(self):
+        """The plausibility monitor (firmware_py.plausibility; its ``counters`` and
+        ``residual_mps``), None when ``inputs.plausibility`` is off."""
+        return self._plaus
 
     @property
     def missed_cycles(self) -> int:

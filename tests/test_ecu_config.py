@@ -30,8 +30,9 @@ def test_defaults():
 def test_example_config_is_valid_and_complete():
     c = EcuConfig.from_toml(DEPLOY / "ecu.toml")
     assert c.bus.interface == "socketcan" and c.bus.channel == "can0" and c.bus.bitrate == 500000
-    # apart from the bus, the example spells out the defaults
-    assert c.replace(bus=EcuConfig().bus) == EcuConfig()
+    # apart from the bus and the plausibility checks (on when deployed), the example spells out the defaults
+    assert c.plausibility is True
+    assert c.replace(bus=EcuConfig().bus, plausibility=False) == EcuConfig()
 
 
 def test_full_toml(tmp_path):

@@ -51,7 +51,7 @@ def ecu_config_for(spec, rate_hz: float, base=None):
 
     if spec.name == "passive":
         raise ValueError("--control passive needs no ECU: use `mr-sim run --control passive`")
-    cfg = base or EcuConfig()
+    cfg = base or EcuConfig(plausibility=True)  # as deployed (firmware_py/deploy/ecu.toml)
     return cfg.replace(law=spec.name, gains=spec.gains, control_rate_hz=float(rate_hz))
 
 

@@ -1,0 +1,266 @@
+"""Plausibility of the corner sensors: range and rate checks, saturation, and analytical redundancy.
+
+**Rigid-body residual.** The body is rigid (small angles, as in the model of docs/model.md): the
+vertical velocity at corner i is v_i = v_g + x_i*theta' + y_i*phi', with x_i the corner's pitch
+arm and y_i its roll arm. Three body states, four corner sensors: one residual r = sum n_i*v_i
+with n orthogonal to (1, 1, 1, 1), (x_i) and (y_i) (:func:`residual_weights`). For this car's
+layout, FL (-a, l_l), FR (-a, -l_r), RL (b, l_l), RR (b, -l_r), the sums give n_FL + n_FR = 0,
+n_RL + n_RR = 0 (pitch with heave) and (l_l + l_r)(n_FL + n_RL) = 0 (roll), so
+
+    r = v_FL - v_FR - v_RL + v_RR = 0     for any a, b, l_l, l_r
+
+(the four sensor points form a rectangle; a = 1.25 m differs from b = 1.51 m and the car need not
+have l_l = l_r). The same holds for accelerations and for any linear filter applied alike to all
+four (the accelerometer velocity estimates). The ECU forms r from the four body values the laws
+see (measured velocities, or the estimates of accelerometer corners) when all four corners use
+the same kind, low-passes it (RESIDUAL_TAU_S) and declares an inconsistency when |r| stays above
+RESIDUAL_LIMIT_MPS for RESIDUAL_PERSIST_S.
+
+**Isolation.** One residual detects but cannot say which corner: removing any one corner leaves
+three that fit a rigid body exactly. The corner is isolated when its body value is *frozen* (the
+same raw value for FREEZE_S while the other corners move by more than the motion floor: a stuck
+sensor); otherwise every corner is suspect and all four go to the fail-safe current (an offset or
+a gain change of one sensor is detected, not isolated: docs/sensors.md). A frozen wheel value
+while the other wheels move is implausible on its own.
+
+**Per sample.** A value beyond the plausible range of its signal (far inside the DBC range,
+which the codec enforces) or changing faster than the signal can (RATE_LIMITS) is implausible: the
+frame is not used. An accelerometer frame flagged Saturated marks its corner saturated for
+SATURATION_HOLD_S (fail-safe current: the velocity estimate has lost the clipped part; the sample
+is integrated as it is and kept out of the bias estimate); a saturated velocity is used as it is.
+
+Each flagged corner is held at the fail-safe current; a flag clears after CLEAR_S without a new
+finding. Pure Python, time passed in as control cycles (no clock, no numpy).
+"""
+
+from __future__ import annotations
+
+import math
+
+#: Weights of the rigid-body residual, FL FR RL RR (any rectangle of sensor points).
+RESIDUAL_SIGNS = (1.0, -1.0, -1.0, 1.0)
+#: Limit of the low-passed residual, m/s.
+RESIDUAL_LIMIT_MPS = 0.02
+#: Time constant of the residual's low-pass, s.
+RESIDUAL_TAU_S = 0.02
+#: How long the residual must stay above the limit, s.
+RESIDUAL_PERSIST_S = 0.01
+#: A value unchanged (bit for bit) for this long, while the other corners move, is frozen, s.
+FREEZE_S = 0.05
+#: Motion of the other corners over FREEZE_S that makes a frozen value implausible, by kind and axis
+#: (range of the values over the window; m/s for velocity, m/s^2 for accel).
+MOTION_FLOOR = {
+    ("velocity", "body"): 0.005,
+    ("velocity", "wheel"): 0.02,
+    ("accel", "body"): 0.2,
+    ("accel", "wheel"): 2.0,
+}
+#: Plausible magnitudes of the signals (a car body beyond 3 g or 2.5 m/s is a broken sensor).
+RANGE_LIMITS = {
+    ("velocity", "body"): 2.5,
+    ("velocity", "wheel"): 5.0,
+    ("accel", "body"): 30.0,
+    ("accel", "wheel"): 500.0,
+}
+#: Fastest plausible change of the signals, per second (m/s^2 for velocity, m/s^3 for accel).
+RATE_LIMITS = {
+    ("velocity", "body"): 30.0,
+    ("velocity", "wheel"): 500.0,
+    ("accel", "body"): 5000.0,
+    ("accel", "wheel"): 200000.0,
+}
+#: A corner whose sensor flagged Saturated stays at the fail-safe current this long, s.
+SATURATION_HOLD_S = 0.5
+#: A flag clears after this long without a new finding, s.
+CLEAR_S = 1.0
+#: Rate checks are skipped across a gap longer than this many control periods.
+RATE_GAP_PERIODS = 10
+
+IMPLAUSIBLE = "implausible"
+SATURATED = "saturated"
+
+
+def residual_weights(points) -> tuple[float, ...]:
+    """The residual weights n for four sensor points ((x_i, y_i), the corner's pitch and roll arms):
+    n orthogonal to (1,1,1,1), (x_i), (y_i), scaled so that the largest |n_i| is 1. Cofactors of
+    the 3x4 matrix [1; x; y]: n_i = (-1)^i det(minor without column i)."""
+    cols = [(1.0, float(x), float(y)) for x, y in points]
+    if len(cols) != 4:
+        raise ValueError("four sensor points")
+
+    def det3(a, b, c):
+        return (
+            a[0] * (b[1] * c[2] - b[2] * c[1])
+            - b[0] * (a[1] * c[2] - a[2] * c[1])
+            + c[0] * (a[1] * b[2] - a[2] * b[1])
+        )
+
+    n = []
+    for i in range(4):
+        rest = [cols[j] for j in range(4) if j != i]
+        n.append((-1.0) ** i * det3(*rest))
+    top = max(abs(v) for v in n)
+    if top == 0:
+        raise ValueError("the sensor points do not determine the body (collinear)")
+    return tuple(v / top for v in n)
+
+
+class _Signal:
+    """Per corner and axis: last raw value, how long it has not changed, recent range."""
+
+    __slots__ = ("last", "same_cycles", "hist")
+
+    def __init__(self) -> None:
+        self.last: float | None = None
+        self.same_cycles = 0
+        self.hist: list[float] = []
+
+
+class PlausibilityCounters:
+    __slots__ = ("detections", "residual_alarms", "frozen", "implausible_samples", "saturated_episodes")
+
+    def __init__(self) -> None:
+        self.detections = 0  # corners newly flagged implausible
+        self.residual_alarms = 0  # rigid-body residual over its limit (episodes)
+        self.frozen = 0  # frozen values found (episodes)
+        self.implausible_samples = 0  # samples out of range or changing too fast
+        self.saturated_episodes = 0
+
+
+class PlausibilityMonitor:
+    """The ECU's plausibility checks (one per ECU); time in control cycles of ``period_s``."""
+
+    def __init__(self, period_s: float, weights=RESIDUAL_SIGNS) -> None:
+        self.period_s = period_s
+        self.weights = tuple(weights)
+        n = lambda s: max(1, int(round(s / period_s)))  # noqa: E731
+        self._persist = n(RESIDUAL_PERSIST_S)
+        self._freeze = n(FREEZE_S)
+        self._clear = n(CLEAR_S)
+        self._sat_hold = n(SATURATION_HOLD_S)
+        self._alpha = 1.0 - math.exp(-period_s / RESIDUAL_TAU_S)
+        self._sig = {(c, ax): _Signal() for c in range(4) for ax in ("body", "wheel")}
+        self._last_sample: dict[tuple[int, str, str], tuple[float, float]] = {}  # -> (value, time)
+        self.residual_mps = 0.0  # low-passed
+        self._over = 0
+        self._alarm = False
+        self._cycle = 0
+        self._implausible_until = [0, 0, 0, 0]  # cycle at which the flag clears (0: not flagged)
+        self._saturated_until = [0, 0, 0, 0]
+        self._kinds: list[str | None] = [None] * 4
+        self.counters = PlausibilityCounters()
+
+    # --- per sample (Ecu._accept) -----------------------------------------------------------
+    def check_sample(
+        self, corner: int, kind: str, body: float, wheel: float, now: float, saturated: bool = False
+    ) -> bool:
+        """Range and rate of one sample; False when it is implausible (the frame is not used). A
+        sample flagged Saturated is at the end of the sensor's range: not range- or rate-checked;
+        an accelerometer's corner is marked saturated (its velocity estimate has lost what was
+        clipped). A saturated velocity is used as it is: its sign is right and the laws reach the
+        current limit far below the DBC range."""
+        ok = True
+        if saturated and kind == "accel":
+            self.note_saturated(corner)
+        for ax, x in (("body", body), ("wheel", wheel)):
+            key = (corner, kind, ax)
+            if saturated:
+                continue
+            if not abs(x) <= RANGE_LIMITS[(kind, ax)]:
+                ok = False
+                continue
+            prev = self._last_sample.get(key)
+            if prev is not None and now == now:
+                dt = now - prev[1]
+                if (
+                    0 < dt <= RATE_GAP_PERIODS * self.period_s
+                    and abs(x - prev[0]) > RATE_LIMITS[(kind, ax)] * dt
+                ):
+                    ok = False
+        if ok:
+            for ax, x in (("body", body), ("wheel", wheel)):
+                if now == now:
+                    self._last_sample[(corner, kind, ax)] = (x, now)
+                s = self._sig[(corner, ax)]
+                s.same_cycles = s.same_cycles + 1 if s.last == x else 0
+                s.last = x
+        else:
+            self.counters.implausible_samples += 1
+            self._flag(corner)
+        return ok
+
+    def note_saturated(self, corner: int) -> None:
+        if self._saturated_until[corner] <= self._cycle:
+            self.counters.saturated_episodes += 1
+        self._saturated_until[corner] = self._cycle + self._sat_hold
+
+    # --- per cycle (Ecu._tick) --------------------------------------------------------------
+    def update(self, body_values) -> tuple[str | None, ...]:
+        """One control cycle. ``body_values``: per corner (kind, body value the law would use) or
+        None when the corner has no usable source. Returns per corner None, IMPLAUSIBLE or SATURATED."""
+        self._cycle += 1
+        for c in range(4):
+            for ax in ("body", "wheel"):
+                s = self._sig[(c, ax)]
+                s.hist.append(math.nan if s.last is None else s.last)
+                if len(s.hist) > self._freeze:
+                    del s.hist[0]
+        kinds = [bv[0] if bv is not None else None for bv in body_values]
+        # frozen values while the others move
+        for ax in ("body", "wheel"):
+            for c in range(4):
+                k = kinds[c]
+                if k is None or self._sig[(c, ax)].same_cycles < self._freeze:
+                    continue
+                moving = 0
+                for o in range(4):
+                    if o != c and kinds[o] == k:
+                        h = [x for x in self._sig[(o, ax)].hist if x == x]
+                        if h and max(h) - min(h) > MOTION_FLOOR[(k, ax)]:
+                            moving += 1
+                if moving >= 2:
+                    if not self._flagged(c):
+                        self.counters.frozen += 1
+                    self._flag(c)
+        # rigid-body residual
+        if all(bv is not None for bv in body_values) and len(set(kinds)) == 1:
+            r = sum(w * bv[1] for w, bv in zip(self.weights, body_values))
+            self.residual_mps += self._alpha * (r - self.residual_mps)
+            if abs(self.residual_mps) > RESIDUAL_LIMIT_MPS:
+                self._over += 1
+            else:
+                self._over = 0
+            if self._over >= self._persist:
+                if not self._alarm:
+                    self.counters.residual_alarms += 1
+                    self._alarm = True
+                frozen = [
+                    c for c in range(4) if self._sig[(c, "body")].same_cycles >= min(self._freeze, self._over)
+                ]
+                for c in frozen if len(frozen) == 1 else range(4):
+                    self._flag(c)
+            elif abs(self.residual_mps) < RESIDUAL_LIMIT_MPS / 2:
+                self._alarm = False
+        else:
+            self.residual_mps = 0.0
+            self._over = 0
+        return tuple(self.verdict(c) for c in range(4))
+
+    def _flagged(self, c: int) -> bool:
+        return self._implausible_until[c] > self._cycle
+
+    def _flag(self, c: int) -> None:
+        if not self._flagged(c):
+            self.counters.detections += 1
+        self._implausible_until[c] = self._cycle + self._clear
+
+    def verdict(self, c: int) -> str | None:
+        if self._flagged(c):
+            return IMPLAUSIBLE
+        if self._saturated_until[c] > self._cycle:
+            return SATURATED
+        return None
+
+    @property
+    def residual_alarm(self) -> bool:
+        return self._alarm
