@@ -39,7 +39,7 @@ RECOVERY_FRAMES = 10
 #: Longest time spent in Startup waiting for every corner.
 STARTUP_TIMEOUT_S = 2.0
 #: Default corner frequency of the accelerometer integrator's high-pass filters.
-ACCEL_HIGHPASS_HZ = 0.1
+ACCEL_HIGHPASS_HZ = 0.02
 #: Bounds that keep a configuration physically sensible.
 RATE_MIN_HZ, RATE_MAX_HZ = 1.0, 2000.0
 GAIN_EXPONENT_MAX = 10.0
@@ -51,7 +51,7 @@ SWITCH_BAND_MAX_MPS = 0.1
 
 #: Switch band of the laws in the ECU's default configuration, m/s (chosen by benchmarks/sensors.py,
 #: docs/sensors.md); LawGains alone defaults to 0, the paper's Eq. 5 exactly.
-ECU_SWITCH_BAND_MPS = 0.0
+ECU_SWITCH_BAND_MPS = 0.005
 
 
 def ecu_default_gains() -> LawGains:

@@ -20,8 +20,8 @@ previous design, s/(s + wc)^2; what changes is that the bias lives in its own st
 - it is not fed with samples the sensor flagged Saturated (their mean is not the bias).
 
 Gain and phase against the true velocity: gain 1/sqrt((1 + (fb/f)^2)(1 + (fc/f)^2)), lead
-atan(fb/f) + atan(fc/f); at the defaults fb = fc = 0.1 Hz (tau_b = 1.59 s) that is 11.4 deg of lead
-and -1.0 % of gain at 1 Hz, 5.7 deg and -0.25 % at 2 Hz (``error_vs_integrator``).
+atan(fb/f) + atan(fc/f); at the defaults fb = fc = 0.02 Hz (tau_b = 7.96 s) that is 2.3 deg of lead
+and -0.04 % of gain at 1 Hz, 1.1 deg at 2 Hz (``error_vs_integrator``; docs/sensors.md).
 
 **True interval.** Each sample is integrated over the time since the previous one: the alive counter
 step times the frame's cycle time (from the DBC), so a lost frame does not shrink the estimate and

@@ -47,8 +47,8 @@ class LawGains:
     # constant current
     constant_a: float = 0.0
     #: chatter remedy of the switching laws (skyhook, on-off, groundhook, hybrid), m/s: the switch
-    #: goes from off to on linearly while the switching product (e.g. v_s*(v_s - v_u)) goes from 0
-    #: to band^2, instead of jumping at 0. 0 is the paper's law exactly (Eq. 5).
+    #: ramps from off to on over this much of the velocity that changes sign (:func:`switch`)
+    #: instead of jumping. 0 is the paper's law exactly (Eq. 5).
     switch_band_mps: float = 0.0
 
     def replace(self, **changes: Any) -> LawGains:
@@ -64,15 +64,19 @@ class LawGains:
 _EPS_MPS = 1e-3  # regularises v_s/v_rel in the Karnopp law near v_rel = 0
 
 
-def switch(product, band_mps: float):
-    """The on/off switch of a law from its switching product (v_s*(v_s - v_u) for skyhook).
+def switch(p_mps, q_mps, band_mps: float):
+    """The on/off switch of a law whose switching condition is p*q > 0 (skyhook: p = v_s,
+    q = v_s - v_u).
 
-    band 0: 1 when product > 0, else 0 (the paper's step). band > 0: a boundary layer, the
-    saturated ramp clip(product/band^2, 0, 1), continuous, so that noise on a velocity estimate
-    near a sign change moves the current a little instead of switching it fully (chatter)."""
-    bb = band_mps * band_mps
-    x = product / (bb + (bb == 0))  # no division by zero; the ramp is not used when bb == 0
-    return (product > 0) * (bb == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (bb > 0)
+    band 0: 1 when p*q > 0, else 0 (the paper's step). band > 0: a boundary layer, the saturated
+    ramp clip(p*q / (band*(|p| + |q|)), 0, 1). The ratio is about the smaller of |p|, |q| with the
+    sign of p*q, so the switch ramps over ``band`` of whichever velocity crosses zero: near a sign
+    change of v_s - v_u at a large v_s (where Eq. 5's current jumps), noise of a few mm/s on the
+    estimates moves the current a little instead of switching it fully (chatter)."""
+    prod = p_mps * q_mps
+    den = band_mps * (abs(p_mps) + abs(q_mps)) + (band_mps == 0) + 1e-300
+    x = prod / den  # the ramp is not used when band == 0
+    return (prod > 0) * (band_mps == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (band_mps > 0)
 
 
 # The laws below spell the switch out (the same expression as :func:`switch`): the simulator
@@ -82,19 +86,19 @@ def switch(product, band_mps: float):
 def modified_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
     """Eq. 5 of the paper: i = kd*|v_s|^m when v_s*(v_s - v_u) > 0, else 0 (with
     ``switch_band_mps`` > 0 the switch is the ramp of :func:`switch`)."""
-    prod = v_body_mps * (v_body_mps - v_wheel_mps)
-    bb = g.switch_band_mps * g.switch_band_mps
-    x = prod / (bb + (bb == 0))
-    on = (prod > 0) * (bb == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (bb > 0)
+    p, q, band = v_body_mps, v_body_mps - v_wheel_mps, g.switch_band_mps
+    prod = p * q
+    x = prod / (band * (abs(p) + abs(q)) + (band == 0) + 1e-300)
+    on = (prod > 0) * (band == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (band > 0)
     return g.kd * abs(v_body_mps) ** g.m * on
 
 
 def onoff_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
     """Two-state skyhook: i_on when v_s*(v_s - v_u) > 0, else i_off (ramp with a switch band)."""
-    prod = v_body_mps * (v_body_mps - v_wheel_mps)
-    bb = g.switch_band_mps * g.switch_band_mps
-    x = prod / (bb + (bb == 0))
-    on = (prod > 0) * (bb == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (bb > 0)
+    p, q, band = v_body_mps, v_body_mps - v_wheel_mps, g.switch_band_mps
+    prod = p * q
+    x = prod / (band * (abs(p) + abs(q)) + (band == 0) + 1e-300)
+    on = (prod > 0) * (band == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (band > 0)
     return g.i_off_a + (g.i_on_a - g.i_off_a) * on
 
 
@@ -110,10 +114,10 @@ def karnopp_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
 
 def groundhook(v_body_mps, v_wheel_mps, g: LawGains):
     """Groundhook: i = kd_ground*|v_u|^m when -v_u*(v_s - v_u) > 0 (damper force opposes v_u)."""
-    prod = -v_wheel_mps * (v_body_mps - v_wheel_mps)
-    bb = g.switch_band_mps * g.switch_band_mps
-    x = prod / (bb + (bb == 0))
-    on = (prod > 0) * (bb == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (bb > 0)
+    p, q, band = -v_wheel_mps, v_body_mps - v_wheel_mps, g.switch_band_mps
+    prod = p * q
+    x = prod / (band * (abs(p) + abs(q)) + (band == 0) + 1e-300)
+    on = (prod > 0) * (band == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (band > 0)
     return g.kd_ground * abs(v_wheel_mps) ** g.m * on
 
 

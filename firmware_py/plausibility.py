@@ -17,11 +17,12 @@ the same kind, low-passes it (RESIDUAL_TAU_S) and declares an inconsistency when
 RESIDUAL_LIMIT_MPS for RESIDUAL_PERSIST_S.
 
 **Isolation.** One residual detects but cannot say which corner: removing any one corner leaves
-three that fit a rigid body exactly. The corner is isolated when its body value is *frozen* (the
-same raw value for FREEZE_S while the other corners move by more than the motion floor: a stuck
-sensor); otherwise every corner is suspect and all four go to the fail-safe current (an offset or
-a gain change of one sensor is detected, not isolated: docs/sensors.md). A frozen wheel value
-while the other wheels move is implausible on its own.
+three that fit a rigid body exactly. When the residual alarms, the corner is isolated if it alone
+has a *frozen* body value (the same raw value, bit for bit, since before the alarm or for FREEZE_S:
+a stuck sensor; a live one has noise and motion); otherwise every corner is suspect and all four go
+to the fail-safe current (an offset or a gain change of one sensor is detected, not isolated:
+docs/sensors.md). A frozen value alone is no finding: a corner near the centre of percussion of a
+bump stands still for a while, and ideal simulated sensors repeat quantised values.
 
 **Per sample.** A value beyond the plausible range of its signal (far inside the DBC range,
 which the codec enforces) or changing faster than the signal can (RATE_LIMITS) is implausible: the
@@ -45,16 +46,8 @@ RESIDUAL_LIMIT_MPS = 0.02
 RESIDUAL_TAU_S = 0.02
 #: How long the residual must stay above the limit, s.
 RESIDUAL_PERSIST_S = 0.01
-#: A value unchanged (bit for bit) for this long, while the other corners move, is frozen, s.
+#: A value unchanged (bit for bit) for this long is frozen (isolation of a residual alarm), s.
 FREEZE_S = 0.05
-#: Motion of the other corners over FREEZE_S that makes a frozen value implausible, by kind and axis
-#: (range of the values over the window; m/s for velocity, m/s^2 for accel).
-MOTION_FLOOR = {
-    ("velocity", "body"): 0.005,
-    ("velocity", "wheel"): 0.02,
-    ("accel", "body"): 0.2,
-    ("accel", "wheel"): 2.0,
-}
 #: Plausible magnitudes of the signals (a car body beyond 3 g or 2.5 m/s is a broken sensor).
 RANGE_LIMITS = {
     ("velocity", "body"): 2.5,
@@ -106,23 +99,22 @@ def residual_weights(points) -> tuple[float, ...]:
 
 
 class _Signal:
-    """Per corner and axis: last raw value, how long it has not changed, recent range."""
+    """Per corner and axis: last raw value, for how many samples it has not changed."""
 
-    __slots__ = ("last", "same_cycles", "hist")
+    __slots__ = ("last", "same_cycles")
 
     def __init__(self) -> None:
         self.last: float | None = None
         self.same_cycles = 0
-        self.hist: list[float] = []
 
 
 class PlausibilityCounters:
-    __slots__ = ("detections", "residual_alarms", "frozen", "implausible_samples", "saturated_episodes")
+    __slots__ = ("detections", "residual_alarms", "isolated", "implausible_samples", "saturated_episodes")
 
     def __init__(self) -> None:
         self.detections = 0  # corners newly flagged implausible
         self.residual_alarms = 0  # rigid-body residual over its limit (episodes)
-        self.frozen = 0  # frozen values found (episodes)
+        self.isolated = 0  # residual alarms put on one corner (its value frozen)
         self.implausible_samples = 0  # samples out of range or changing too fast
         self.saturated_episodes = 0
 
@@ -135,7 +127,7 @@ class PlausibilityMonitor:
         self.weights = tuple(weights)
         n = lambda s: max(1, int(round(s / period_s)))  # noqa: E731
         self._persist = n(RESIDUAL_PERSIST_S)
-        self._freeze = n(FREEZE_S)
+        self._freeze = n(FREEZE_S)  # in samples at the control rate
         self._clear = n(CLEAR_S)
         self._sat_hold = n(SATURATION_HOLD_S)
         self._alpha = 1.0 - math.exp(-period_s / RESIDUAL_TAU_S)
@@ -190,38 +182,17 @@ class PlausibilityMonitor:
         return ok
 
     def note_saturated(self, corner: int) -> None:
-        if self._saturated_until[corner] <= self._cycle:
+        if self._saturated_until[corner] <= self._cycle + 1:
             self.counters.saturated_episodes += 1
-        self._saturated_until[corner] = self._cycle + self._sat_hold
+        # held for the next SATURATION_HOLD_S of control cycles (the next update is cycle + 1)
+        self._saturated_until[corner] = self._cycle + 1 + self._sat_hold
 
     # --- per cycle (Ecu._tick) --------------------------------------------------------------
     def update(self, body_values) -> tuple[str | None, ...]:
         """One control cycle. ``body_values``: per corner (kind, body value the law would use) or
         None when the corner has no usable source. Returns per corner None, IMPLAUSIBLE or SATURATED."""
         self._cycle += 1
-        for c in range(4):
-            for ax in ("body", "wheel"):
-                s = self._sig[(c, ax)]
-                s.hist.append(math.nan if s.last is None else s.last)
-                if len(s.hist) > self._freeze:
-                    del s.hist[0]
         kinds = [bv[0] if bv is not None else None for bv in body_values]
-        # frozen values while the others move
-        for ax in ("body", "wheel"):
-            for c in range(4):
-                k = kinds[c]
-                if k is None or self._sig[(c, ax)].same_cycles < self._freeze:
-                    continue
-                moving = 0
-                for o in range(4):
-                    if o != c and kinds[o] == k:
-                        h = [x for x in self._sig[(o, ax)].hist if x == x]
-                        if h and max(h) - min(h) > MOTION_FLOOR[(k, ax)]:
-                            moving += 1
-                if moving >= 2:
-                    if not self._flagged(c):
-                        self.counters.frozen += 1
-                    self._flag(c)
         # rigid-body residual
         if all(bv is not None for bv in body_values) and len(set(kinds)) == 1:
             r = sum(w * bv[1] for w, bv in zip(self.weights, body_values))
@@ -234,9 +205,12 @@ class PlausibilityMonitor:
                 if not self._alarm:
                     self.counters.residual_alarms += 1
                     self._alarm = True
+                # a stuck sensor repeats its value bit for bit; a live one (noise, motion) does not
                 frozen = [
                     c for c in range(4) if self._sig[(c, "body")].same_cycles >= min(self._freeze, self._over)
                 ]
+                if len(frozen) == 1 and not self._flagged(frozen[0]):
+                    self.counters.isolated += 1
                 for c in frozen if len(frozen) == 1 else range(4):
                     self._flag(c)
             elif abs(self.residual_mps) < RESIDUAL_LIMIT_MPS / 2:

@@ -7,6 +7,7 @@ import math
 import pytest
 
 from firmware_py import Ecu, EcuConfig, EcuState
+from firmware_py.config import ACCEL_HIGHPASS_HZ
 from firmware_py.estimator import VelocityEstimator, error_vs_integrator, frequency_response, periods_between
 from firmware_py.testing import SensorFeed
 
@@ -172,7 +173,7 @@ def drive_accel(ecu: Ecu, feed: SensorFeed, seconds: float, f_hz: float, bias=(0
 
 
 def test_ecu_accel_corners_track_the_motion():
-    ecu = Ecu(EcuConfig(input_kinds=("accel",) * 4))
+    ecu = Ecu(EcuConfig(input_kinds=("accel",) * 4, accel_highpass_hz=FC))  # forgets its start in 30 s
     feed = SensorFeed()
     est_b, est_w, times, _ = drive_accel(ecu, feed, 30.0, 1.5, bias=(0.3, 0.0, 0.0, 0.0))
     assert ecu.state is EcuState.RUNNING and ecu.corners[0].active_kind == "accel"
@@ -202,7 +203,7 @@ def test_auto_corner_switches_from_velocity_to_accel_bumplessly():
     assert all(s == EcuState.RUNNING for s, _ in states)  # the corner never goes unhealthy
     assert states[-1][1] == "accel"
     # seeded from the last frame, then fading at wc (no acceleration says it still moves)
-    wc = 2 * math.pi * FC
+    wc = 2 * math.pi * ACCEL_HIGHPASS_HZ
     assert ecu.corners[0].body_velocity_mps == pytest.approx(0.2 * math.exp(-wc * 30 * T), rel=1e-3)
     assert ecu.setpoints_a[0] == pytest.approx(3 * ecu.corners[0].body_velocity_mps ** 2, abs=0.001)
 
