@@ -4,6 +4,7 @@
     .venv/bin/python benchmarks/sensors.py --quick          # shorter runs, same table
     .venv/bin/python benchmarks/sensors.py --bands 0,0.01,0.02,0.03   # choose the switch band
     .venv/bin/python benchmarks/sensors.py --plausibility   # detection time and false alarms
+    .venv/bin/python benchmarks/sensors.py --filter         # the estimator's phase and gain
 
 Cases: harmonic 1.1, 1.5 and 2.3 Hz, symmetric (2 cm both sides) and asymmetric (2.5 / 0.5 cm),
 rear delay 0.17 s; the rounded pulse of the report (0.5 s onset); ISO 8608 class C at 50 km/h
@@ -22,7 +23,6 @@ the machine is shared, but these are simulated-time figures (deterministic), not
 from __future__ import annotations
 
 import argparse
-import math
 import random
 import time
 from dataclasses import dataclass
@@ -47,6 +47,7 @@ SENSOR_SEED = 1
 PULSE_ONSET_S = 0.5
 GOAL_RMS = 0.03
 GOAL_PEAK = 0.25
+ZERO_REF = 1e-6  # a reference this small (relative) is "none": the ratio is not formed
 
 
 @dataclass(frozen=True)
@@ -111,7 +112,7 @@ def sensor_variants(band: float) -> dict[str, tuple[SensorModel, float]]:
 
 def run_one(case: Case, sensor: SensorModel, band: float, ecu_config: EcuConfig | None = None):
     gains = LawGains(kd=3.0, m=2.0, switch_band_mps=band)
-    cfg = (ecu_config or EcuConfig()).replace(gains=gains)
+    cfg = (ecu_config or EcuConfig(plausibility=True)).replace(gains=gains)
     res = run_sil(
         case.road,
         ControllerSpec("skyhook", gains),
@@ -163,19 +164,126 @@ def print_table(names, rows, band: float) -> bool:
             cells = [f"{fig[k]:.4g}" for k in keys]
             print(f"| {case} | ideal (absolute) | " + " | ".join(cells) + f" | {ecu.state.name} | |")
             continue
-        ratios = [fig[k] / ref[k] if ref[k] > 0 else math.nan for k in keys]
-        ok = all(abs(r - 1) <= GOAL_RMS for r in ratios[:4]) and ratios[4] <= 1 + GOAL_PEAK
+        # a signal the ideal car does not have (roll on a symmetric road) is shown as its value
+        ratios = [fig[k] / ref[k] if ref[k] > ZERO_REF * max(ref.values()) else None for k in keys]
+        ok = all(r is None or abs(r - 1) <= GOAL_RMS for r in ratios[:4]) and ratios[4] <= 1 + GOAL_PEAK
         if v.startswith("accel"):
             all_ok &= ok
-        cells = [f"{r:.3f}" for r in ratios]
+        cells = [f"{r:.3f}" if r is not None else f"({fig[k]:.3f})" for r, k in zip(ratios, keys)]
         print(
             f"| {case} | {v} | " + " | ".join(cells) + f" | {ecu.state.name} | {'met' if ok else 'NOT met'} |"
         )
     return all_ok
 
 
+def filter_table() -> None:
+    """Phase lead and gain of the accelerometer estimate against the true velocity (T = 2 ms)."""
+    from firmware_py.estimator import error_vs_integrator
+
+    print("| fc = fb | 1 Hz | 1.5 Hz | 2 Hz | 11 Hz |")
+    print("|---|---|---|---|---|")
+    for fc in (0.02, 0.03, 0.05, 0.1):
+        cells = []
+        for f in (1.0, 1.5, 2.0, 11.0):
+            g, lead = error_vs_integrator(f, fc, 0.002)
+            cells.append(f"+{lead:.2f} deg / {g:.4f}")
+        print(f"| {fc:g} Hz | " + " | ".join(cells) + " |")
+
+
+def _accel_model(seed: int = SENSOR_SEED) -> SensorModel:
+    return SensorModel(
+        kinds=("accel",) * 4,
+        accel_bias_mps2=ACCEL_BIAS_MPS2,
+        accel_noise_mps2=ACCEL_NOISE_MPS2,
+        random_bias_signs=True,
+        seed=seed,
+    )
+
+
+def false_alarm_runs(quick: bool) -> list[Case]:
+    """The table's cases, the report's sweep, and ISO 8608 A-D at 30-120 km/h."""
+    from sim_plant.physics.roads import Sweep
+
+    out = list(cases(quick))
+    out.append(Case("sweep 0.5-25 Hz", Sweep(sweep_s=20.0 if quick else 60.0), 20.0 if quick else 60.0, None))
+    for cls in "ABCD":
+        for kmh in (30.0, 60.0, 90.0, 120.0):
+            out.append(Case(f"ISO 8608 {cls}, {kmh:g} km/h", _iso(cls, kmh), 6.0 if quick else 20.0, None))
+    return out
+
+
 def plausibility_main(quick: bool) -> int:
-    raise SystemExit("plausibility figures: not built yet")
+    """False alarms over every run (accelerometers and noisy velocity sensors), then detection time
+    of stuck, offset and scale faults on the 1.5 Hz road, and the smallest offset detected."""
+    from sim_plant.closedloop.faults import FaultInjector, parse_faults
+
+    print("False alarms (corners flagged implausible without a fault), accel and vel-noisy sensors:")
+    total = 0
+    for case in false_alarm_runs(quick):
+        row = []
+        for label, sensor in (
+            ("accel", _accel_model()),
+            ("vel-noisy", SensorModel(velocity_noise_mps=VELOCITY_NOISE_MPS, seed=SENSOR_SEED)),
+        ):
+            res = run_one(case, sensor, ECU_SWITCH_BAND_MPS)
+            c = res.ecu.plausibility.counters
+            total += c.detections
+            row.append(
+                f"{label} {c.detections} (residual max {res.ecu.plausibility.peak_residual_mps:.4f} m/s)"
+            )
+        print(f"  {case.name}: " + ", ".join(row), flush=True)
+    print(f"total false alarms: {total}")
+    road = Case("harmonic 1.5 Hz", Harmonic(0.02, 0.02, 1.5, 0.17), 3.0, None)
+    print("\nDetection on the 1.5 Hz road, fault at 2.0 s (accelerometers with bias and noise):")
+    faults = ["stuck:corner=0,start=2.0", "stuck:corner=3,body=0.0,wheel=0.0,start=2.0"]
+    faults += [f"offset:corner=2,body={b:g},start=2.0" for b in (0.05, 0.1, 0.15, 0.2, 0.3, 0.5)]
+    faults += [f"scale:corner=1,body={k:g},wheel=1.0,start=2.0" for k in (0.5, 0.8, 1.2, 1.3, 1.5)]
+    for text in faults:
+        t_det, flagged = _detect(road, _accel_model(), text)
+        when = f"{(t_det - 2.0) * 1000:.0f} ms" if t_det is not None else "not detected in 1 s"
+        print(f"  {text}: {when}, flagged {sorted(flagged) if flagged else '-'}", flush=True)
+    print("\nDetection with noisy velocity sensors (0.005 m/s):")
+    vel = SensorModel(velocity_noise_mps=VELOCITY_NOISE_MPS, seed=SENSOR_SEED)
+    for text in ["stuck:corner=0,start=2.0"] + [
+        f"offset:corner=2,body={b:g},start=2.0" for b in (0.01, 0.02, 0.03, 0.05)
+    ]:
+        t_det, flagged = _detect(road, vel, text)
+        when = f"{(t_det - 2.0) * 1000:.0f} ms" if t_det is not None else "not detected in 1 s"
+        print(f"  {text}: {when}, flagged {sorted(flagged) if flagged else '-'}", flush=True)
+    del FaultInjector, parse_faults
+    return 0
+
+
+def _detect(case: Case, sensor: SensorModel, fault: str):
+    """(time of the first implausible flag, corners flagged then) with ``fault`` injected."""
+    import uuid
+
+    import can
+
+    from firmware_py import Ecu
+    from sim_plant.closedloop import sil
+    from sim_plant.closedloop.faults import FaultInjector, parse_faults
+    from sim_plant.closedloop.node import DamperDriver, PlantNode
+    from sim_plant.physics.plant import Plant
+
+    plant = Plant(case.road, "mr", dt_s=2.5e-4, record_dt_s=None)
+    node = PlantNode(plant, sensor, DamperDriver())
+    ecu = Ecu(EcuConfig(plausibility=True), matrix=node.sensors.matrix)
+    inj = FaultInjector(parse_faults([fault]), seed=1)
+    seen = []
+
+    def on_cycle(k):
+        inj.on_cycle(k)
+        keys = {f.split(":")[1] for f in ecu.active_faults if f.startswith("sensor_implausible:")}
+        if keys and not seen:
+            seen.append((k / RATE_HZ, keys))
+
+    chan = f"mr-bench-{uuid.uuid4().hex}"
+    with can.Bus(interface="virtual", channel=chan) as pb, can.Bus(interface="virtual", channel=chan) as eb:
+        sil.run(
+            node, pb, case.duration_s, ecu=sil.EmbeddedEcu(ecu, eb), on_cycle=on_cycle, bus_filter=inj.filter
+        )
+    return seen[0] if seen else (None, set())
 
 
 def main(argv=None) -> int:
@@ -184,10 +292,14 @@ def main(argv=None) -> int:
     ap.add_argument("--bands", help="compare switch bands, m/s (comma separated)")
     ap.add_argument("--band", type=float, default=ECU_SWITCH_BAND_MPS, help="switch band of the table")
     ap.add_argument("--plausibility", action="store_true", help="detection and false-alarm figures")
+    ap.add_argument("--filter", action="store_true", help="phase and gain of the accelerometer estimate")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     if args.plausibility:
         return plausibility_main(args.quick)
+    if args.filter:
+        filter_table()
+        return 0
     if args.bands:
         for band in (float(b) for b in args.bands.split(",")):
             names, rows = table(args.quick, band, ["ideal", "ideal+band", "accel"])

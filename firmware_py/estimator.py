@@ -15,8 +15,9 @@ previous design, s/(s + wc)^2; what changes is that the bias lives in its own st
 - it is *kept* across an outage of the corner: after the outage the integrator restarts from the
   last velocity frame (or 0) with the bias already removed, so the bias transient b/(e*wc) does not
   come back (a 0.2 m/s^2 bias gave 0.12 m/s for seconds after every outage before);
-- it starts as a running mean (weight 1/n for the n-th sample until n reaches tau_b/T), so a car
-  that starts still has its bias removed within a few samples instead of the 1/wc transient;
+- it starts as a running time average (until it spans tau_b), so a car that starts still has its
+  bias removed within a few samples instead of the 1/wc transient. (A car that starts moving pays
+  for it: the average then holds the mean of the motion too, a transient that dies with 1/wc.)
 - it is not fed with samples the sensor flagged Saturated (their mean is not the bias).
 
 Gain and phase against the true velocity: gain 1/sqrt((1 + (fb/f)^2)(1 + (fc/f)^2)), lead
@@ -76,6 +77,7 @@ class VelocityEstimator:
         "v",
         "bias_mps2",
         "bias_samples",
+        "bias_time_s",
         "last_accel_mps2",
     )
 
@@ -93,7 +95,8 @@ class VelocityEstimator:
         self._coef: dict[float, tuple[float, float, float]] = {}
         self.v = 0.0
         self.bias_mps2 = 0.0
-        self.bias_samples = 0  # samples in the bias estimate (its running-mean start)
+        self.bias_samples = 0  # samples in the bias estimate
+        self.bias_time_s = 0.0  # time they span (the running-mean start lasts tau_b)
         self.last_accel_mps2: float | None = None
 
     @property
@@ -122,13 +125,19 @@ class VelocityEstimator:
         self.last_accel_mps2 = accel_mps2
         if self.bias_samples == 0 and not saturated:
             self.bias_mps2 = accel_mps2  # the first sample is the best guess there is
-        # the interval's input with the bias known before this sample (centred like the mean)
+        # the interval's input with the bias known before this sample
         self.v = p * self.v + g * (a_mean - self.bias_mps2)
         if not saturated:
-            n = self.bias_samples + 1
-            self.bias_samples = n if n < (1 << 30) else n - 1
-            w = 1.0 / n if 1.0 / n > kb else kb
-            self.bias_mps2 += w * (accel_mps2 - self.bias_mps2)
+            # bias: the time average of the interval means until tau_b of samples, then an EMA
+            # with time constant tau_b (weights by time, so lost frames do not skew it)
+            self.bias_samples += self.bias_samples < (1 << 30)
+            if self.bias_time_s < self.bias_tau_s:
+                self.bias_time_s += dt
+                w = dt / self.bias_time_s
+                w = w if w > kb else kb
+            else:
+                w = kb
+            self.bias_mps2 += w * (a_mean - self.bias_mps2)
         return self.v
 
     def seed(self, velocity_mps: float) -> None:
@@ -149,9 +158,9 @@ def frequency_response(
     g = (1.0 - p) / wc
     kb = 1.0 - math.exp(-2.0 * math.pi * fb * period_s)
     z = cmath.exp(1j * 2.0 * math.pi * f_hz * period_s)
-    # bias: b[k] = (1 - kb) b[k-1] + kb a[k]; the input of interval k is mean(a) - b[k-1]
-    b_over_a = kb / z / (1.0 - (1.0 - kb) / z)
-    u_over_a = (1.0 + 1.0 / z) / 2.0 - b_over_a
+    # interval mean m[k] = (a[k-1] + a[k])/2; bias b[k] = (1 - kb) b[k-1] + kb m[k];
+    # the input of interval k is m[k] - b[k-1]: a first-order high-pass of the mean
+    u_over_a = (1.0 + 1.0 / z) / 2.0 * (1.0 - 1.0 / z) / (1.0 - (1.0 - kb) / z)
     return g * u_over_a / (1.0 - p / z)
 
 

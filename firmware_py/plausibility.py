@@ -134,6 +134,7 @@ class PlausibilityMonitor:
         self._sig = {(c, ax): _Signal() for c in range(4) for ax in ("body", "wheel")}
         self._last_sample: dict[tuple[int, str, str], tuple[float, float]] = {}  # -> (value, time)
         self.residual_mps = 0.0  # low-passed
+        self.peak_residual_mps = 0.0  # largest |residual_mps| so far (the margin to the limit)
         self._over = 0
         self._alarm = False
         self._cycle = 0
@@ -197,6 +198,8 @@ class PlausibilityMonitor:
         if all(bv is not None for bv in body_values) and len(set(kinds)) == 1:
             r = sum(w * bv[1] for w, bv in zip(self.weights, body_values))
             self.residual_mps += self._alpha * (r - self.residual_mps)
+            if abs(self.residual_mps) > self.peak_residual_mps:
+                self.peak_residual_mps = abs(self.residual_mps)
             if abs(self.residual_mps) > RESIDUAL_LIMIT_MPS:
                 self._over += 1
             else:

@@ -30,10 +30,11 @@ ACCEL_FRAMES = tuple(f"SNS_{c}_Accel" for c in ("FL", "FR", "RL", "RR"))
 
 
 def fit(x, t, f_hz=F_HZ) -> complex:
-    """Complex amplitude of the f_hz component (least squares with an offset)."""
+    """Complex amplitude of the f_hz component (least squares with an offset and a slope: the
+    estimator's start transient fades with 1/wc, seconds)."""
     w = 2 * math.pi * f_hz
-    a = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
-    s, c, _ = np.linalg.lstsq(a, x, rcond=None)[0]
+    a = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t), t - t.mean()])
+    s, c, _, _ = np.linalg.lstsq(a, x, rcond=None)[0]
     return complex(s, c)
 
 
@@ -92,13 +93,15 @@ def test_the_estimator_gain_holds_at_sensor_rates_and_frame_loss(rate_hz, phase_
         phase_s=(phase_s, 0.0, phase_s / 2, 0.0),
     )
     faults = [DropRandom(rate=loss, frames=ACCEL_FRAMES)] if loss else []
-    gain, lead, ecu = estimate_vs_truth(sensor, 5.0, faults)
+    # max_counter_jump 3: a frame after one or two lost ones is taken (with 1, each loss also
+    # costs the next frame, and a burst of them makes the corner stale and restarts its integrator)
+    cfg = EcuConfig(input_kinds=("accel",) * 4, plausibility=True, max_counter_jump=3)
+    gain, lead, ecu = estimate_vs_truth(sensor, 5.0, faults, cfg)
     g0, lead0 = expected(1.0 / rate_hz)
     assert gain == pytest.approx(g0, rel=0.01)
     assert lead == pytest.approx(lead0, abs=2.0)
     assert ecu.counters.handler_errors == 0
-    if loss:
-        assert ecu.counters.rejected_total > 0  # frames were lost and the counter jumps seen
+    assert all(c.healthy for c in ecu.corners) and not ecu.active_faults
 
 
 def test_a_2_khz_sensor_is_integrated_at_its_own_period():
