@@ -137,42 +137,47 @@ def figures(case: Case, trace) -> dict[str, float]:
     return out
 
 
-def table(quick: bool, band: float, names=None) -> tuple[list[str], dict]:
+KEYS = ["rms a_g", "rms a_theta", "rms a_phi", "rms F_t1", "peak a_u1"]
+
+
+def table(quick: bool, band: float, names=None) -> bool:
+    """Run every case with every sensor variant and print the table as it goes; True when every
+    accelerometer row meets the goal."""
     variants = sensor_variants(band)
     names = names or list(variants)
-    rows = {}
+    print(f"switch band {band:g} m/s; ratios to ideal velocity sensors with Eq. 5 (1.000 = equal)")
+    print("| case | sensors | " + " | ".join(KEYS) + " | ECU state, flags | goal |")
+    print("|---|---|" + "---|" * len(KEYS) + "---|---|", flush=True)
+    all_ok = True
     for case in cases(quick):
         ref = None
         for v in names:
             sensor, b = variants[v]
             res = run_one(case, sensor, b)
             fig = figures(case, res.trace)
+            ecu = res.ecu
+            flags = ecu.plausibility.counters.detections
             if v == "ideal":
                 ref = fig
-            rows[(case.name, v)] = (fig, ref, res.ecu)
-    return names, rows
-
-
-def print_table(names, rows, band: float) -> bool:
-    keys = ["rms a_g", "rms a_theta", "rms a_phi", "rms F_t1", "peak a_u1"]
-    print(f"switch band {band:g} m/s; ratios to ideal velocity sensors with Eq. 5 (1.000 = equal)")
-    print("| case | sensors | " + " | ".join(keys) + " | ECU state | goal |")
-    print("|---|---|" + "---|" * len(keys) + "---|---|")
-    all_ok = True
-    for (case, v), (fig, ref, ecu) in rows.items():
-        if v == "ideal":
-            cells = [f"{fig[k]:.4g}" for k in keys]
-            print(f"| {case} | ideal (absolute) | " + " | ".join(cells) + f" | {ecu.state.name} | |")
-            continue
-        # a signal the ideal car does not have (roll on a symmetric road) is shown as its value
-        ratios = [fig[k] / ref[k] if ref[k] > ZERO_REF * max(ref.values()) else None for k in keys]
-        ok = all(r is None or abs(r - 1) <= GOAL_RMS for r in ratios[:4]) and ratios[4] <= 1 + GOAL_PEAK
-        if v.startswith("accel"):
-            all_ok &= ok
-        cells = [f"{r:.3f}" if r is not None else f"({fig[k]:.3f})" for r, k in zip(ratios, keys)]
-        print(
-            f"| {case} | {v} | " + " | ".join(cells) + f" | {ecu.state.name} | {'met' if ok else 'NOT met'} |"
-        )
+                cells = [f"{fig[k]:.4g}" for k in KEYS]
+                print(
+                    f"| {case.name} | ideal (absolute) | "
+                    + " | ".join(cells)
+                    + f" | {ecu.state.name}, {flags} | |"
+                )
+                continue
+            # a signal the ideal car does not have (roll on a symmetric road) is shown as its value
+            top = max(ref.values())
+            ratios = [fig[k] / ref[k] if ref[k] > ZERO_REF * top else None for k in KEYS]
+            ok = all(r is None or abs(r - 1) <= GOAL_RMS for r in ratios[:4]) and ratios[4] <= 1 + GOAL_PEAK
+            if v.startswith("accel"):
+                all_ok &= ok
+            cells = [f"{r:.3f}" if r is not None else f"({fig[k]:.3f})" for r, k in zip(ratios, KEYS)]
+            verdict = "met" if ok else "NOT met"
+            print(
+                f"| {case.name} | {v} | " + " | ".join(cells) + f" | {ecu.state.name}, {flags} | {verdict} |",
+                flush=True,
+            )
     return all_ok
 
 
@@ -302,12 +307,10 @@ def main(argv=None) -> int:
         return 0
     if args.bands:
         for band in (float(b) for b in args.bands.split(",")):
-            names, rows = table(args.quick, band, ["ideal", "ideal+band", "accel"])
-            print_table(names, rows, band)
+            table(args.quick, band, ["ideal", "ideal+band", "accel"])
             print()
     else:
-        names, rows = table(args.quick, args.band)
-        ok = print_table(names, rows, args.band)
+        ok = table(args.quick, args.band)
         print(
             f"\ngoal (RMS within {GOAL_RMS:.0%}, wheel peak within {GOAL_PEAK:.0%}) on every accel case: {'met' if ok else 'NOT met'}"
         )
