@@ -55,10 +55,12 @@ RANGE_LIMITS = {
     ("accel", "body"): 30.0,
     ("accel", "wheel"): 500.0,
 }
-#: Fastest plausible change of the signals, per second (m/s^2 for velocity, m/s^3 for accel).
+#: Fastest plausible change of the signals, per second (m/s^2 for velocity, m/s^3 for accel). For
+#: velocity sensors the bound leaves room for their noise (0.02 m/s RMS: about 40 m/s^2 at 4 sigma
+#: between two frames 2 ms apart); what a step smaller than that hides, the residual finds.
 RATE_LIMITS = {
-    ("velocity", "body"): 30.0,
-    ("velocity", "wheel"): 500.0,
+    ("velocity", "body"): 200.0,
+    ("velocity", "wheel"): 2000.0,
     ("accel", "body"): 5000.0,
     ("accel", "wheel"): 200000.0,
 }
@@ -170,13 +172,14 @@ class PlausibilityMonitor:
                     and abs(x - prev[0]) > RATE_LIMITS[(kind, ax)] * dt
                 ):
                     ok = False
+        for ax, x in (("body", body), ("wheel", wheel)):  # a frozen value repeats, used or not
+            s = self._sig[(corner, ax)]
+            s.same_cycles = s.same_cycles + 1 if s.last == x else 0
+            s.last = x
         if ok:
-            for ax, x in (("body", body), ("wheel", wheel)):
-                if now == now:
+            if now == now:
+                for ax, x in (("body", body), ("wheel", wheel)):
                     self._last_sample[(corner, kind, ax)] = (x, now)
-                s = self._sig[(corner, ax)]
-                s.same_cycles = s.same_cycles + 1 if s.last == x else 0
-                s.last = x
         else:
             self.counters.implausible_samples += 1
             self._flag(corner)

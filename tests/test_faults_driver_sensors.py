@@ -16,13 +16,11 @@ from faultloop_support import (
     RMS_END_S,
     SETTLE_S,
     VEL_NAMES,
-    M,
     Probe,
     assert_follows_law,
     assert_no_gap,
     clean_rms,
     clean_trace,
-    law_a,
     passive_rms,
     rms_after_settling,
     run,
@@ -31,7 +29,6 @@ from faultloop_support import (
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from can_dbc.codec import CornerVelocity
 from firmware_py import EcuState
 from sim_plant.closedloop import faults as F
 from sim_plant.closedloop.node import COMMAND_TIMEOUT_S, SensorModel
@@ -129,25 +126,26 @@ def test_sensor_noise_and_bias_cost_and_range():
 
 
 @pytest.mark.parametrize("body,wheel", [(None, None), (0.0, 0.0), (0.4, 0.0)])
-def test_stuck_sensor_with_valid_e2e_is_not_detected_known_limit(body, wheel):
-    """A sensor that keeps sending a plausible constant with good CRC and counter is used: the ECU
-    has no plausibility check across corners or against the model (a known limit)."""
+def test_stuck_sensor_with_valid_e2e_is_detected_and_its_corner_held_at_failsafe(body, wheel):
+    """A sensor that keeps sending a constant with good CRC and counter breaks the rigid-body
+    residual (firmware_py.plausibility); its frozen value isolates it: FL goes to the fail-safe
+    current within 200 ms, flagged SensorImplausible, the other corners keep the law."""
     res, probe = run([F.StuckSensor(corner=0, body=body, wheel=wheel, start_s=0.5)], RMS_END_S)
-    assert res.ecu.counters.rejected_total == 0
     cmds = [(t, cur, mode) for t, cur, mode in probe.commands() if t >= 0.5 - EPS]
-    assert {mode for _, _, mode in cmds} == {EcuState.RUNNING}
-    stuck = M.decode_message(probe.sensor_frames(0)[250][1]).value  # the frame at 0.5 s
-    assert isinstance(stuck, CornerVelocity)
-    held_a = law_a(stuck.body_velocity_mps, stuck.wheel_velocity_mps)
-    assert all(cur[0] == pytest.approx(held_a, abs=LSB_A / 2) for _, cur, _ in cmds)
+    t_det = next(t for t, cur, mode in cmds if mode == EcuState.DEGRADED)
+    assert t_det - 0.5 < 0.2
+    after = [(t, cur, mode) for t, cur, mode in cmds if t >= t_det]
+    assert {mode for _, _, mode in after} == {EcuState.DEGRADED}
+    fs = res.ecu.config.failsafe_current_a
+    assert all(cur[0] == pytest.approx(fs, abs=LSB_A / 2) for _, cur, _ in after)
+    assert res.ecu.active_faults == {"sensor_implausible:FL"}
     for c in (1, 2, 3):
         assert_follows_law(probe, c, 0.05)
     w, w0 = clean_trace().window(SETTLE_S, RMS_END_S), res.trace.window(SETTLE_S, RMS_END_S)
     print(
-        f"\nFL stuck at v_body={stuck.body_velocity_mps:.4f} m/s, v_wheel={stuck.wheel_velocity_mps:.4f} m/s "
-        f"(FL held at {held_a:.4f} A): rms a_g {rms(w0['a_g']):.4f} m/s^2 (clean {rms(w['a_g']):.4f}, "
-        f"{100 * (rms(w0['a_g']) / rms(w['a_g']) - 1):+.1f} %); pitch {rms(w0['a_theta']):.4f} (clean "
-        f"{rms(w['a_theta']):.4f}), roll {rms(w0['a_phi']):.4f} (clean {rms(w['a_phi']):.4f}) rad/s^2"
+        f"\nFL stuck, detected after {1000 * (t_det - 0.5):.0f} ms: rms a_g {rms(w0['a_g']):.4f} m/s^2 (clean "
+        f"{rms(w['a_g']):.4f}); pitch {rms(w0['a_theta']):.4f} (clean {rms(w['a_theta']):.4f}), roll "
+        f"{rms(w0['a_phi']):.4f} (clean {rms(w['a_phi']):.4f}) rad/s^2"
     )
 
 

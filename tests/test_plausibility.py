@@ -97,7 +97,7 @@ def test_a_velocity_jump_faster_than_a_body_can_move_is_implausible():
     mon = P.PlausibilityMonitor(T)
     drive_monitor(mon, 0.1)
     v = rigid(0.1)
-    assert not mon.check_sample(0, "velocity", v[0] + 0.1, 0.0, 0.1)  # 50 m/s^2 in one frame
+    assert not mon.check_sample(0, "velocity", v[0] + 0.5, 0.0, 0.1)  # 250 m/s^2 in one frame
     assert mon.verdict(0) == P.IMPLAUSIBLE and mon.counters.implausible_samples == 1
 
 
