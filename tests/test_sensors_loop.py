@@ -225,3 +225,66 @@ def test_a_lying_accelerometer_with_valid_e2e_is_detected_within_200_ms(fault, c
     for name in corners:
         i = ("FL", "FR", "RL", "RR").index(name)
         assert ecu.setpoints_a[i] == pytest.approx(fs, abs=1e-3)
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["--sensor-rate", "2000"], "whole number of milliseconds"),
+        (["--sensor-phase", "0.001"], "--sensor-phase needs --sensor-rate"),
+        (["--sensor-rate", "1000", "--sensor-phase", "0,0.001"], "one value or four"),
+        (["--sensor-rate", "1000", "--sensor-phase", "x"], "takes numbers"),
+        (["--sensor-rate", "5"], "rate_hz"),
+        (["--switch-band", "0.5"], "control.switch_band_mps"),
+    ],
+)
+def test_sensor_options_misuse_is_one_line_and_exit_2(argv, words, capsys):
+    from sim_plant.cli.main import main
+
+    assert main(["sil", "--duration", "0.1", "--sensor-kind", "accel", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and words in err
+
+
+@pytest.mark.parametrize(
+    "text, kind, values",
+    [
+        ("offset:corner=0,body=0.15,start=1.0", "OffsetSensor", (0.15, 0.0)),
+        ("scale:corner=0,body=1.3,wheel=1.0,start=1.0", "ScaleSensor", (1.3, 1.0)),
+    ],
+)
+def test_offset_and_scale_faults_parse_and_change_only_their_corner(text, kind, values):
+    from can_dbc.codec import CornerAccel
+    from firmware_py.testing import SensorFeed
+
+    spec = parse_faults([text])[0]
+    assert type(spec).__name__ == kind and (spec.body, spec.wheel) == values and spec.start_s == 1.0
+    inj = FaultInjector([spec])
+    feed = SensorFeed()
+    before = [feed.accel(0, 2.0, 10.0, 0.5), feed.accel(1, 2.0, 10.0, 0.5)]
+    assert [m.data for m in inj.filter(before, 0.5)] == [m.data for m in before]  # not active yet
+    after = inj.filter([feed.accel(0, 2.0, 10.0, 1.0), feed.accel(1, 2.0, 10.0, 1.0)], 1.0)
+    v0, v1 = (inj.matrix.decode_message(m) for m in after)
+    assert v0.status.name == "OK" and isinstance(v0.value, CornerAccel)
+    b, w = values
+    expect = (2.0 + b, 10.0 + w) if kind == "OffsetSensor" else (2.0 * b, 10.0 * w)
+    assert (v0.value.body_accel_mps2, v0.value.wheel_accel_mps2) == pytest.approx(expect, abs=2e-3)
+    assert (v1.value.body_accel_mps2, v1.value.wheel_accel_mps2) == pytest.approx((2.0, 10.0), abs=2e-3)
+
+
+def test_a_scaled_value_beyond_the_dbc_range_is_clipped_and_flagged_saturated():
+    from firmware_py.testing import SensorFeed
+
+    inj = FaultInjector(parse_faults(["scale:corner=2,body=100,start=0"]))
+    msg = inj.filter([SensorFeed().accel(2, 1.0, 0.0, 0.0)], 0.0)[0]
+    d = inj.matrix.decode_message(msg)
+    assert d.value.body_accel_mps2 == pytest.approx(
+        inj.matrix.signal("SNS_RL_Accel", "BodyAccel_mps2").maximum
+    )
+    assert d.value.sensor_status == inj.matrix.value_of("SNS_RL_Accel", "SensorStatus", "Saturated")
+
+
+@pytest.mark.parametrize("bad", ["offset:body=0.1", "scale:corner=0,body=nan", "offset:corner=0,gain=2"])
+def test_offset_and_scale_misuse_names_the_problem(bad):
+    with pytest.raises(ValueError, match="fault"):
+        parse_faults([bad])
