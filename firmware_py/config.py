@@ -49,14 +49,15 @@ BIAS_TAU_MIN_S, BIAS_TAU_MAX_S = 0.5, 600.0
 SWITCH_BAND_MAX_MPS = 0.1
 
 
-#: Switch band of the laws in the ECU's default configuration, m/s (chosen by benchmarks/sensors.py,
-#: docs/sensors.md); LawGains alone defaults to 0, the paper's Eq. 5 exactly.
+#: Switch band of the laws in the deployed configuration (deploy/ecu.toml), m/s: chosen by
+#: benchmarks/sensors.py (docs/sensors.md). A bare EcuConfig() keeps LawGains' 0, the paper's Eq. 5
+#: exactly, as `mr-sim sil` and the report do unless told otherwise (--switch-band).
 ECU_SWITCH_BAND_MPS = 0.005
 
 
 def ecu_default_gains() -> LawGains:
-    """The gains of the ECU's default configuration: LawGains with the ECU's switch band."""
-    return LawGains(switch_band_mps=ECU_SWITCH_BAND_MPS)
+    """The gains of a bare EcuConfig(): LawGains() (Eq. 5 exactly)."""
+    return LawGains()
 
 
 class ConfigError(ValueError):
