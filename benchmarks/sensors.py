@@ -222,22 +222,6 @@ def plausibility_main(quick: bool) -> int:
     of stuck, offset and scale faults on the 1.5 Hz road, and the smallest offset detected."""
     from sim_plant.closedloop.faults import FaultInjector, parse_faults
 
-    print("False alarms (corners flagged implausible without a fault), accel and vel-noisy sensors:")
-    total = 0
-    for case in false_alarm_runs(quick):
-        row = []
-        for label, sensor in (
-            ("accel", _accel_model()),
-            ("vel-noisy", SensorModel(velocity_noise_mps=VELOCITY_NOISE_MPS, seed=SENSOR_SEED)),
-        ):
-            res = run_one(case, sensor, ECU_SWITCH_BAND_MPS)
-            c = res.ecu.plausibility.counters
-            total += c.detections
-            row.append(
-                f"{label} {c.detections} (residual max {res.ecu.plausibility.peak_residual_mps:.4f} m/s)"
-            )
-        print(f"  {case.name}: " + ", ".join(row), flush=True)
-    print(f"total false alarms: {total}")
     road = Case("harmonic 1.5 Hz", Harmonic(0.02, 0.02, 1.5, 0.17), 3.0, None)
     print("\nDetection on the 1.5 Hz road, fault at 2.0 s (accelerometers with bias and noise):")
     faults = ["stuck:corner=0,start=2.0", "stuck:corner=3,body=0.0,wheel=0.0,start=2.0"]
@@ -255,6 +239,23 @@ def plausibility_main(quick: bool) -> int:
         t_det, flagged = _detect(road, vel, text)
         when = f"{(t_det - 2.0) * 1000:.0f} ms" if t_det is not None else "not detected in 1 s"
         print(f"  {text}: {when}, flagged {sorted(flagged) if flagged else '-'}", flush=True)
+    print()
+    print("False alarms (corners flagged implausible without a fault), accel and vel-noisy sensors:")
+    total = 0
+    for case in false_alarm_runs(quick):
+        row = []
+        for label, sensor in (
+            ("accel", _accel_model()),
+            ("vel-noisy", SensorModel(velocity_noise_mps=VELOCITY_NOISE_MPS, seed=SENSOR_SEED)),
+        ):
+            res = run_one(case, sensor, ECU_SWITCH_BAND_MPS)
+            c = res.ecu.plausibility.counters
+            total += c.detections
+            row.append(
+                f"{label} {c.detections} (residual max {res.ecu.plausibility.peak_residual_mps:.4f} m/s)"
+            )
+        print(f"  {case.name}: " + ", ".join(row), flush=True)
+    print(f"total false alarms: {total}")
     del FaultInjector, parse_faults
     return 0
 

@@ -356,6 +356,14 @@ def run(args: argparse.Namespace) -> int:
     print(f"  rms a_g {s['rms_a_g']:.4f} m/s^2   peak a_g {s['peak_a_g']:.4f} m/s^2")
     if injector is not None:
         print(f"  faults: {injector.counters.summary()}")
+    mon = res.ecu.plausibility if res.ecu is not None else None
+    if mon is not None:
+        c = mon.counters
+        print(
+            f"  plausibility: {c.detections} corner flags, {c.residual_alarms} residual alarms, "
+            f"{c.implausible_samples} implausible samples, {c.saturated_episodes} saturations; "
+            f"peak residual {mon.peak_residual_mps:.4f} m/s"
+        )
     if args.out:
         print(f"  wrote {len(res.trace)} rows to {args.out}")
     return 0
