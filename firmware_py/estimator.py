@@ -51,6 +51,8 @@ COUNTER_MODULO = 15
 #: Longest gap between two integrated samples, in sensor periods; a longer gap restarts the
 #: integrator (the corner has been silent: its velocity is unknown).
 MAX_GAP_PERIODS = 60
+#: :func:`periods_between` answers at most this (keeps the arithmetic finite on absurd times).
+GAP_CAP_PERIODS = 10**12
 
 
 def periods_between(counter_step: int, elapsed_s: float | None, sample_s: float) -> int:
@@ -61,6 +63,8 @@ def periods_between(counter_step: int, elapsed_s: float | None, sample_s: float)
     if elapsed_s is None or not math.isfinite(elapsed_s) or elapsed_s <= 0 or not sample_s > 0:
         return step
     by_time = elapsed_s / sample_s
+    if not by_time < GAP_CAP_PERIODS:  # a silence of years (or a clock jump): just "very long"
+        return GAP_CAP_PERIODS
     k = round((by_time - step) / COUNTER_MODULO)
     return max(1, step + COUNTER_MODULO * max(k, 0))
 

@@ -133,6 +133,8 @@ def test_seed_gives_a_bumpless_start_then_fades_at_wc():
         (-14, 0.002, 0.002, 1),  # counter difference taken modulo 15
         (1, float("nan"), 0.002, 1),
         (1, -1.0, 0.002, 1),
+        (1, 3.6e305, 0.002, 10**12),  # an absurd time step: capped, no overflow
+        (1, float("inf"), 0.002, 1),  # no usable time: the counter step
     ],
 )
 def test_periods_between_frames_from_the_counter_and_the_clock(step, elapsed_s, sample_s, expected):

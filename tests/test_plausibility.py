@@ -260,3 +260,14 @@ def test_plausibility_off_leaves_a_stuck_sensor_in_use():
     feed = SensorFeed()
     log = run_accel(ecu, feed, 3.5, change=lambda t, a: ([0.0] + a[1:]) if t >= 3.0 else a)
     assert not log[-1][1]
+
+
+def test_an_absurd_time_step_between_accelerometer_frames_is_no_defect():
+    """Found by the fuzz test: frames at t = -3.6e305 s and then 0 s (the gap in sensor periods
+    overflowed a float); the integrator restarts instead."""
+    ecu, feed = accel_ecu()
+    for t in (-3.595386269724632e305, 0.0, 0.002):
+        for c in range(4):
+            ecu.handle(feed.accel(c, 0.0, 0.0, t), t)
+        ecu.tick(t)
+    assert ecu.counters.handler_errors == 0 and not ecu.internal_fault
