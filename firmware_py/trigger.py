@@ -51,13 +51,19 @@ def cycle_due(
     period_us: int,
     margin_us: int,
     gather_window_us: int,
+    min_spacing_us: int = 0,
 ) -> bool:
     """The trigger rule, in integer microseconds. ``corner_sources``: per corner, its sensor
-    sources (``validity.Source``); a source counts while it is not stale or has a fresh frame."""
+    sources (``validity.Source``); a source counts while it is not stale or has a fresh frame.
+    ``min_spacing_us``: sensors faster than the control rate send several bursts per period; only
+    one that comes at least this long after the last cycle triggers one (the others are integrated
+    by the estimator, not given a cycle each)."""
     if last_cycle_us is None or now_us is None or now_us < last_cycle_us:
         return True  # before the first cycle, without a usable time, or when time went backwards
     if timer_due(last_cycle_us, now_us, period_us, margin_us):
         return True
+    if min_spacing_us > 0 and now_us - last_cycle_us < min_spacing_us:
+        return False
     window_us = gather_window_us if gather_window_us > 0 else None
     waiting = False
     for sources in corner_sources:
