@@ -55,14 +55,14 @@ MAX_GAP_PERIODS = 60
 GAP_CAP_PERIODS = 10**12
 
 
-def periods_between(counter_step: int, elapsed_s: float | None, sample_s: float) -> int:
+def periods_between(counter_step: int, elapsed: float | None, sample: float) -> int:
     """Sensor periods between two accepted frames: the counter step (modulo 15), made unambiguous
     with the arrival times when they are known: the count congruent to the step that is nearest
-    to ``elapsed_s / sample_s``. At least 1."""
+    to ``elapsed / sample``, both in one unit (the core passes whole microseconds). At least 1."""
     step = counter_step % COUNTER_MODULO or COUNTER_MODULO
-    if elapsed_s is None or not math.isfinite(elapsed_s) or elapsed_s <= 0 or not sample_s > 0:
+    if elapsed is None or not math.isfinite(elapsed) or elapsed <= 0 or not sample > 0:
         return step
-    by_time = elapsed_s / sample_s
+    by_time = elapsed / sample
     if not by_time < GAP_CAP_PERIODS:  # a silence of years (or a clock jump): just "very long"
         return GAP_CAP_PERIODS
     k = round((by_time - step) / COUNTER_MODULO)

@@ -65,6 +65,10 @@ RATE_LIMITS = {
     ("accel", "body"): 5000.0,
     ("accel", "wheel"): 200000.0,
 }
+#: Design bound of the detection: a stuck, frozen, offset or scaled sensor whose error in the
+#: residual exceeds RESIDUAL_LIMIT_MPS is flagged within this time of the error reaching it and
+#: of the fault (docs/safety.md measures it; benchmarks/sensors.py over the closed loop), s.
+DETECTION_BOUND_S = 0.2
 #: A corner whose sensor flagged Saturated stays at the fail-safe current this long, s.
 SATURATION_HOLD_S = 0.5
 #: A flag clears after this long without a new finding, s.

@@ -135,6 +135,10 @@ def test_seed_gives_a_bumpless_start_then_fades_at_wc():
         (1, -1.0, 0.002, 1),
         (1, 3.6e305, 0.002, 10**12),  # an absurd time step: capped, no overflow
         (1, float("inf"), 0.002, 1),  # no usable time: the counter step
+        (2, 34_000, 2_000, 17),  # in whole microseconds, as the core passes them
+        (2, 4_500, 2_000, 2),
+        (1, 1_000, 1_000, 1),  # 1 kHz
+        (3, 3_000, 1_000, 3),  # two lost frames at 1 kHz
     ],
 )
 def test_periods_between_frames_from_the_counter_and_the_clock(step, elapsed_s, sample_s, expected):
