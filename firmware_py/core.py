@@ -558,6 +558,13 @@ class Ecu:
             s = next((c.sources[k] for k in c.order if c.sources[k].usable), None)
             values.append(None if s is None else (s.kind, s.body_mps))
         self._verdicts = plaus.update(values)
+        for i in plaus.resumed:  # an accelerometer corner after saturation: from the other three
+            c = self._corners[i]
+            s = c.sources.get("accel")
+            v = plaus.rigid_value(i, values)
+            if s is not None and s.est_body is not None and v is not None and values[i] == ("accel", s.body_mps):
+                s.est_body.seed(v)
+                s.body_mps = v
         removed = 0
         for c, v in zip(self._corners, self._verdicts):
             if v is not None:

@@ -83,6 +83,7 @@ class VelocityEstimator:
         "bias_samples",
         "bias_time_s",
         "last_accel_mps2",
+        "last_saturated",
     )
 
     def __init__(self, corner_hz: float, period_s: float, bias_tau_s: float | None = None) -> None:
@@ -102,6 +103,7 @@ class VelocityEstimator:
         self.bias_samples = 0  # samples in the bias estimate
         self.bias_time_s = 0.0  # time they span (the running-mean start lasts tau_b)
         self.last_accel_mps2: float | None = None
+        self.last_saturated = False  # the previous sample was flagged Saturated
 
     @property
     def velocity_mps(self) -> float:
@@ -119,7 +121,7 @@ class VelocityEstimator:
     def step(self, accel_mps2: float, dt_s: float | None = None, *, saturated: bool = False) -> float:
         """Advance by ``dt_s`` (default one period) to the sample ``accel_mps2``; returns the new
         estimate. A ``saturated`` sample is integrated (its sign is right) but does not move the
-        bias estimate."""
+        bias estimate, nor does the next interval (whose mean holds the clipped sample)."""
         dt = self.period_s if dt_s is None else dt_s
         if not (dt > 0 and math.isfinite(dt)):
             dt = self.period_s
@@ -127,11 +129,13 @@ class VelocityEstimator:
         prev = self.last_accel_mps2
         a_mean = accel_mps2 if prev is None else 0.5 * (prev + accel_mps2)
         self.last_accel_mps2 = accel_mps2
+        clipped = saturated or self.last_saturated
+        self.last_saturated = saturated
         if self.bias_samples == 0 and not saturated:
             self.bias_mps2 = accel_mps2  # the first sample is the best guess there is
         # the interval's input with the bias known before this sample
         self.v = p * self.v + g * (a_mean - self.bias_mps2)
-        if not saturated:
+        if not clipped:
             # bias: the time average of the interval means until tau_b of samples, then an EMA
             # with time constant tau_b (weights by time, so lost frames do not skew it)
             self.bias_samples += self.bias_samples < (1 << 30)
@@ -149,6 +153,7 @@ class VelocityEstimator:
         or 0 after an outage). The bias estimate is kept."""
         self.v = velocity_mps if math.isfinite(velocity_mps) else 0.0
         self.last_accel_mps2 = None
+        self.last_saturated = False
 
 
 def frequency_response(

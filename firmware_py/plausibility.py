@@ -29,6 +29,11 @@ which the codec enforces) or changing faster than the signal can (RATE_LIMITS) i
 frame is not used. An accelerometer frame flagged Saturated marks its corner saturated for
 SATURATION_HOLD_S (fail-safe current: the velocity estimate has lost the clipped part; the sample
 is integrated as it is and kept out of the bias estimate); a saturated velocity is used as it is.
+While a corner is saturated the residual is not formed (its estimate is known to be off); when
+the hold ends, :meth:`PlausibilityMonitor.rigid_value` gives the body velocity the other three
+corners imply (the residual solved for that corner), from which the ECU restarts the corner's
+accelerometer estimate (``resumed``), so the clipped part does not linger for the integrator's
+1/wc of seconds and is not taken for a fault of every corner.
 
 Each flagged corner is held at the fail-safe current; a flag clears after CLEAR_S without a new
 finding. Pure Python, time passed in: control cycles, and sample times in integer microseconds
@@ -152,6 +157,8 @@ class PlausibilityMonitor:
         self._implausible_until = [0, 0, 0, 0]  # cycle at which the flag clears (0: not flagged)
         self._saturated_until = [0, 0, 0, 0]
         self._kinds: list[str | None] = [None] * 4
+        #: corners whose saturation hold ended in the last update (their estimate may be restarted)
+        self.resumed: tuple[int, ...] = ()
         self.counters = PlausibilityCounters()
 
     # --- per sample (Ecu._accept) -----------------------------------------------------------
@@ -186,7 +193,10 @@ class PlausibilityMonitor:
             s = self._sig[(corner, ax)]
             s.same_cycles = s.same_cycles + 1 if s.last == x else 0
             s.last = x
-        if ok:
+        if saturated:  # a clipped value is no reference for the next sample's rate
+            for ax in ("body", "wheel"):
+                self._last_sample.pop((corner, kind, ax), None)
+        elif ok:
             if now_us is not None:
                 for ax, x in (("body", body), ("wheel", wheel)):
                     self._last_sample[(corner, kind, ax)] = (x, now_us)
@@ -207,8 +217,11 @@ class PlausibilityMonitor:
         None when the corner has no usable source. Returns per corner None, IMPLAUSIBLE or SATURATED."""
         self._cycle += 1
         kinds = [bv[0] if bv is not None else None for bv in body_values]
-        # rigid-body residual
-        if all(bv is not None for bv in body_values) and len(set(kinds)) == 1:
+        self.resumed = tuple(c for c in range(4) if self._saturated_until[c] == self._cycle)
+        saturated = any(u >= self._cycle for u in self._saturated_until)
+        # rigid-body residual (not while a corner's estimate is known to be off, nor in the cycle
+        # its hold ends: the ECU restarts that estimate from the other three first)
+        if all(bv is not None for bv in body_values) and len(set(kinds)) == 1 and not saturated:
             r = sum(w * bv[1] for w, bv in zip(self.weights, body_values))
             self.residual_mps += self._alpha * (r - self.residual_mps)
             if abs(self.residual_mps) > self.peak_residual_mps:
@@ -235,6 +248,20 @@ class PlausibilityMonitor:
             self.residual_mps = 0.0
             self._over = 0
         return tuple(self.verdict(c) for c in range(4))
+
+    def rigid_value(self, c: int, body_values) -> float | None:
+        """The body value of corner ``c`` that the other three imply (the residual solved for it),
+        None when one of them is missing, of another kind, flagged or saturated."""
+        others = [j for j in range(4) if j != c]
+        if body_values[c] is None or any(
+            body_values[j] is None
+            or body_values[j][0] != body_values[c][0]
+            or self._flagged(j)
+            or self._saturated_until[j] > self._cycle
+            for j in others
+        ):
+            return None
+        return -sum(self.weights[j] * body_values[j][1] for j in others) / self.weights[c]
 
     def _flagged(self, c: int) -> bool:
         return self._implausible_until[c] > self._cycle

@@ -259,6 +259,34 @@ def test_ecu_saturated_accelerometer_holds_its_corner_at_failsafe():
     assert "sensor_saturated:RR" not in ecu.active_faults
 
 
+def test_ecu_a_clipped_spike_on_a_moving_body_is_held_then_the_corner_is_restored_without_alarm():
+    """One FL frame at the DBC's maximum flagged Saturated while the body moves: FL is held for
+    SATURATION_HOLD_S, its estimate is restarted from the other three corners at the end of the
+    hold, and neither the clipped sample (in the rate check, the bias, the integral) nor the lost
+    part of the motion is taken for a fault of any corner afterwards."""
+    ecu, feed = accel_ecu()
+    sat = ecu.matrix.value_of("SNS_FL_Accel", "SensorStatus", "Saturated")
+    a_max = ecu.matrix.signal("SNS_FL_Accel", "BodyAccel_mps2").maximum
+    rng = random.Random(4)
+    t_spike, log, t = 3.0, [], 0.0
+    for _ in range(round(5.0 / T)):
+        acc = [a + rng.gauss(0, 0.02) for a in rigid_accel(t)]
+        for c in range(4):
+            spike = c == 0 and abs(t - t_spike) < T / 2
+            ecu.handle(feed.accel(c, a_max if spike else acc[c], 0.0, t, status=sat if spike else 0), t)
+        for msg in feed.driver_frames(ecu, t):
+            ecu.handle(msg, t)
+        ecu.tick(t)
+        log.append((t, ecu.active_faults))
+        t += T
+    during = {f for tt, f in log if t_spike + T / 2 < tt < t_spike + P.SATURATION_HOLD_S - T}
+    assert during == {frozenset({"sensor_saturated:FL"})}
+    assert all(not f for tt, f in log if tt > t_spike + P.SATURATION_HOLD_S + 2 * T)
+    assert all(not f for tt, f in log if 0.1 < tt < t_spike - T / 2)
+    assert ecu.plausibility.counters.detections == 0 and ecu.plausibility.counters.saturated_episodes == 1
+    assert ecu.counters.rejected_total == 0
+
+
 def test_ecu_an_implausible_value_drops_the_frame_and_counts_it():
     ecu, feed = accel_ecu()
     run_accel(ecu, feed, 0.2)
