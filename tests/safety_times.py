@@ -9,12 +9,14 @@ figures are exact and the same on every machine.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from can_dbc import e2e
-from can_dbc.codec import CornerVelocity, DamperCommand, DiagnosticRequest, default_matrix
+from can_dbc.codec import CornerAccel, CornerVelocity, DamperCommand, DiagnosticRequest, default_matrix
 from firmware_py import Ecu, EcuConfig, EcuState
 from firmware_py import TesterCommand as Cmd
+from firmware_py import plausibility as P
 from firmware_py.runloop import Cadence
 from sim_plant.closedloop.node import DamperDriver
 
@@ -89,6 +91,64 @@ def sensor_fault(kind: str) -> Reaction:
     return Reaction(key, (t_fs - last_good) / 1e3, CFG.sensor_fault_time_ms())
 
 
+def _running_before(b: Bench, t_us: int) -> bool:
+    """The last five commands before ``t_us`` were Running (the fault, not the start, is measured)."""
+    before = [cmd for tc, cmd in b.out if tc < t_us][-5:]
+    return len(before) == 5 and all(cmd.mode == EcuState.RUNNING for cmd in before)
+
+
+#: Body heave of the stuck-sensor case: 0.1 m/s at 1.5 Hz, the fault at its crest (the slowest
+#: phase for the stuck value to part from the motion).
+HEAVE_MPS, HEAVE_HZ = 0.1, 1.5
+
+
+def sensor_implausible() -> Reaction:
+    """Plausibility on; the four corners move with a rigid body heave; from T0 + 20 cycles (the
+    crest) FL keeps sending its value of then, with valid E2E. Measured from the first stuck frame
+    to the first command with FL at the fail-safe current."""
+    b = Bench(CFG.replace(plausibility=True))
+    t_fault = T0_US + 20 * PERIOD_US
+
+    def heave(t_us: int) -> float:
+        return HEAVE_MPS * math.cos(2 * math.pi * HEAVE_HZ * (t_us - t_fault) / 1e6)
+
+    t = T0_US
+    while t < t_fault + 400_000:
+        v = heave(t)
+        b.at(t, b.frame(0, t, heave(t_fault) if t >= t_fault else v))
+        for c in (1, 2, 3):
+            b.at(t, b.frame(c, t, v))
+        t += PERIOD_US
+    t_fs = b.first(t_fault, _fl_failsafe)
+    key = "sensor_implausible:FL"
+    assert key in b.ecu.active_faults and _running_before(b, t_fault)
+    return Reaction(key, (t_fs - t_fault) / 1e3, P.DETECTION_BOUND_S * 1e3)
+
+
+def sensor_saturated() -> Reaction:
+    """Accelerometers on every corner, plausibility on; one FL frame flagged Saturated (at the
+    DBC's maximum) at T0 + 20 cycles. Measured from that frame to the first command with FL at the
+    fail-safe current."""
+    b = Bench(CFG.replace(input_kinds=("accel",) * 4, plausibility=True))
+    sat = M.value_of("SNS_FL_Accel", "SensorStatus", "Saturated")
+    a_max = M.signal("SNS_FL_Accel", "BodyAccel_mps2").maximum
+
+    def frame(c: int, t_us: int, a: float = 0.0, status: int = 0):
+        k = b.counter[c]
+        b.counter[c] = e2e.next_counter(k)
+        return M.message_for(CornerAccel(c, a, 0.0, status), k, t_us / 1e6)
+
+    t, t_sat = T0_US, T0_US + 20 * PERIOD_US
+    while t < t_sat + 20 * PERIOD_US:
+        for c in range(4):
+            b.at(t, frame(c, t, a_max, sat) if (c, t) == (0, t_sat) else frame(c, t))
+        t += PERIOD_US
+    t_fs = b.first(t_sat, _fl_failsafe)
+    key = "sensor_saturated:FL"
+    assert key in b.ecu.active_faults and _running_before(b, t_sat)
+    return Reaction(key, (t_fs - t_sat) / 1e3, (CFG.period_us + CFG.backup_margin_us) / 1e3)
+
+
 def second_sender() -> Reaction:
     """Two injected FL frames (counters last + 1, last + 2) just before the genuine one."""
     b = Bench()
@@ -153,6 +213,8 @@ def all_reactions() -> dict[str, Reaction]:
         ("sensor_lost", lambda: sensor_fault("lost")),
         ("sensor_invalid_crc", lambda: sensor_fault("crc")),
         ("sensor_status_fault", lambda: sensor_fault("status")),
+        ("sensor_implausible", sensor_implausible),
+        ("sensor_saturated", sensor_saturated),
         ("second_sender", second_sender),
         ("second_ecu", second_ecu),
         ("tester_failsafe", tester_failsafe),

@@ -13,7 +13,15 @@ from firmware_py import EcuConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = (ROOT / "docs" / "safety.md").read_text()
-CORE_KEYS = ("sensor_lost:C", "second_sender:C", "second_ecu", "tester_failsafe", "internal_fault")
+CORE_KEYS = (
+    "sensor_lost:C",
+    "sensor_implausible:C",
+    "sensor_saturated:C",
+    "second_sender:C",
+    "second_ecu",
+    "tester_failsafe",
+    "internal_fault",
+)
 
 
 def core_rows() -> dict[str, list[str]]:
