@@ -562,7 +562,12 @@ class Ecu:
             c = self._corners[i]
             s = c.sources.get("accel")
             v = plaus.rigid_value(i, values)
-            if s is not None and s.est_body is not None and v is not None and values[i] == ("accel", s.body_mps):
+            if (
+                s is not None
+                and s.est_body is not None
+                and v is not None
+                and values[i] == ("accel", s.body_mps)
+            ):
                 s.est_body.seed(v)
                 s.body_mps = v
         removed = 0
