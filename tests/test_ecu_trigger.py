@@ -165,3 +165,49 @@ def test_backup_timer_at_its_bound(late_us, due):
     ecu.tick(1.0)
     assert ecu.timer_due(1.0 + late_us / 1e6) is due
     assert ecu.next_deadline_s() == 1.0025
+
+
+class _Fresh:
+    """A source with a fresh frame at ``t_us`` (the attributes the trigger reads)."""
+
+    def __init__(self, t_us: int) -> None:
+        self.stale, self.fresh, self.last_valid_us = False, True, t_us
+
+
+@pytest.mark.parametrize("spacing_us", [0, 1500])
+def test_the_minimum_spacing_holds_a_burst_until_it_is_over_on_both_sides(spacing_us):
+    """Sensors faster than the control rate: a complete burst less than ``min_spacing_us`` after
+    the last cycle triggers none; one at the spacing does; the back-up timer is not held by it."""
+    from firmware_py import trigger
+
+    def due(now_us: int) -> bool:
+        return trigger.cycle_due(
+            [[_Fresh(now_us)] for _ in range(4)],
+            0,
+            now_us,
+            period_us=2000,
+            margin_us=500,
+            gather_window_us=1000,
+            min_spacing_us=spacing_us,
+        )
+
+    assert due(1499) is (spacing_us == 0)
+    assert due(1500)
+    assert due(2500)  # the timer
+
+
+def test_an_ecu_with_1_khz_sensors_runs_one_cycle_per_period_not_one_per_burst():
+    from sim_plant.closedloop.node import sensor_matrix
+
+    m = sensor_matrix(1000.0)
+    ecu, s = Ecu(EcuConfig(), matrix=m), Sensors()
+    assert ecu._min_spacing_us == 2000 - 1000 // 2
+    cycles = 0
+    for k in range(40):  # 40 ms of bursts every 1 ms
+        t = k * 0.001
+        for c in range(4):
+            ecu.handle(s.frame(c), t)
+        if ecu.cycle_due(t):
+            ecu.tick(t)
+            cycles += 1
+    assert cycles == 20
