@@ -76,6 +76,7 @@ def expected(sample_s: float) -> tuple[float, float]:
     return error_vs_integrator(F_HZ, ACCEL_HIGHPASS_HZ, sample_s)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "rate_hz, phase_s, loss",
     [(250.0, 0.0, 0.0), (500.0, 0.0, 0.2), (1000.0, 0.0007, 0.0), (1000.0, 0.0003, 0.1)],
@@ -146,6 +147,7 @@ def test_one_ecu_cycle_per_control_period_with_1_khz_sensors():
     assert res.node.sensors.frames_sent == [1000] * 4
 
 
+@pytest.mark.slow
 def test_after_a_1_s_outage_of_a_still_car_the_bias_does_not_come_back():
     """0.2 m/s^2 bias, car still (flat road), FL silent for 1 s: the velocity estimate's peak
     after the outage stays under 0.02 m/s (it was 0.12 m/s with the filter state reseeded)."""
