@@ -192,10 +192,10 @@ class ActuatorMonitor:
         self, frame_id: int, value: DriverStatus | DriverFaults, counter: int, now_s: float
     ) -> str | None:
         """One DRV frame that the codec found valid; returns the reason when it is dropped."""
-        t = us(now_s)
-        timed = isinstance(t, int)
+        u = us(now_s)
+        t = u if isinstance(u, int) else None  # None: no usable time, frames still counted
         last = self._last_valid_us.get(frame_id)
-        if timed and last is not None and t - last > self._timeout_us[frame_id]:
+        if t is not None and last is not None and t - last > self._timeout_us[frame_id]:
             self._tracker.forget(frame_id)  # after a loss the counter may have wrapped: re-synchronise
         st = self._tracker.update(frame_id, counter)
         if st is e2e.CounterStatus.REPEATED or st is e2e.CounterStatus.INVALID:
@@ -204,19 +204,19 @@ class ActuatorMonitor:
         if st is e2e.CounterStatus.SKIPPED:
             self._counts["rejected_frames"] += 1
             return SKIPPED_COUNTER
-        if timed:
+        if t is not None:
             self._last_valid_us[frame_id] = t
         if isinstance(value, DriverStatus):  # the codec gives DRV_Status frames this type
             self._counts["status_frames"] += 1
             self.last_status = value
-            if timed:
+            if t is not None:
                 self._on_status(value, t)
         else:
             self._counts["faults_frames"] += 1
             self.last_faults = value
             if value.command_timeout:
                 self._counts["command_timeouts"] += 1
-            if timed:
+            if t is not None:
                 self._on_faults(value, t)
         return None
 

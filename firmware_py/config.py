@@ -33,11 +33,15 @@ import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from collections.abc import Iterator
+from typing import TYPE_CHECKING, Any
 
 from can_dbc.codec import CORNERS
 
 from .laws import I_MAX_A, LAW_NAMES, LawGains
+
+if TYPE_CHECKING:
+    from can_dbc.codec import Matrix
 
 #: Input kinds of a corner sensor.
 INPUT_KINDS = ("velocity", "accel", "auto")
@@ -103,7 +107,10 @@ def dbc_control_rate_hz() -> float:
     :meth:`EcuConfig.validate_for` checks the rate against the ECU's own matrix)."""
     from can_dbc.codec import default_matrix
 
-    return 1.0 / default_matrix().cycle_time_s("DMP_Command")
+    cycle_s = default_matrix().cycle_time_s("DMP_Command")
+    if not cycle_s:
+        raise ValueError("the CAN matrix gives DMP_Command no cycle time")
+    return 1.0 / cycle_s
 
 
 @dataclass(frozen=True)
@@ -217,7 +224,7 @@ class EcuConfig:
         the timeout, then at most one back-up timer cycle (period + margin) until the next cycle."""
         return self.sensor_timeout_ms + (self.period_us + self.backup_margin_us) / 1e3
 
-    def validate_for(self, matrix) -> tuple[str, ...]:
+    def validate_for(self, matrix: Matrix) -> tuple[str, ...]:
         """The checks that need the CAN matrix (``matrix``: the ``Matrix`` the ECU runs with).
         Raises :class:`ConfigError` naming the field; returns the warnings of allowed overrides."""
         errors, warnings = _check_matrix(self, matrix)
@@ -456,7 +463,9 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
 # --- validation ------------------------------------------------------------------------------
 
 
-def _range(name: str, x: float, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False):
+def _range(
+    name: str, x: float, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False
+) -> str | None:
     if not isinstance(x, (int, float)) or isinstance(x, bool) or not math.isfinite(x):
         return f"{name}: must be a finite number, got {x!r}"
     if lo is not None and (x <= lo if lo_open else x < lo):
@@ -466,11 +475,11 @@ def _range(name: str, x: float, lo: float | None = None, hi: float | None = None
     return None
 
 
-def _flag(name: str, v: Any):
+def _flag(name: str, v: Any) -> str | None:
     return None if isinstance(v, bool) else f"{name}: must be true or false, got {v!r}"
 
 
-def _check(c: EcuConfig):
+def _check(c: EcuConfig) -> Iterator[str]:
     """Yield one message per invalid field (TOML names); the checks that need no CAN matrix."""
     if c.law not in LAW_NAMES:
         yield f"control.law: must be one of {', '.join(LAW_NAMES)}, got {c.law!r}"
@@ -571,17 +580,18 @@ _VELOCITY_SIGNALS = (("SNS_FL_Velocity", "BodyVelocity_mps"), ("SNS_FL_Velocity"
 SENSOR_MESSAGES = tuple(f"SNS_{c}_{k}" for c in CORNERS for k in ("Velocity", "Accel"))
 
 
-def law_probe_points(matrix) -> list[tuple[float, float]]:
+def law_probe_points(matrix: Matrix) -> list[tuple[float, float]]:
     """(v_body, v_wheel) pairs the law is evaluated at: every combination of each velocity
     signal's DBC minimum, maximum, zero and one LSB either side of zero."""
-    axes = []
+    axes: list[list[float]] = []
     for msg, sig in _VELOCITY_SIGNALS:
         s = matrix.signal(msg, sig)
-        axes.append(sorted({s.minimum, s.maximum, 0.0, s.scale, -s.scale}))
+        ends = {float(v) for v in (s.minimum, s.maximum) if v is not None}
+        axes.append(sorted(ends | {0.0, float(s.scale), -float(s.scale)}))
     return [(b, w) for b in axes[0] for w in axes[1]]
 
 
-def _law_output_error(c: EcuConfig, matrix) -> str | None:
+def _law_output_error(c: EcuConfig, matrix: Matrix) -> str | None:
     from .laws import law_function
 
     law = law_function(c.law)
@@ -601,7 +611,7 @@ def _law_output_error(c: EcuConfig, matrix) -> str | None:
     return None
 
 
-def _check_matrix(c: EcuConfig, matrix) -> tuple[list[str], list[str]]:
+def _check_matrix(c: EcuConfig, matrix: Matrix) -> tuple[list[str], list[str]]:
     """(errors, warnings) of the checks against the CAN matrix the ECU runs with."""
     errors: list[str] = []
     warnings: list[str] = []
@@ -627,7 +637,7 @@ def _check_matrix(c: EcuConfig, matrix) -> tuple[list[str], list[str]]:
             f"per cycle), got {c.slew_rate_a_per_s:g}"
         )
     i_max = matrix.signal("DMP_Command", "CurrentSetpointFL_A").maximum
-    if c.failsafe_current_a > i_max:
+    if i_max is not None and c.failsafe_current_a > i_max:
         errors.append(f"safety.failsafe_current_a: must be <= {i_max:g} (the DBC's setpoint maximum)")
     drv_s = matrix.rx_timeout_s("DMP_Command")
     sensor_cycles = [matrix.cycle_time_s(n) for n in SENSOR_MESSAGES]

@@ -61,10 +61,15 @@ class LawGains:
         return LawGains(**values)
 
 
+#: What a law computes on: a float in the ECU, a numpy array (or a numba scalar) in the simulator.
+Value = Any
+Law = Callable[[Value, Value, LawGains], Value]
+Controller = Callable[[Value, Value], Value]
+
 _EPS_MPS = 1e-3  # regularises v_s/v_rel in the Karnopp law near v_rel = 0
 
 
-def switch(p_mps, q_mps, band_mps: float):
+def switch(p_mps: Value, q_mps: Value, band_mps: float) -> Value:
     """The on/off switch of a law whose switching condition is p*q > 0 (skyhook: p = v_s,
     q = v_s - v_u).
 
@@ -83,7 +88,7 @@ def switch(p_mps, q_mps, band_mps: float):
 # compiles each law from its own code with numba, which cannot call a plain Python helper.
 
 
-def modified_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
+def modified_skyhook(v_body_mps: Value, v_wheel_mps: Value, g: LawGains) -> Value:
     """Eq. 5 of the paper: i = kd*|v_s|^m when v_s*(v_s - v_u) > 0, else 0 (with
     ``switch_band_mps`` > 0 the switch is the ramp of :func:`switch`)."""
     p, q, band = v_body_mps, v_body_mps - v_wheel_mps, g.switch_band_mps
@@ -93,7 +98,7 @@ def modified_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
     return g.kd * abs(v_body_mps) ** g.m * on
 
 
-def onoff_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
+def onoff_skyhook(v_body_mps: Value, v_wheel_mps: Value, g: LawGains) -> Value:
     """Two-state skyhook: i_on when v_s*(v_s - v_u) > 0, else i_off (ramp with a switch band)."""
     p, q, band = v_body_mps, v_body_mps - v_wheel_mps, g.switch_band_mps
     prod = p * q
@@ -102,7 +107,7 @@ def onoff_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
     return g.i_off_a + (g.i_on_a - g.i_off_a) * on
 
 
-def karnopp_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
+def karnopp_skyhook(v_body_mps: Value, v_wheel_mps: Value, g: LawGains) -> Value:
     """Continuous skyhook: the damping c = c_sky*v_s/v_rel that emulates a sky-hook damper,
     mapped to current through the linear model c(i); 0 when the damper cannot help."""
     v_rel = v_body_mps - v_wheel_mps
@@ -112,7 +117,7 @@ def karnopp_skyhook(v_body_mps, v_wheel_mps, g: LawGains):
     return i * on
 
 
-def groundhook(v_body_mps, v_wheel_mps, g: LawGains):
+def groundhook(v_body_mps: Value, v_wheel_mps: Value, g: LawGains) -> Value:
     """Groundhook: i = kd_ground*|v_u|^m when -v_u*(v_s - v_u) > 0 (damper force opposes v_u)."""
     p, q, band = -v_wheel_mps, v_body_mps - v_wheel_mps, g.switch_band_mps
     prod = p * q
@@ -121,19 +126,19 @@ def groundhook(v_body_mps, v_wheel_mps, g: LawGains):
     return g.kd_ground * abs(v_wheel_mps) ** g.m * on
 
 
-def hybrid(v_body_mps, v_wheel_mps, g: LawGains):
+def hybrid(v_body_mps: Value, v_wheel_mps: Value, g: LawGains) -> Value:
     """Hybrid skyhook-groundhook: alpha*skyhook + (1 - alpha)*groundhook."""
     return g.alpha * modified_skyhook(v_body_mps, v_wheel_mps, g) + (1.0 - g.alpha) * groundhook(
         v_body_mps, v_wheel_mps, g
     )
 
 
-def constant(v_body_mps, v_wheel_mps, g: LawGains):
+def constant(v_body_mps: Value, v_wheel_mps: Value, g: LawGains) -> Value:
     """Constant current, whatever the motion (the passive-like reference of an MR car)."""
     return g.constant_a + 0.0 * v_body_mps
 
 
-_LAWS: dict[str, Callable] = {
+_LAWS: dict[str, Law] = {
     "skyhook": modified_skyhook,
     "onoff": onoff_skyhook,
     "karnopp": karnopp_skyhook,
@@ -143,7 +148,7 @@ _LAWS: dict[str, Callable] = {
 }
 
 
-def limit_current(current_a, i_max_a: float = I_MAX_A):
+def limit_current(current_a: Value, i_max_a: float = I_MAX_A) -> Value:
     """Clamp to [0, i_max_a] with arithmetic only (floats and arrays alike), exact for any
     finite demand. A non-finite demand gives NaN: the ECU's output stage treats it as a fault."""
     over = current_a > i_max_a
@@ -151,7 +156,7 @@ def limit_current(current_a, i_max_a: float = I_MAX_A):
     return current_a * inside + i_max_a * over
 
 
-def make_law(name: str, gains: LawGains | None = None) -> Callable:
+def make_law(name: str, gains: LawGains | None = None) -> Controller:
     """A controller ``f(v_body_mps, v_wheel_mps) -> current_a`` clamped to [0, I_MAX_A]."""
     try:
         law = _LAWS[name]
@@ -159,7 +164,7 @@ def make_law(name: str, gains: LawGains | None = None) -> Callable:
         raise ValueError(f"unknown control law {name!r}; choose one of {', '.join(LAW_NAMES)}") from None
     g = gains if gains is not None else LawGains()
 
-    def controller(v_body_mps, v_wheel_mps):
+    def controller(v_body_mps: Value, v_wheel_mps: Value) -> Value:
         return limit_current(law(v_body_mps, v_wheel_mps, g))
 
     controller.law_name = name  # type: ignore[attr-defined]
@@ -167,7 +172,7 @@ def make_law(name: str, gains: LawGains | None = None) -> Callable:
     return controller
 
 
-def law_function(name: str) -> Callable:
+def law_function(name: str) -> Law:
     """The raw law function of that name (unclamped), e.g. for compiling into a kernel."""
     try:
         return _LAWS[name]

@@ -138,7 +138,7 @@ class Cadence:
         missed = 0
         while d is not None and us(t - d) >= 0:
             if len(cycles) >= self.max_catch_up:
-                missed = us(t - d) // us(self._timer_after(0.0)) + 1  # the deadlines left
+                missed = int(us(t - d) // us(self._timer_after(0.0))) + 1  # the deadlines left
                 break
             cycles.append(d)
             d = self._timer_after(d)

@@ -13,9 +13,13 @@ monotonic clock live and a log's wall-clock stamps in a replay decide alike.
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .validity import Source
 
 
-def us(dt: float):
+def us(dt: float) -> int | float:
     """A duration in whole microseconds. Times compared through it decide the same way whatever
     the clock's epoch, as long as they lie on a microsecond grid, which the shell and the logs keep."""
     x = dt * 1e6
@@ -44,7 +48,7 @@ def timer_due(last_cycle_us: int | None, now_us: int, period_us: int, margin_us:
 
 
 def cycle_due(
-    corner_sources: Iterable,
+    corner_sources: Iterable[Iterable[Source]],
     last_cycle_us: int | None,
     now_us: int | None,
     *,

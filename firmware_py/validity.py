@@ -19,10 +19,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
 from can_dbc.codec import FrameStatus
 
 from .estimator import VelocityEstimator
+
+if TYPE_CHECKING:
+    from .config import EcuConfig
 
 # Reasons a frame is dropped (keys of the rejected-frame counters).
 UNKNOWN_ID = "unknown_id"  # not a frame of the matrix, or an extended ID
@@ -191,9 +195,10 @@ class Corner:
         "intrusion_until_us",
     )
 
-    def __init__(self, index: int, input_kind: str, prefer: str, cfg) -> None:
+    def __init__(self, index: int, input_kind: str, prefer: str, cfg: EcuConfig) -> None:
         self.index = index
         self.input_kind = input_kind
+        self.order: tuple[str, ...]
         if input_kind == "auto":
             self.order = (prefer, "accel" if prefer == "velocity" else "velocity")
         else:
