@@ -43,6 +43,7 @@ as the core keeps them (no clock, no numpy).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 
 #: Weights of the rigid-body residual, FL FR RL RR (any rectangle of sensor points).
 RESIDUAL_SIGNS = (1.0, -1.0, -1.0, 1.0)
@@ -84,8 +85,12 @@ RATE_GAP_PERIODS = 10
 IMPLAUSIBLE = "implausible"
 SATURATED = "saturated"
 
+Vec3 = tuple[float, float, float]
+#: per corner (kind, body value the law would use), or None when the corner has no usable source
+BodyValues = Sequence[tuple[str, float] | None]
 
-def residual_weights(points) -> tuple[float, ...]:
+
+def residual_weights(points: Iterable[tuple[float, float]]) -> tuple[float, ...]:
     """The residual weights n for four sensor points ((x_i, y_i), the corner's pitch and roll arms):
     n orthogonal to (1,1,1,1), (x_i), (y_i), scaled so that the largest |n_i| is 1. Cofactors of
     the 3x4 matrix [1; x; y]: n_i = (-1)^i det(minor without column i)."""
@@ -93,7 +98,7 @@ def residual_weights(points) -> tuple[float, ...]:
     if len(cols) != 4:
         raise ValueError("four sensor points")
 
-    def det3(a, b, c):
+    def det3(a: Vec3, b: Vec3, c: Vec3) -> float:
         return (
             a[0] * (b[1] * c[2] - b[2] * c[1])
             - b[0] * (a[1] * c[2] - a[2] * c[1])
@@ -103,7 +108,7 @@ def residual_weights(points) -> tuple[float, ...]:
     n = []
     for i in range(4):
         rest = [cols[j] for j in range(4) if j != i]
-        n.append((-1.0) ** i * det3(*rest))
+        n.append((-1.0) ** i * det3(rest[0], rest[1], rest[2]))
     top = max(abs(v) for v in n)
     if top == 0:
         raise ValueError("the sensor points do not determine the body (collinear)")
@@ -141,7 +146,10 @@ class PlausibilityMonitor:
         self.period_us = period_us
         period_s = period_us / 1e6
         self.weights = tuple(weights)
-        n = lambda s: max(1, round(s / period_s))  # noqa: E731
+
+        def n(s: float) -> int:
+            return max(1, round(s / period_s))
+
         self._persist = n(RESIDUAL_PERSIST_S)
         self._freeze = n(FREEZE_S)  # in samples at the control rate
         self._clear = n(CLEAR_S)
@@ -212,7 +220,7 @@ class PlausibilityMonitor:
         self._saturated_until[corner] = self._cycle + 1 + self._sat_hold
 
     # --- per cycle (Ecu._tick) --------------------------------------------------------------
-    def update(self, body_values) -> tuple[str | None, ...]:
+    def update(self, body_values: BodyValues) -> tuple[str | None, ...]:
         """One control cycle. ``body_values``: per corner (kind, body value the law would use) or
         None when the corner has no usable source. Returns per corner None, IMPLAUSIBLE or SATURATED."""
         self._cycle += 1
@@ -221,8 +229,9 @@ class PlausibilityMonitor:
         saturated = any(u >= self._cycle for u in self._saturated_until)
         # rigid-body residual (not while a corner's estimate is known to be off, nor in the cycle
         # its hold ends: the ECU restarts that estimate from the other three first)
-        if all(bv is not None for bv in body_values) and len(set(kinds)) == 1 and not saturated:
-            r = sum(w * bv[1] for w, bv in zip(self.weights, body_values))
+        known = [bv for bv in body_values if bv is not None]
+        if len(known) == len(body_values) and len(set(kinds)) == 1 and not saturated:
+            r = sum(w * bv[1] for w, bv in zip(self.weights, known))
             self.residual_mps += self._alpha * (r - self.residual_mps)
             if abs(self.residual_mps) > self.peak_residual_mps:
                 self.peak_residual_mps = abs(self.residual_mps)
@@ -249,19 +258,20 @@ class PlausibilityMonitor:
             self._over = 0
         return tuple(self.verdict(c) for c in range(4))
 
-    def rigid_value(self, c: int, body_values) -> float | None:
+    def rigid_value(self, c: int, body_values: BodyValues) -> float | None:
         """The body value of corner ``c`` that the other three imply (the residual solved for it),
         None when one of them is missing, of another kind, flagged or saturated."""
         others = [j for j in range(4) if j != c]
-        if body_values[c] is None or any(
-            body_values[j] is None
-            or body_values[j][0] != body_values[c][0]
-            or self._flagged(j)
-            or self._saturated_until[j] > self._cycle
-            for j in others
-        ):
+        mine = body_values[c]
+        if mine is None:
             return None
-        return -sum(self.weights[j] * body_values[j][1] for j in others) / self.weights[c]
+        values = []
+        for j in others:
+            bv = body_values[j]
+            if bv is None or bv[0] != mine[0] or self._flagged(j) or self._saturated_until[j] > self._cycle:
+                return None
+            values.append(self.weights[j] * bv[1])
+        return -sum(values) / self.weights[c]
 
     def _flagged(self, c: int) -> bool:
         return self._implausible_until[c] > self._cycle
