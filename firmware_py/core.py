@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
 from can_dbc import e2e
 from can_dbc.codec import (
@@ -39,6 +40,7 @@ from can_dbc.codec import (
     CornerAccel,
     CornerVelocity,
     DamperCommand,
+    DiagnosticRequest,
     EcuFaults,
     EcuStatus,
     FrameStatus,
@@ -56,6 +58,11 @@ from .laws import law_function
 from .output import OutputLimits, setpoint_raw
 from .plausibility import IMPLAUSIBLE, PlausibilityMonitor
 from .states import LAW_CODES, EcuCounters, EcuState, TesterCommand, usable_sensor_status
+
+if TYPE_CHECKING:
+    import can
+
+    from .laws import Law, LawGains, Value
 
 __all__ = ["Ecu", "EcuCounters", "EcuState", "LAW_CODES", "TesterCommand"]
 
@@ -76,16 +83,16 @@ _BUS_FAULT_KEYS = {
 IMPLAUSIBLE_VALUE = "implausible_value"
 
 
-def _body_wheel(value) -> tuple[float, float]:
-    if type(value) is CornerVelocity:
+def _body_wheel(value: CornerVelocity | CornerAccel) -> tuple[float, float]:
+    if isinstance(value, CornerVelocity):
         return value.body_velocity_mps, value.wheel_velocity_mps
     return value.body_accel_mps2, value.wheel_accel_mps2
 
 
-def _bind(raw_law, gains):
+def _bind(raw_law: Law, gains: LawGains) -> Callable[[float, float], float]:
     """The raw (unclamped) law with its gains: the output stage clamps, exactly, in LSBs."""
 
-    def law(v_body_mps: float, v_wheel_mps: float) -> float:
+    def law(v_body_mps: float, v_wheel_mps: float) -> Value:
         return raw_law(v_body_mps, v_wheel_mps, gains)
 
     return law
@@ -201,7 +208,7 @@ class Ecu:
         self._ignored[reason] = self._ignored.get(reason, 0) + 1
 
     # --- input --------------------------------------------------------------------------------
-    def handle(self, msg, now: float) -> None:
+    def handle(self, msg: can.Message, now: float) -> None:
         """Check one received frame and take it in (or count why not). Never raises."""
         try:
             self._handle(msg, trigger.time_us(now))
@@ -210,12 +217,12 @@ class Ecu:
             self._fault_active = self._fault_latched = True
             self._fault_free_run = 0
 
-    def _handle(self, msg, now_us: int | None) -> None:
+    def _handle(self, msg: can.Message, now_us: int | None) -> None:
         dec = self.matrix.decode_message(msg)
         status = dec.status
         if status is not FrameStatus.OK:
             hit = (
-                self._source_of_id.get(getattr(msg, "arbitration_id", None))
+                self._source_of_id.get(getattr(msg, "arbitration_id", -1))
                 if status not in (FrameStatus.UNKNOWN_ID, FrameStatus.NOT_DATA)
                 else None
             )
@@ -271,7 +278,9 @@ class Ecu:
         else:
             self._ignore(V.IGNORED_NOT_INPUT)
 
-    def _counter_ok(self, st: e2e.CounterStatus, corner, src, allow_skip: bool = False) -> bool:
+    def _counter_ok(
+        self, st: e2e.CounterStatus, corner: V.Corner | None, src: V.Source | None, allow_skip: bool = False
+    ) -> bool:
         if st is e2e.CounterStatus.REPEATED:
             self._reject(V.REPEATED_COUNTER, corner, src)
             return False
@@ -311,7 +320,13 @@ class Ecu:
         return now_us < until_us
 
     def _accept(
-        self, corner: V.Corner, src: V.Source, value, now_us: int | None, counter: int, sample_us: int
+        self,
+        corner: V.Corner,
+        src: V.Source,
+        value: CornerVelocity | CornerAccel,
+        now_us: int | None,
+        counter: int,
+        sample_us: int,
     ) -> None:
         if type(value) is CornerVelocity:
             src.body_mps = value.body_velocity_mps
@@ -319,13 +334,17 @@ class Ecu:
         elif type(value) is CornerAccel:
             # integrate over the true interval: counter step x the frame's DBC cycle time
             eb, ew = src.est_body, src.est_wheel
+            assert eb is not None and ew is not None  # an accelerometer source has its estimators
             dt_s = None
             if src.stale and src.good_run == 0 or src.last_counter is None:
                 # cold start of the integrator: from the last velocity frame if there is one
                 vel = corner.sources.get("velocity")
-                known = vel is not None and vel.frames > 0
-                eb.seed(vel.body_mps if known else 0.0)
-                ew.seed(vel.wheel_mps if known else 0.0)
+                if vel is not None and vel.frames > 0:
+                    eb.seed(vel.body_mps)
+                    ew.seed(vel.wheel_mps)
+                else:
+                    eb.seed(0.0)
+                    ew.seed(0.0)
             else:
                 last_us = src.last_sample_us
                 elapsed_us = None if last_us is None or now_us is None else now_us - last_us
@@ -345,7 +364,7 @@ class Ecu:
         src.frames += 1
         src.last_valid_us = now_us  # None (no time): the next cycle's time
 
-    def _tester(self, req) -> None:
+    def _tester(self, req: DiagnosticRequest) -> None:
         """TST_Command is not authenticated (E2E P01 protects against faults, not against a
         sender): it may only move the ECU towards safety. ReleaseFailSafe and ResetCounters are
         refused and counted; the diagnostic interface calls :meth:`release_failsafe` and
@@ -394,6 +413,8 @@ class Ecu:
 
     def _take_config(self) -> None:
         cfg, self._next_config = self._next_config, None
+        if cfg is None:
+            return
         self.config = cfg
         self._law = _bind(law_function(cfg.law), cfg.gains)
         self.limits = OutputLimits.from_signal(
@@ -447,7 +468,7 @@ class Ecu:
             if duration_s > self.config.period_s:
                 self._overruns += 1
 
-    def tick(self, now: float) -> list:
+    def tick(self, now: float) -> list[can.Message]:
         """One control cycle at time ``now``: [DMP_Command] or [DMP_Command, ECU_Status]."""
         self._backlog = False  # frames read after this cycle are live again
         try:
@@ -460,7 +481,7 @@ class Ecu:
             self._raw = [self._fs_raw] * 4
             return [self._command_message(now)]
 
-    def _tick(self, now: float) -> list:
+    def _tick(self, now: float) -> list[can.Message]:
         if self._next_config is not None:
             self._take_config()
         cfg = self.config
@@ -516,11 +537,11 @@ class Ecu:
             fault = False
             law, lim, prev = self._law, self.limits, self._raw
             for c in self._corners:
-                s = c.active
-                if s is None:
+                a = c.active
+                if a is None:
                     continue
                 try:
-                    r = setpoint_raw(law(s.body_mps, s.wheel_mps), prev[c.index], lim)
+                    r = setpoint_raw(law(a.body_mps, a.wheel_mps), prev[c.index], lim)
                 except Exception:  # e.g. OverflowError from a power: an internal fault
                     r = None
                 if r is None:
@@ -571,8 +592,8 @@ class Ecu:
                 s.est_body.seed(v)
                 s.body_mps = v
         removed = 0
-        for c, v in zip(self._corners, self._verdicts):
-            if v is not None:
+        for c, verdict in zip(self._corners, self._verdicts):
+            if verdict is not None:
                 c.invalid_since_status = True
                 if c.active is not None:
                     c.active = None
@@ -584,18 +605,27 @@ class Ecu:
         return due
 
     # --- output -------------------------------------------------------------------------------
-    def _command_message(self, now: float):
+    def _command_message(self, now: float) -> can.Message:
         lsb = self.limits.lsb_a
-        cmd = DamperCommand(tuple(r * lsb for r in self._raw), int(self._state), self._input_counter)
+        raw = self._raw
+        cmd = DamperCommand(
+            (raw[0] * lsb, raw[1] * lsb, raw[2] * lsb, raw[3] * lsb), int(self._state), self._input_counter
+        )
         msg = self.matrix.message_for(cmd, self._cmd_counter, now if now == now else 0.0)
         self._cmd_counter = e2e.next_counter(self._cmd_counter)
         return msg
 
-    def _status_message(self, now: float):
+    def _status_message(self, now: float) -> can.Message:
+        fl, fr, rl, rr = self._corners
         st = EcuStatus(
             int(self._state),
-            tuple(self._stale(c) for c in self._corners),
-            tuple(c.invalid_since_status for c in self._corners),
+            (self._stale(fl), self._stale(fr), self._stale(rl), self._stale(rr)),
+            (
+                fl.invalid_since_status,
+                fr.invalid_since_status,
+                rl.invalid_since_status,
+                rr.invalid_since_status,
+            ),
             LAW_CODES.get(self.config.law, 0),
             self._fault_active or self._fault_latched,
             self._forced,
@@ -624,10 +654,11 @@ class Ecu:
             return self._fault_code["SensorInvalid"]
         return self._fault_code["None"]
 
-    def _faults_message(self, now: float):
+    def _faults_message(self, now: float) -> can.Message:
+        a, b, c, d = (self._corner_fault(x) for x in self._corners)
         fl = EcuFaults(
             self._bus_state,
-            tuple(self._corner_fault(c) for c in self._corners),  # type: ignore[arg-type]
+            (a, b, c, d),
             self._second_ecu,
             self._actuator.any_fault,
             self._missed_cycles,
@@ -636,7 +667,7 @@ class Ecu:
         self._faults_counter = e2e.next_counter(self._faults_counter)
         return msg
 
-    def sends_id(self, frame_id) -> bool:
+    def sends_id(self, frame_id: int) -> bool:
         """``frame_id`` is one of the IDs this ECU sends (DMP_Command, ECU_Status, ECU_Faults). On
         a live bus a frame with one of them is another sender's (:meth:`handle` takes it as the
         fault ``second_ecu``); in a recorded log it is the recorded ECU's output, which a replay
@@ -713,7 +744,7 @@ class Ecu:
     def bus_state(self) -> int:
         return self._bus_state
 
-    def shutdown(self, now: float) -> list:
+    def shutdown(self, now: float) -> list[can.Message]:
         """The last frame before stopping: DMP_Command at the fail-safe current, FailSafe mode."""
         self._state = EcuState.FAILSAFE
         self._raw = [self._fs_raw] * 4
