@@ -5,9 +5,9 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-# mypy over these packages in `make typecheck` (and so in `make test`); can_dbc and firmware_py are
-# configured strict in pyproject.toml and join the list once they pass.
-TYPECHECK ?= sim_plant
+# mypy over these packages in `make typecheck` (and so in `make test`): can_dbc and firmware_py
+# strict, sim_plant with the settings of pyproject.toml.
+TYPECHECK ?= can_dbc firmware_py sim_plant
 
 .PHONY: demo test test-fast lint typecheck bench docs-check clean
 
