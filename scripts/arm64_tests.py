@@ -4,15 +4,21 @@
 
 The rule, read from the sources (ast, nothing is imported or run):
 
-- a test module is left out when it, or a helper module of tests/ it imports, imports numpy,
-  scipy, numba, matplotlib or sim_plant: the gateway install has none of them;
-- in the modules kept, a test is deselected when it starts a process (it names ``subprocess``,
-  ``multiprocessing``, ``os.fork``/``os.exec*`` or ``sys.executable``, itself or through a
-  module-level function or fixture of its module): under qemu-user without binfmt_misc the
-  emulated interpreter cannot start another ARM program;
+- a test module is left out when it, a helper module of tests/ it imports, or a script of
+  scripts/ it loads by file name (``ROOT / "scripts" / "check_docs.py"``) imports numpy, scipy,
+  numba, matplotlib or sim_plant: the gateway install has none of them;
+- in the modules kept, a test is deselected when it starts a process, itself or through a
+  module-level function, class or fixture of its module: it names ``subprocess``,
+  ``multiprocessing``, ``os.fork``/``os.exec*`` or ``sys.executable``; or a function or class of
+  the package that does (``firmware_py.logwriter.LogProcess``); or it passes the package's CLI an
+  option under which the CLI starts one (``mr-ecu run --log``, found as an option whose value
+  guards such a call). Under qemu-user without binfmt_misc the emulated interpreter cannot start
+  another ARM program;
+- likewise a test is deselected when it starts a thread (``threading.Thread``/``Timer``, a thread
+  pool): a thread beside the run loop is judged by the wall clock (the sensors' period, staleness
+  and start-up timeouts, answer timeouts, joins in seconds), which emulation is too slow and too
+  uneven for;
 - tests marked ``vcan`` are left out by the marker (-m "not vcan"), as on the host;
-- WALL_CLOCK names the tests that judge a thread by wall-clock time (they feed frames with real
-  pauses and wait a fixed number of seconds for an answer), which emulation is too slow for;
 - HOST_ONLY names the modules that test host tools rather than the package (the wheel guard runs
   pip on the host against the package index).
 
@@ -27,13 +33,14 @@ from pathlib import Path
 
 NOT_ON_GATEWAY = {"numpy", "scipy", "numba", "matplotlib", "sim_plant"}
 HOST_ONLY = {"test_gateway_wheels": "tests the host's wheel guard (pip download against the index)"}
-WALL_CLOCK = {
-    "test_ecu_runloop.py::test_stop_from_another_thread_sends_the_failsafe_frame": (
-        "feeds a run loop thread one cycle per 0.5 s recv and needs Running within 10 s of wall clock"
-    ),
-}
+#: the package's sources, searched for what starts a process (folders of the checkout)
+PACKAGES = ("firmware_py", "can_dbc")
 PROCESS_NAMES = {"subprocess", "multiprocessing"}
 PROCESS_ATTRS = {("sys", "executable"), ("os", "fork"), ("os", "execv"), ("os", "execvp"), ("os", "spawnv")}
+THREAD_NAMES = {"Thread", "Timer", "ThreadPoolExecutor"}
+THREAD_ATTRS = {("threading", "Thread"), ("threading", "Timer"), ("futures", "ThreadPoolExecutor")}
+STARTS_A_PROCESS = "starts a process"
+STARTS_A_THREAD = "starts a thread, judged by the wall clock"
 
 
 def _imports(tree: ast.AST) -> set[str]:
@@ -46,14 +53,32 @@ def _imports(tree: ast.AST) -> set[str]:
     return out
 
 
-def _starts_processes(node: ast.AST) -> bool:
+def _starts_processes(node: ast.AST, starters: frozenset[str] = frozenset()) -> bool:
+    """``node`` names a way to start a process, or one of ``starters`` (the package's)."""
     for n in ast.walk(node):
-        if isinstance(n, ast.Name) and n.id in PROCESS_NAMES:
+        if isinstance(n, ast.Name) and (n.id in PROCESS_NAMES or n.id in starters):
+            return True
+        if isinstance(n, ast.Attribute):
+            if n.attr in starters:
+                return True
+            if isinstance(n.value, ast.Name):
+                if (n.value.id, n.attr) in PROCESS_ATTRS or n.value.id in PROCESS_NAMES:
+                    return True
+    return False
+
+
+def _starts_threads(node: ast.AST) -> bool:
+    for n in ast.walk(node):
+        if isinstance(n, ast.Name) and n.id in THREAD_NAMES:
             return True
         if isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name):
-            if (n.value.id, n.attr) in PROCESS_ATTRS or n.value.id in PROCESS_NAMES:
+            if (n.value.id, n.attr) in THREAD_ATTRS:
                 return True
     return False
+
+
+def _strings(node: ast.AST) -> set[str]:
+    return {n.value for n in ast.walk(node) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
 
 
 def _names_used(node: ast.AST) -> set[str]:
@@ -61,6 +86,87 @@ def _names_used(node: ast.AST) -> set[str]:
     if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
         used.update(a.arg for a in node.args.args)  # fixtures by parameter name
     return used
+
+
+def _closure(defs: dict[str, ast.AST], marked: set[str]) -> set[str]:
+    """``marked`` and every def of ``defs`` that uses one of them, by name, transitively."""
+    marked = set(marked)
+    changed = True
+    while changed:
+        changed = False
+        for name, d in defs.items():
+            if name not in marked and _names_used(d) & marked:
+                marked.add(name)
+                changed = True
+    return marked
+
+
+def _is_test(name: str, node: ast.AST) -> bool:
+    """A test function pytest collects (not a fixture that happens to be named test...)."""
+    fixture = any("fixture" in ast.unparse(d) for d in getattr(node, "decorator_list", ()))
+    return (
+        name.startswith("test") and isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and not fixture
+    )
+
+
+def _top_defs(tree: ast.Module) -> dict[str, ast.AST]:
+    return {
+        n.name: n for n in tree.body if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef)
+    }
+
+
+def _package_trees(root: Path) -> list[ast.Module]:
+    return [
+        ast.parse(p.read_text(), str(p))
+        for pkg in PACKAGES
+        if (root / pkg).is_dir()
+        for p in sorted((root / pkg).rglob("*.py"))
+    ]
+
+
+def package_starters(trees: list[ast.Module]) -> frozenset[str]:
+    """Names of the package's module-level functions and classes that start a process themselves
+    (not their callers: the CLI's commands are judged by their options, ``process_options``)."""
+    return frozenset(name for tree in trees for name, d in _top_defs(tree).items() if _starts_processes(d))
+
+
+def process_options(trees: list[ast.Module], starters: frozenset[str]) -> set[str]:
+    """Command-line options (``--log``) of the package under which it starts a process: an
+    ``args.NAME`` (or a variable assigned from it) in the condition of an ``if`` whose body does."""
+    options = set()
+    for tree in trees:
+        for fn in ast.walk(tree):
+            if not isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef):
+                continue
+            alias = {}  # variable -> args attribute it was assigned from
+            for n in ast.walk(fn):
+                if isinstance(n, ast.Assign) and isinstance(n.value, ast.Attribute):
+                    v = n.value
+                    if isinstance(v.value, ast.Name) and v.value.id == "args":
+                        alias.update((t.id, v.attr) for t in n.targets if isinstance(t, ast.Name))
+            for n in ast.walk(fn):
+                if not isinstance(n, ast.If) or not any(_starts_processes(b, starters) for b in n.body):
+                    continue
+                for m in ast.walk(n.test):
+                    if (
+                        isinstance(m, ast.Attribute)
+                        and isinstance(m.value, ast.Name)
+                        and m.value.id == "args"
+                    ):
+                        options.add("--" + m.attr.replace("_", "-"))
+                    elif isinstance(m, ast.Name) and m.id in alias:
+                        options.add("--" + alias[m.id].replace("_", "-"))
+    return options
+
+
+def _script_imports(tree: ast.AST, scripts_dir: Path) -> dict[str, set[str]]:
+    """Scripts of scripts_dir a test module loads by file name -> their imports."""
+    out = {}
+    for name in sorted(_strings(tree)):
+        if name.endswith(".py") and "/" not in name and (scripts_dir / name).is_file():
+            path = scripts_dir / name
+            out[name] = _imports(ast.parse(path.read_text(), str(path)))
+    return out
 
 
 def heavy_modules(tests_dir: Path) -> dict[str, str]:
@@ -72,6 +178,16 @@ def heavy_modules(tests_dir: Path) -> dict[str, str]:
         for name, imps in direct.items()
         if imps & NOT_ON_GATEWAY
     }
+    scripts_dir = tests_dir.parent / "scripts"
+    for name, tree in trees.items():
+        if name in heavy:
+            continue
+        for script, imps in _script_imports(tree, scripts_dir).items():
+            if imps & NOT_ON_GATEWAY:
+                heavy[name] = (
+                    f"loads scripts/{script}, which imports {', '.join(sorted(imps & NOT_ON_GATEWAY))}"
+                )
+                break
     changed = True
     while changed:  # through the helper modules of tests/
         changed = False
@@ -85,35 +201,38 @@ def heavy_modules(tests_dir: Path) -> dict[str, str]:
     return heavy
 
 
-def process_tests(path: Path) -> list[str]:
-    """Names of the test functions of a module that start a process."""
+def unrunnable_tests(
+    path: Path, starters: frozenset[str] = frozenset(), options: frozenset[str] = frozenset()
+) -> dict[str, str]:
+    """Test functions of a module that start a process or a thread -> which of the two."""
     tree = ast.parse(path.read_text(), str(path))
-    defs = {
-        n.name: n for n in tree.body if isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef)
-    }
-    spawning = {name for name, d in defs.items() if _starts_processes(d)}
-    changed = True
-    while changed:
-        changed = False
-        for name, d in defs.items():
-            if name not in spawning and _names_used(d) & spawning:
-                spawning.add(name)
-                changed = True
-    return sorted(name for name in spawning if name.startswith("test"))
+    defs = _top_defs(tree)
+    spawning = {name for name, d in defs.items() if _starts_processes(d, starters) or _strings(d) & options}
+    spawning = _closure(defs, spawning)
+    threading_ = _closure(defs, {name for name, d in defs.items() if _starts_threads(d)}) - spawning
+    out = {name: STARTS_A_PROCESS for name in spawning if _is_test(name, defs[name])}
+    out.update((name, STARTS_A_THREAD) for name in threading_ if _is_test(name, defs[name]))
+    return dict(sorted(out.items()))
 
 
-def selection(tests_dir: Path) -> tuple[list[Path], list[str], dict[str, str]]:
-    """(test files to run, node ids to deselect, left-out module -> reason)."""
+def process_tests(path: Path) -> list[str]:
+    """Names of the test functions of a module that start a process (the module's own names)."""
+    return [name for name, why in unrunnable_tests(path).items() if why == STARTS_A_PROCESS]
+
+
+def selection(tests_dir: Path) -> tuple[list[Path], dict[str, str], dict[str, str]]:
+    """(test files to run, node id to deselect -> reason, left-out module -> reason)."""
     heavy = heavy_modules(tests_dir)
-    files, deselect = [], []
+    trees = _package_trees(tests_dir.parent)
+    starters = package_starters(trees)
+    options = frozenset(process_options(trees, starters))
+    files, deselect = [], {}
     for p in sorted(tests_dir.glob("test_*.py")):
         if p.stem in heavy:
             continue
         files.append(p)
-        deselect += [f"{p.as_posix()}::{name}" for name in process_tests(p)]
-        deselect += [
-            f"{p.as_posix()}::{k.split('::', 1)[1]}" for k in WALL_CLOCK if k.split("::")[0] == p.name
-        ]
+        for name, why in unrunnable_tests(p, starters, options).items():
+            deselect[f"{p.as_posix()}::{name}"] = why
     left_out = {name: why for name, why in heavy.items() if name.startswith("test_")}
     return files, deselect, left_out
 
@@ -127,10 +246,15 @@ def main(argv: list[str] | None = None) -> int:
     files, deselect, left_out = selection(tests_dir)
     for name, why in sorted(left_out.items()):
         print(f"arm64_tests: left out {name}.py: {why}", file=sys.stderr)
-    for node in deselect:
-        key = f"{Path(node.split('::')[0]).name}::{node.split('::', 1)[1]}"
-        why = WALL_CLOCK.get(key, "starts a process")
-        print(f"arm64_tests: deselected {key}: {why}", file=sys.stderr)
+    for node, why in deselect.items():
+        print(
+            f"arm64_tests: deselected {Path(node.split('::')[0]).name}::{node.split('::', 1)[1]}: {why}",
+            file=sys.stderr,
+        )
+    print(
+        f"arm64_tests: {len(files)} test files, {len(deselect)} tests deselected, {len(left_out)} modules left out",
+        file=sys.stderr,
+    )
     print(*(str(p) for p in files), sep="\n")
     for node in deselect:
         print(f"--deselect={node}")

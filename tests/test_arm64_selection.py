@@ -28,6 +28,31 @@ def test_the_base_package_tests_are_selected_and_the_simulator_tests_are_not(sel
     assert "tests/test_fw_cli.py::test_version_and_help" in {d.replace(str(ROOT) + "/", "") for d in deselect}
 
 
+def test_the_checkouts_process_starters_threads_and_scripts_are_found(sel):
+    files, deselect, left_out = sel.selection(ROOT / "tests")
+    short = {d.replace(str(ROOT) + "/", ""): why for d, why in deselect.items()}
+    # the log writer is a child process, started by LogProcess and by `mr-ecu run --log`
+    assert "LogProcess" in sel.package_starters(sel._package_trees(ROOT))
+    assert (
+        short["tests/test_shell_bus.py::test_a_dead_log_process_is_counted_not_a_crash"]
+        == sel.STARTS_A_PROCESS
+    )
+    assert (
+        short["tests/test_ecu_runloop.py::test_cli_run_on_a_virtual_bus_logs_every_frame"]
+        == sel.STARTS_A_PROCESS
+    )
+    # the live diagnostic rig runs the loop and the sensors in threads
+    live = "tests/test_diag_uds.py::test_the_tester_reads_identification_and_live_data"
+    assert short[live] == sel.STARTS_A_THREAD
+    assert "tests/test_diag_uds.py::tester" not in short  # a fixture, not a test
+    # in process, on a fake clock: kept
+    assert (
+        "tests/test_diag_uds.py::test_run_loop_gives_a_service_its_frames_and_sends_what_it_returns"
+        not in short
+    )
+    assert left_out["test_docs"] == "loads scripts/check_docs.py, which imports numpy, sim_plant"
+
+
 def _write(folder: Path, name: str, text: str) -> None:
     (folder / name).write_text(text)
 
@@ -38,7 +63,7 @@ def test_a_module_is_left_out_when_it_or_its_helper_imports_the_simulator_stack(
     _write(tmp_path, "test_direct.py", "from sim_plant import x\n\ndef test_a():\n    pass\n")
     _write(tmp_path, "test_clean.py", "import math\n\ndef test_a():\n    assert math.pi\n")
     files, deselect, left_out = sel.selection(tmp_path)
-    assert [p.name for p in files] == ["test_clean.py"] and deselect == []
+    assert [p.name for p in files] == ["test_clean.py"] and deselect == {}
     assert left_out["test_via_helper"] == "imports helper, which imports numpy"
     assert left_out["test_direct"] == "imports sim_plant"
 
@@ -72,3 +97,65 @@ def test_the_cli_prints_pytest_arguments_and_refuses_a_missing_folder(sel, tmp_p
     assert capsys.readouterr().out.split() == [str(tmp_path / "test_clean.py")]
     assert sel.main([str(tmp_path / "nope")]) == 2
     assert capsys.readouterr().err.startswith("arm64_tests: ")
+
+
+def test_a_module_that_loads_a_script_of_the_simulator_stack_by_file_name_is_left_out(sel, tmp_path):
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "scripts").mkdir()
+    _write(tmp_path / "scripts", "heavy.py", "import json\n\ndef f():\n    from sim_plant import x\n")
+    _write(tmp_path / "scripts", "light.py", "import json\n")
+    load = "from pathlib import Path\nS = Path(__file__).parent.parent / 'scripts' / '{}'\n\ndef test_a():\n    pass\n"
+    _write(tmp_path / "tests", "test_heavy.py", load.format("heavy.py"))
+    _write(tmp_path / "tests", "test_light.py", load.format("light.py"))
+    _write(tmp_path / "tests", "test_absent.py", load.format("absent.py"))
+    files, deselect, left_out = sel.selection(tmp_path / "tests")
+    assert [p.name for p in files] == ["test_absent.py", "test_light.py"] and deselect == {}
+    assert left_out == {"test_heavy": "loads scripts/heavy.py, which imports sim_plant"}
+
+
+def test_a_package_process_and_the_cli_option_that_starts_it_deselect_the_tests_using_them(sel, tmp_path):
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "firmware_py").mkdir()
+    _write(
+        tmp_path / "firmware_py",
+        "writer.py",
+        "import subprocess\n\nclass Writer:\n    def __init__(self):\n        subprocess.Popen(['w'])\n",
+    )
+    _write(
+        tmp_path / "firmware_py",
+        "cli.py",
+        "from .writer import Writer\n\ndef cmd_run(args):\n    path = args.log_file\n"
+        "    if args.config:\n        print(path)\n    if path is not None:\n        Writer()\n",
+    )
+    _write(
+        tmp_path / "tests",
+        "test_cli.py",
+        "from firmware_py import cli, writer\n\n"
+        "def test_writer():\n    writer.Writer()\n\n"
+        "def test_log_option():\n    cli.main(['run', '--log-file', 'x.log'])\n\n"
+        "def test_config_option():\n    cli.main(['run', '--config', 'c.toml'])\n",
+    )
+    trees = sel._package_trees(tmp_path)
+    starters = sel.package_starters(trees)
+    assert starters == {"Writer"}  # not cmd_run, its caller: judged by its options
+    assert sel.process_options(trees, starters) == {"--log-file"}  # not --config: its `if` starts none
+    files, deselect, _ = sel.selection(tmp_path / "tests")
+    assert sorted(d.split("::")[1] for d in deselect) == ["test_log_option", "test_writer"]
+    assert set(deselect.values()) == {sel.STARTS_A_PROCESS}
+
+
+def test_tests_that_start_threads_directly_or_through_a_class_or_fixture_are_deselected(sel, tmp_path):
+    _write(
+        tmp_path,
+        "test_threads.py",
+        "import threading, pytest\nfrom threading import Thread\n\n"
+        "class Rig:\n    def __init__(self):\n        threading.Thread(target=print).start()\n\n"
+        "@pytest.fixture\ndef rig():\n    return Rig()\n\n"
+        "def test_fixture(rig):\n    pass\n\n"
+        "def test_imported_name():\n    Thread(target=print).start()\n\n"
+        "def test_timer():\n    threading.Timer(1.0, print).start()\n\n"
+        "def test_an_event_is_no_thread():\n    assert not threading.Event().is_set()\n",
+    )
+    files, deselect, _ = sel.selection(tmp_path)
+    assert sorted(d.split("::")[1] for d in deselect) == ["test_fixture", "test_imported_name", "test_timer"]
+    assert set(deselect.values()) == {sel.STARTS_A_THREAD}
