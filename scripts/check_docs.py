@@ -126,6 +126,27 @@ def _fast_loop() -> tuple[str, ...]:
     return f"{_load(500_000, 1000.0).load * 100:.0f}", f"{_load(1_000_000, 1000.0).load * 100:.0f}"
 
 
+def _arm64_selection() -> tuple[str, ...]:
+    """What scripts/arm64_tests.py selects for `make test-arm64` (files, deselected, left out)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("arm64_tests", ROOT / "scripts" / "arm64_tests.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    files, deselect, left_out = module.selection(ROOT / "tests")
+    return str(len(files)), str(len(deselect)), str(len(left_out))
+
+
+#: The arm64 test selection quoted in docs/deploy.md, from the test sources.
+SELECTION_FACTS = (
+    Fact(
+        "docs/deploy.md",
+        r"selection: (\d+) test files, (\d+) tests deselected, (\d+) modules left out",
+        lambda m: _arm64_selection(),
+        "the arm64 test selection (scripts/arm64_tests.py)",
+    ),
+)
+
 #: Figures quoted in prose, derived from the DBC.
 DBC_FACTS = (
     Fact("docs/deploy.md", r"worst-case load is ([\d.]+) %", lambda m: _busload(), "bus load at 500 Hz"),
@@ -360,7 +381,7 @@ def fast_checks(metrics: dict[str, Any]) -> list[str]:
     print(
         f"  docs/report.md summary table against {METRICS.relative_to(ROOT)}: {'ok' if not problems else 'differs'}"
     )
-    for fact in (*METRIC_FACTS, *DBC_FACTS):
+    for fact in (*METRIC_FACTS, *DBC_FACTS, *SELECTION_FACTS):
         got = check_fact(fact, metrics)
         print(f"  {fact.doc}: {fact.what}: {'ok' if not got else 'differs'}")
         problems += got

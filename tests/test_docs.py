@@ -61,6 +61,19 @@ def test_the_bus_load_quoted_is_the_dbc_s(fact):
     assert problems and "is gone" not in problems[0], f"{fact.what}: a changed figure went unnoticed"
 
 
+def test_the_arm64_selection_quoted_is_what_the_selector_gives():
+    (fact,) = check_docs.SELECTION_FACTS
+    text = " ".join((ROOT / fact.doc).read_text().split())
+    assert check_docs.check_fact(fact, METRICS, text) == []
+    files, deselected, left_out = fact.values(METRICS)
+    quoted = f"{files} test files, {deselected} tests deselected, {left_out} modules left out"
+    stale = text.replace(
+        quoted, f"{files} test files, {int(deselected) + 1} tests deselected, {left_out} modules left out"
+    )
+    problems = check_docs.check_fact(fact, METRICS, stale)
+    assert problems and "is gone" not in problems[0], "a changed selection went unnoticed"
+
+
 def test_an_edited_summary_table_is_found():
     text = (ROOT / "docs" / "report.md").read_text()
     assert check_docs.check_summary(METRICS, text) == []
