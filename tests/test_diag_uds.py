@@ -68,11 +68,21 @@ class LiveEcu:
         )
 
     def _sensors(self) -> None:
+        """Four still sensors, and a healthy damper driver whose measured currents are the ECU's
+        setpoints (without its frames the ECU reports the driver lost once its start-up time is
+        over; read from the ECU rather than from the bus, so that threads starved on a loaded
+        machine do not make the coils look as if they lagged their commands)."""
+        feed = SensorFeed(M)
+        ok = (False,) * 4
         k = 0
         while not self.stop.wait(CFG.period_s):  # the sensors' own period
             for c in range(4):
                 if c not in self.silent:
                     self._plant_bus.send(M.message_for(CornerVelocity(c, 0.0, 0.0), k % 15))
+            # DRV_Status with every burst (at least its DBC rate), DRV_Faults every 100 ms
+            self._plant_bus.send(feed.message(DriverStatus(tuple(self.ecu.setpoints_a), 12.0, ACTIVE)))
+            if k % 50 == 0:
+                self._plant_bus.send(feed.message(DriverFaults(ok, ok, ok, False)))
             k += 1
 
     def tester_bus(self):
