@@ -26,6 +26,7 @@ from can_dbc.codec import default_matrix
 from firmware_py import Ecu, EcuConfig
 from sim_plant.closedloop import sil
 from sim_plant.closedloop.node import COMMAND_TIMEOUT_S, DamperDriver, PlantNode, SensorModel
+from sim_plant.closedloop.vbus import LocalBus
 from sim_plant.offline.runner import step_grid
 from sim_plant.offline.spec import ControllerSpec
 from sim_plant.physics.params import ParamSet, default_params
@@ -200,8 +201,8 @@ def run_sil(
     if bus == "virtual":
         chan = channel or f"mr-sil-{uuid.uuid4().hex}"
         with (
-            can.Bus(interface="virtual", channel=chan) as plant_bus,
-            can.Bus(interface="virtual", channel=chan) as ecu_bus,
+            LocalBus(channel=chan) as plant_bus,
+            LocalBus(channel=chan) as ecu_bus,
         ):
             ecu = Ecu(cfg)
             stats = sil.run(

@@ -66,6 +66,53 @@ def steps_in(duration_s: float, dt_s: float, what: str = "duration") -> int:
     return n
 
 
+#: Half steps of road displacement evaluated at once ahead of the plant (one vectorised call of the
+#: road per block instead of one per control period): 2 s at the default step of 0.25 ms.
+ROAD_BLOCK_HALF_STEPS = 16_000
+
+
+#: Distinct durations whose step count a plant remembers (a loop advances by one or two periods).
+_STEPS_CACHE_SIZE = 16
+
+
+class RoadTable:
+    """The road's displacement at the plant's half steps, evaluated a block at a time.
+
+    Half step k is the time ``k * (dt_s / 2)``: the very float the plant asks the road for at
+    step k/2 (``(2 * step) * (dt_s / 2) == step * dt_s`` exactly, the factor 1/2 being exact),
+    so a value from the table is the value the road gives at that time on its own, to the bit
+    (the roads are element-wise functions of time). A block that the road refuses (a measured
+    profile ending inside it) falls back to exactly the half steps asked for, so the error comes
+    when the run reaches the end, as without the table.
+    """
+
+    __slots__ = ("road", "half_dt_s", "block", "_k0", "_xr")
+
+    def __init__(self, road: Any, dt_s: float, block: int = ROAD_BLOCK_HALF_STEPS) -> None:
+        if block < 1:
+            raise ValueError(f"road block must be at least 1 half step, got {block}")
+        self.road = road
+        self.half_dt_s = dt_s / 2
+        self.block = block
+        self._k0 = 0
+        self._xr = np.zeros((0, 4))
+
+    def _evaluate(self, k0: int, count: int) -> np.ndarray:
+        times = (k0 + np.arange(count)) * self.half_dt_s
+        return np.ascontiguousarray(self.road.displacement(times), dtype=float)
+
+    def rows(self, k0: int, count: int) -> np.ndarray:
+        """Displacement at half steps k0 .. k0+count-1, shape (count, 4), C-contiguous (a view)."""
+        off = k0 - self._k0
+        if off < 0 or off + count > len(self._xr):
+            try:
+                self._xr = self._evaluate(k0, max(count, self.block))
+            except ValueError:
+                self._xr = self._evaluate(k0, count)
+            self._k0, off = k0, 0
+        return self._xr[off : off + count]
+
+
 def road_columns(road: Any, t: np.ndarray) -> dict[str, np.ndarray]:
     """v_r1..4 and a_r1..4 at times t."""
     cols = {}
@@ -103,6 +150,9 @@ class Plant:
         self._x = static_state(self.vehicle, self.damper, suspension)
         self._cmd = np.zeros(4)
         self._step = 0
+        self._road = RoadTable(road, self.dt_s)
+        self._out: np.ndarray | None = None  # the outputs at _step (the state changes only in advance)
+        self._steps_of: dict[float, int] = {}  # duration_s -> whole steps (steps_in, checked once)
         self._rec_every = (
             0 if record_dt_s is None else max(1, steps_in(record_dt_s, self.dt_s, "record_dt_s"))
         )
@@ -126,9 +176,12 @@ class Plant:
         return self._x.copy()
 
     def _outputs_now(self) -> np.ndarray:
-        out = np.empty(N_OUT)
-        xr = np.asarray(self.road.displacement(np.array([self.t_s])), dtype=float)[0]
-        outputs(self._x, self._cmd, xr, self._p, out)
+        """The model's outputs at t_s (computed once per step; callers copy what they keep)."""
+        out = self._out
+        if out is None:
+            out = np.empty(N_OUT)
+            outputs(self._x, self._cmd, self._road.rows(2 * self._step, 1)[0], self._p, out)
+            self._out = out
         return out
 
     def _record_now(self) -> None:
@@ -157,12 +210,16 @@ class Plant:
             raise ValueError(f"current command must have 4 values (FL, FR, RL, RR), got {cmd.size}")
         if not np.all(np.isfinite(cmd)):
             raise ValueError(f"current command must be finite, got {cmd.tolist()}")
-        n = steps_in(duration_s, self.dt_s)
+        n = self._steps_of.get(duration_s)
+        if n is None:
+            n = steps_in(duration_s, self.dt_s)
+            if len(self._steps_of) < _STEPS_CACHE_SIZE:
+                self._steps_of[duration_s] = n
         if n == 0:
             return
         self._cmd = cmd.copy()
-        times = (2 * self._step + np.arange(2 * n + 1)) * (self.dt_s / 2)
-        xr = np.ascontiguousarray(self.road.displacement(times), dtype=float)
+        self._out = None
+        xr = self._road.rows(2 * self._step, 2 * n + 1)
         every = self._rec_every or (n + self._step + 1)  # no records when disabled
         phase = self._step % every
         n_rec = (phase + n) // every

@@ -1,0 +1,60 @@
+"""python-can's virtual bus, with a cheaper copy of every frame sent: the closed loop's bus in process.
+
+:class:`can.interfaces.virtual.VirtualBus` hands each receiver a ``copy.deepcopy`` of the frame
+sent: the generic deep-copy machinery (memo dictionary, reduce protocol for the payload) costs
+more than the codec's encode of the frame. :class:`LocalBus` is that same bus (the same channels,
+queues and filters; it talks to plain ``virtual`` buses on its channel both ways) whose ``send``
+builds each receiver's copy directly as a new ``can.Message`` with its own payload bytearray,
+field by field as ``Message.__deepcopy__`` does, and whose ``recv(0)`` returns at once on an
+empty queue instead of raising and catching ``queue.Empty``. What a receiver gets is equal, field
+for field, to what the virtual bus gives it (``tests/test_vbus.py``).
+"""
+
+from __future__ import annotations
+
+import queue
+import time
+from typing import Any
+
+from can import Message
+from can.exceptions import CanOperationError
+from can.interfaces.virtual import VirtualBus
+
+
+class LocalBus(VirtualBus):
+    """A python-can virtual bus whose frames are copied field by field rather than deep-copied."""
+
+    def send(self, msg: Message, timeout: float | None = None) -> None:
+        self._check_if_open()
+        timestamp = msg.timestamp if self.preserve_timestamps else time.time()
+        all_sent = True
+        own = self.queue
+        for bus_queue in self.channel:
+            if bus_queue is own and not self.receive_own_messages:
+                continue
+            copy = Message(
+                timestamp=timestamp,
+                arbitration_id=msg.arbitration_id,
+                is_extended_id=msg.is_extended_id,
+                is_remote_frame=msg.is_remote_frame,
+                is_error_frame=msg.is_error_frame,
+                channel=self.channel_id,
+                dlc=msg.dlc,
+                data=bytearray(msg.data),
+                is_fd=msg.is_fd,
+                is_rx=bus_queue is not own,
+                bitrate_switch=msg.bitrate_switch,
+                error_state_indicator=msg.error_state_indicator,
+            )
+            try:
+                bus_queue.put(copy, block=True, timeout=timeout)
+            except queue.Full:  # a bounded receiver queue, as VirtualBus counts it
+                all_sent = False
+        if not all_sent:
+            raise CanOperationError("Could not send message to one or more recipients")
+
+    def _recv_internal(self, timeout: float | None) -> tuple[Any, bool]:
+        if timeout == 0 and not self.queue.qsize():
+            self._check_if_open()
+            return None, False
+        return super()._recv_internal(timeout)
