@@ -5,8 +5,9 @@
 Measures, in this order and in the same process:
 
 - the unit: one cantools ``decode_message`` of an 8-byte frame (DMP_Command), p50;
-- the ECU cycle (``Ecu.handle`` of the cycle's four sensor frames + ``Ecu.tick``: law, output
-  stage, DMP_Command encoded, ECU_Status when due) with velocity and with accelerometer corners:
+- the ECU cycle (``Ecu.handle`` of the cycle's four sensor frames, and of a healthy damper
+  driver's DRV_Status / DRV_Faults when due, + ``Ecu.tick``: law, output stage, DMP_Command
+  encoded, ECU_Status when due) with velocity and with accelerometer corners:
   p50, p99, p99.9 and max, also in units of the cantools decode; bytes allocated per cycle
   (tracemalloc: the net growth over a run, and the peak of one cycle's allocations);
 - the closed loop, lockstep on the virtual bus with the ECU embedded: simulated s per wall s;
@@ -71,19 +72,30 @@ def _rows(cycles: int, kind: str) -> list[list]:
     return rows
 
 
+def _with_driver(rows: list[list], make) -> list[list]:
+    """The rows with a healthy damper driver's frames (DRV_Status, DRV_Faults at their cycle
+    times), so that the ECU runs its law rather than sitting in fail-safe for want of a driver;
+    a tree without an actuator monitor gets the rows as they are."""
+    try:
+        from firmware_py.testing import with_driver
+    except ImportError:
+        return rows
+    return with_driver(rows, make(), 0.002)
+
+
 def ecu_cycles(cycles: int, kind: str) -> dict:
     from firmware_py import Ecu, EcuConfig
 
     def make():
         return Ecu(EcuConfig(input_kinds=(kind,) * 4))
 
-    warm = _rows(2000, kind)
+    warm = _with_driver(_rows(2000, kind), make)
     ecu = make()
     for k, row in enumerate(warm):
         for msg in row:
             ecu.handle(msg, k * 0.002)
         ecu.tick(k * 0.002)
-    rows = _rows(cycles, kind)
+    rows = _with_driver(_rows(cycles, kind), make)
     ecu = make()
     gc.collect()
     gc.freeze()  # as `mr-ecu run` does after start-up
