@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from . import e2e, load_database
-from .layout import Layout, compile_message
+from .layout import FrameCodec, Layout, compile_frame_codec, compile_message
 
 CORNERS = ("FL", "FR", "RL", "RR")  # corner index 0..3 = paper's corners 1..4
 
@@ -296,6 +296,53 @@ _TO: dict[type, Callable] = {
 }
 
 
+def _value_fields(name: str) -> tuple[type, dict[str, str]] | None:
+    """The typed value of a frame on the hot path (sensor frames, the command, the driver's
+    status) as its class and field -> expression over the message's signals (``{Signal}``), for
+    the decode generated per message (:func:`can_dbc.layout.compile_frame_codec`): the same
+    values as the ``_FROM`` functions give (``tests/test_codec_layout.py``). None: the frame's
+    value is built by its ``_FROM`` function from the signals."""
+    if name in _CORNER_OF:
+        corner = repr(_CORNER_OF[name])
+        if name.endswith("_Velocity"):
+            return CornerVelocity, {
+                "corner": corner,
+                "body_velocity_mps": "{BodyVelocity_mps}",
+                "wheel_velocity_mps": "{WheelVelocity_mps}",
+                "sensor_status": "{SensorStatus}",
+            }
+        return CornerAccel, {
+            "corner": corner,
+            "body_accel_mps2": "{BodyAccel_mps2}",
+            "wheel_accel_mps2": "{WheelAccel_mps2}",
+            "sensor_status": "{SensorStatus}",
+        }
+    if name == "DMP_Command":
+        return DamperCommand, {
+            "currents_a": "(" + ", ".join("{" + s + "}" for s in _SETPOINTS) + ")",
+            "mode": "{EcuMode}",
+            "input_counter": "{InputCounterEcho}",
+        }
+    if name == "DRV_Status":
+        return DriverStatus, {
+            "coil_currents_a": "(" + ", ".join("{" + s + "}" for s in _COILS) + ")",
+            "supply_voltage_v": "{SupplyVoltage_V}",
+            "state": "{DriverState}",
+        }
+    return None
+
+
+_E2E_FIELDS = (
+    "Crc",
+    "AliveCounter",
+    e2e.CRC_BYTE,
+    e2e.COUNTER_BYTE,
+    e2e.COUNTER_MASK,
+    e2e.COUNTER_INVALID,
+    e2e.COUNTER_MODULO,
+)
+
+
 _F4 = (False, False, False, False)
 #: One value of every message, for the self-test of a loaded DBC (exactly representable values).
 _SAMPLES = tuple(
@@ -322,6 +369,7 @@ class _Entry(NamedTuple):
     layout: Layout | None  # compiled unpack/pack (None: cantools' general codec)
     name: str
     length: int
+    frame: FrameCodec | None  # the whole frame path generated from the layout (None: step by step)
 
 
 _E2E_SIGNALS = ("Crc", "AliveCounter")  # filled in by encode, checked by CRC and counter rules
@@ -380,16 +428,25 @@ class Matrix:
                 )
             )
             data_id = int(attrs["E2EDataId"].value)
+            id_crc = e2e.data_id_crc(data_id)
+            layout = compile_message(msg)
+            frame = None
+            if layout is not None and 2 <= msg.length <= 64:
+                frame = compile_frame_codec(
+                    msg.name,
+                    layout,
+                    id_crc=id_crc,
+                    crc=_frame_crc(msg.length),
+                    e2e_fields=_E2E_FIELDS,
+                    rx_limits=rx_limits,
+                    limits=limits,
+                    decoded=Decoded,
+                    status=FrameStatus,
+                    value=_value_fields(msg.name),
+                    from_signals=_FROM[msg.name],
+                )
             entry = _Entry(
-                msg,
-                data_id,
-                e2e.data_id_crc(data_id),
-                limits,
-                rx_limits,
-                _FROM[msg.name],
-                compile_message(msg),
-                msg.name,
-                msg.length,
+                msg, data_id, id_crc, limits, rx_limits, _FROM[msg.name], layout, msg.name, msg.length, frame
             )
             self._by_id[msg.frame_id] = entry
             self._by_name[msg.name] = entry
@@ -516,6 +573,9 @@ class Matrix:
             x = signals[sig]
             if not lo <= x <= hi:  # also rejects NaN
                 raise ValueError(f"{name}.{sig} = {x!r} is outside [{lo}, {hi}]")
+        frame = entry.frame
+        if frame is not None:
+            return entry.message.frame_id, frame.encode(signals, counter)
         layout = entry.layout
         if layout is not None:
             payload = bytearray(layout.pack(signals))
@@ -526,10 +586,8 @@ class Matrix:
 
     def message_for(self, value: Any, counter: int, timestamp: float = 0.0):
         """A ``can.Message`` carrying ``value``."""
-        import can
-
         frame_id, data = self.encode(value, counter)
-        return can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp)
+        return _can_message()(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp)
 
     # -- decode ----------------------------------------------------------------------------
     def decode(
@@ -565,12 +623,18 @@ class Matrix:
 
     def _decode(self, entry: _Entry, data: Any) -> Decoded:
         name = entry.name
-        try:
-            payload = bytes(data)
-        except (TypeError, ValueError):
-            return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
+        if type(data) is bytearray or type(data) is bytes:
+            payload = data  # read, never kept: the value holds numbers only
+        else:
+            try:
+                payload = bytes(data)
+            except (TypeError, ValueError):
+                return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
         if len(payload) != entry.length:
             return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
+        frame = entry.frame
+        if frame is not None:
+            return frame.decode(payload)
         counter = e2e.counter_of(payload)
         if payload[0] != e2e.frame_crc(entry.data_id, payload, entry.id_crc):
             return Decoded(FrameStatus.BAD_CRC, None, counter, name)
@@ -598,6 +662,30 @@ class Matrix:
             return self._decode(entry, msg.data)
         except Exception:  # a foreign object with odd attributes: still a dropped frame, not a crash
             return Decoded(FrameStatus.NOT_DATA, None, -1, "")
+
+
+_FRAME_CRC: dict[int, Callable[[Any, int], int]] = {}
+
+
+def _frame_crc(length: int) -> Callable[[Any, int], int]:
+    """The unrolled frame CRC for one payload length (shared by the messages of that length)."""
+    fn = _FRAME_CRC.get(length)
+    if fn is None:
+        fn = _FRAME_CRC[length] = e2e.compile_frame_crc(length)
+    return fn
+
+
+_MESSAGE: Any = None
+
+
+def _can_message() -> Any:
+    """``can.Message``, imported on first use (the codec itself needs no python-can)."""
+    global _MESSAGE
+    if _MESSAGE is None:
+        from can import Message
+
+        _MESSAGE = Message
+    return _MESSAGE
 
 
 _DEFAULT: Matrix | None = None

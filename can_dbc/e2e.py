@@ -17,6 +17,8 @@ more than it (``benchmarks/bench_crc.py``; docs/performance.md).
 from __future__ import annotations
 
 import enum
+from collections.abc import Callable
+from typing import Any
 
 COUNTER_MODULO = 15  # counter values 0..14
 COUNTER_INVALID = 15
@@ -59,6 +61,27 @@ def data_id_crc(data_id: int) -> int:
     return crc8_j1850(bytes((data_id & 0xFF, (data_id >> 8) & 0xFF)))
 
 
+#: Where the E2E fields sit in a frame: the CRC is byte 0, the alive counter the low nibble of byte 1.
+CRC_BYTE = 0
+COUNTER_BYTE = 1
+COUNTER_MASK = 0x0F
+
+
+def compile_frame_crc(length: int) -> Callable[[Any, int], int]:
+    """:func:`frame_crc` for payloads of exactly ``length`` bytes, as a function
+    ``crc(payload, id_crc)`` with the loop unrolled (one table lookup per byte, no iterator),
+    generated once per length; the same CRC (``tests/test_e2e_crc.py``)."""
+    if not 2 <= length <= 64:
+        raise ValueError(f"an E2E frame has 2..64 bytes, got {length}")
+    lines = ["def crc(payload, id_crc):", f"    reg = id_crc ^ {CRC8_J1850_XOROUT}"]
+    lines += [f"    reg = _T[reg ^ payload[{k}]]" for k in range(1, length)]
+    lines.append(f"    return reg ^ {CRC8_J1850_XOROUT}")
+    env: dict[str, Any] = {"_T": CRC8_J1850_TABLE}
+    exec(compile("\n".join(lines) + "\n", f"<frame CRC of {length} bytes>", "exec"), env)
+    crc: Callable[[Any, int], int] = env["crc"]
+    return crc
+
+
 def frame_crc(data_id: int, payload, id_crc: int | None = None) -> int:
     """CRC of a frame: over the data ID (low byte, high byte) and payload bytes 1..n-1.
     ``id_crc`` (from :func:`data_id_crc`) saves recomputing the data ID part."""
@@ -72,8 +95,8 @@ def frame_crc(data_id: int, payload, id_crc: int | None = None) -> int:
 
 def protect(payload: bytearray, data_id: int, counter: int, id_crc: int | None = None) -> None:
     """Write ``counter`` into the low nibble of byte 1 and the CRC into byte 0, in place."""
-    payload[1] = (payload[1] & 0xF0) | (counter % COUNTER_MODULO)
-    payload[0] = frame_crc(data_id, payload, id_crc)
+    payload[COUNTER_BYTE] = (payload[COUNTER_BYTE] & ~COUNTER_MASK & 0xFF) | (counter % COUNTER_MODULO)
+    payload[CRC_BYTE] = frame_crc(data_id, payload, id_crc)
 
 
 def crc_ok(payload, data_id: int) -> bool:
@@ -81,7 +104,7 @@ def crc_ok(payload, data_id: int) -> bool:
 
 
 def counter_of(payload) -> int:
-    return payload[1] & 0x0F
+    return payload[COUNTER_BYTE] & COUNTER_MASK
 
 
 def next_counter(counter: int) -> int:

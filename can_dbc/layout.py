@@ -92,25 +92,28 @@ def compile_message(message: Any) -> Layout | None:
     return Layout(message.length, signals, unpack, pack)
 
 
-def _generate(name: str, length: int, rows: tuple[SignalLayout, ...]) -> tuple[Callable, Callable]:
-    """Straight-line unpack and pack functions for one message, as Python source compiled once
-    (the way ``collections.namedtuple`` builds its classes): no loop, no per-signal lookups."""
-    env: dict[str, Any] = {"_from_bytes": int.from_bytes}
-    un = ["def unpack(payload):", "    raw = _from_bytes(payload, 'little')"]
-    items = []
+def _unpack_lines(rows: tuple[SignalLayout, ...]) -> tuple[list[str], list[str]]:
+    """Lines that set ``v0``, ``v1``, ... (the physical values, as cantools computes them) from
+    ``raw``, the payload as a little-endian integer; and the expression of each value."""
+    lines, exprs = [], []
     for k, r in enumerate(rows):
-        un.append(f"    v{k} = (raw >> {r.start}) & {r.mask}")
+        lines.append(f"    v{k} = (raw >> {r.start}) & {r.mask}")
         if r.sign_bit:
-            un.append(f"    if v{k} & {r.sign_bit}:")
-            un.append(f"        v{k} -= {r.sign_bit << 1}")
+            lines.append(f"    if v{k} & {r.sign_bit}:")
+            lines.append(f"        v{k} -= {r.sign_bit << 1}")
         expr = f"v{k}"
         if not (r.scale == 1 and type(r.scale) is int):
             expr += f" * {r.scale!r}"
         if not (r.offset == 0 and (type(r.offset) is int or type(r.scale) is float)):
             expr += f" + {r.offset!r}"
-        items.append(f"{r.name!r}: {expr}")
-    un.append("    return {" + ", ".join(items) + "}")
-    pk = ["def pack(values):", "    raw = 0"]
+        exprs.append(expr)
+    return lines, exprs
+
+
+def _pack_lines(rows: tuple[SignalLayout, ...], env: dict[str, Any]) -> list[str]:
+    """Lines that build ``raw`` from the dict ``values`` (physical values), each raw value checked
+    against its bits; the conversions it needs go into ``env``."""
+    pk = ["    raw = 0"]
     for k, r in enumerate(rows):
         env[f"_to_raw{k}"] = r.to_raw
         lo, hi = (-r.sign_bit, r.sign_bit - 1) if r.sign_bit else (0, r.mask)
@@ -126,6 +129,131 @@ def _generate(name: str, length: int, rows: tuple[SignalLayout, ...]) -> tuple[C
             f"' does not fit in its {r.mask.bit_length()} bits')"
         )
         pk.append(f"    raw |= (v & {r.mask}) << {r.start}" if r.sign_bit else f"    raw |= v << {r.start}")
-    pk.append(f"    return raw.to_bytes({length}, 'little')")
-    exec(compile("\n".join(un + [""] + pk) + "\n", f"<layout of {name}>", "exec"), env)
+    return pk
+
+
+def _compile(source: list[str], where: str, env: dict[str, Any]) -> dict[str, Any]:
+    exec(compile("\n".join(source) + "\n", where, "exec"), env)
+    return env
+
+
+def _generate(name: str, length: int, rows: tuple[SignalLayout, ...]) -> tuple[Callable, Callable]:
+    """Straight-line unpack and pack functions for one message, as Python source compiled once
+    (the way ``collections.namedtuple`` builds its classes): no loop, no per-signal lookups."""
+    env: dict[str, Any] = {"_from_bytes": int.from_bytes}
+    lines, exprs = _unpack_lines(rows)
+    un = ["def unpack(payload):", "    raw = _from_bytes(payload, 'little')", *lines]
+    un.append("    return {" + ", ".join(f"{r.name!r}: {e}" for r, e in zip(rows, exprs, strict=True)) + "}")
+    pk = ["def pack(values):", *_pack_lines(rows, env), f"    return raw.to_bytes({length}, 'little')"]
+    _compile(un + [""] + pk, f"<layout of {name}>", env)
     return env["unpack"], env["pack"]
+
+
+class FrameCodec(NamedTuple):
+    """One message's whole frame path, generated from its layout: E2E, ranges and value."""
+
+    decode: Callable[[Any], Any]  # payload of the right length -> Decoded
+    encode: Callable[[Signals, int], bytes]  # signals (E2E fields aside), counter -> payload
+
+
+def compile_frame_codec(
+    name: str,
+    layout: Layout,
+    *,
+    id_crc: int,
+    crc: Callable[[Any, int], int],
+    e2e_fields: tuple[str, str, int, int, int, int, int],
+    rx_limits: tuple[tuple[str, float, float], ...],
+    limits: tuple[tuple[str, float, float], ...],
+    decoded: Callable[..., Any],
+    status: Any,
+    value: tuple[Callable[..., Any], dict[str, str]] | None,
+    from_signals: Callable[[str, Signals], Any],
+) -> FrameCodec | None:
+    """The decode and encode of one E2E-protected message as two straight-line functions (None
+    when the message's CRC and counter signals are not plain integers where the E2E layout puts
+    them: the codec's general path serves it).
+
+    ``decode(payload)``: counter and CRC (``crc(payload, id_crc)``), counter value, unpack, the
+    range of each signal in ``rx_limits`` (with the codec's 1e-9 tolerance), then the typed value:
+    built directly from ``value`` = (constructor, field -> expression over ``{SignalName}``) when
+    given, else ``from_signals(name, signals)``. Returns ``decoded(status, value, counter, name)``
+    with the same status, in the same order of checks, as the codec's general path.
+    ``encode(signals, counter)``: the alive counter and a zero CRC into the signals, every signal
+    of ``limits`` checked against its range (the same error text), pack, then the CRC.
+    ``e2e_fields``: (CRC signal, counter signal, CRC byte, counter byte, counter mask, invalid
+    counter value, counter modulo) as :mod:`can_dbc.e2e` defines them."""
+    crc_sig, ctr_sig, crc_byte, ctr_byte, ctr_mask, ctr_invalid, ctr_mod = e2e_fields
+    rows = layout.signals
+    by_name = {r.name: r for r in rows}
+    crc_row, ctr_row = by_name.get(crc_sig), by_name.get(ctr_sig)
+    if not (
+        crc_row is not None
+        and (crc_row.start, crc_row.mask, crc_row.sign_bit, crc_row.kind)
+        == (8 * crc_byte, 0xFF, 0, "identity")
+        and ctr_row is not None
+        and (ctr_row.start, ctr_row.mask, ctr_row.sign_bit, ctr_row.kind)
+        == (8 * ctr_byte, ctr_mask, 0, "identity")
+    ):
+        return None  # the E2E fields are not where the E2E layout puts them: the general path
+    env: dict[str, Any] = {
+        "_from_bytes": int.from_bytes,
+        "_crc": crc,
+        "_Decoded": decoded,
+        "_from_signals": from_signals,
+        "_NAME": name,
+        "_OK": status.OK,
+        "_BAD_CRC": status.BAD_CRC,
+        "_BAD_COUNTER": status.BAD_COUNTER,
+        "_OUT_OF_RANGE": status.OUT_OF_RANGE,
+        "_new": object.__new__,
+    }
+    lines, exprs = _unpack_lines(rows)
+    de = [
+        "def decode(payload):",
+        f"    counter = payload[{ctr_byte}] & {ctr_mask}",
+        f"    if payload[{crc_byte}] != _crc(payload, {id_crc}):",
+        "        return _Decoded(_BAD_CRC, None, counter, _NAME)",
+        f"    if counter == {ctr_invalid}:",
+        "        return _Decoded(_BAD_COUNTER, None, counter, _NAME)",
+        "    raw = _from_bytes(payload, 'little')",
+        *lines,
+    ]
+    phys = {r.name: f"p{k}" for k, r in enumerate(rows)}
+    de += [f"    p{k} = {e}" for k, e in enumerate(exprs)]
+    for sig, lo, hi in rx_limits:
+        de.append(f"    if not {lo - 1e-9!r} <= {phys[sig]} <= {hi + 1e-9!r}:")
+        de.append("        return _Decoded(_OUT_OF_RANGE, None, counter, _NAME)")
+    items = None
+    if value is not None:
+        make, fields = value
+        try:
+            items = ", ".join(f"{f!r}: {expr.format(**phys)}" for f, expr in fields.items())
+            env["_cls"] = make
+        except KeyError:  # a signal the value needs is missing: the general path reports it
+            items = None
+    if items is not None:
+        de += ["    obj = _new(_cls)", "    obj.__dict__.update({" + items + "})"]
+    else:
+        de.append(
+            "    obj = _from_signals(_NAME, {" + ", ".join(f"{s!r}: {v}" for s, v in phys.items()) + "})"
+        )
+    de.append("    return _Decoded(_OK, obj, counter, _NAME)")
+    en = [
+        "def encode(values, counter):",
+        f"    values[{crc_sig!r}] = 0",
+        f"    values[{ctr_sig!r}] = counter % {ctr_mod}",
+    ]
+    for sig, lo, hi in limits:
+        en.append(f"    x = values[{sig!r}]")
+        en.append(f"    if not {lo!r} <= x <= {hi!r}:  # also rejects NaN")
+        en.append(
+            f"        raise ValueError({name + '.' + sig!r} + ' = ' + repr(x) + {f' is outside [{lo}, {hi}]'!r})"
+        )
+    en += _pack_lines(rows, env)
+    en += [
+        f"    payload = raw.to_bytes({layout.length}, 'little')",
+        f"    return (raw | (_crc(payload, {id_crc}) << {8 * crc_byte})).to_bytes({layout.length}, 'little')",
+    ]
+    _compile(de + [""] + en, f"<frame codec of {name}>", env)
+    return FrameCodec(env["decode"], env["encode"])

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 import random
 
 import cantools
 import pytest
 
-from can_dbc import dbc_path
-from can_dbc.codec import default_matrix
+from can_dbc import dbc_path, e2e
+from can_dbc.codec import FrameStatus, default_matrix
 from can_dbc.layout import compile_message
 
 DB = cantools.database.load_file(str(dbc_path()))
@@ -93,3 +94,111 @@ def test_decoded_values_are_ordinary_frozen_dataclasses_equal_to_the_constructed
         first = dataclasses.fields(got)[0].name
         with pytest.raises(dataclasses.FrozenInstanceError):
             setattr(got, first, None)
+
+
+# --- the generated frame path (E2E, ranges, typed value) against the codec's step-by-step path ---
+
+MATRIX = default_matrix()
+ENTRIES = sorted(MATRIX._by_name.values(), key=lambda e: e.name)
+
+
+def _general(entry):
+    """The same entry without its generated frame path: the codec's step-by-step decode/encode."""
+    return entry._replace(frame=None)
+
+
+def _random_frame(rng: random.Random, entry, crc_ok: bool) -> bytes:
+    payload = bytearray(rng.getrandbits(8) for _ in range(entry.length))
+    if crc_ok:
+        payload[1] = (payload[1] & 0xF0) | rng.randrange(16)  # counter 15 included
+        payload[0] = e2e.frame_crc(entry.data_id, payload, entry.id_crc)
+    return bytes(payload)
+
+
+def test_every_message_of_the_matrix_has_its_generated_frame_path():
+    assert [e.name for e in ENTRIES if e.frame is None] == []
+
+
+@pytest.mark.parametrize("entry", ENTRIES, ids=lambda e: e.name)
+def test_the_generated_decode_gives_what_the_step_by_step_decode_gives(entry):
+    rng = random.Random(entry.data_id)
+    statuses = set()
+    for k in range(N_FRAMES):
+        payload = _random_frame(rng, entry, crc_ok=k % 4 != 0)
+        for data in (payload, bytearray(payload)):
+            got = MATRIX._decode(entry, data)
+            want = MATRIX._decode(_general(entry), data)
+            assert got == want
+            assert type(got.value) is type(want.value)
+            if want.value is not None:
+                assert repr(got.value) == repr(want.value)
+                assert hash(got.value) == hash(want.value)
+        statuses.add(want.status)
+    assert FrameStatus.OK in statuses and FrameStatus.BAD_CRC in statuses
+
+
+@pytest.mark.parametrize("entry", ENTRIES, ids=lambda e: e.name)
+def test_the_generated_encode_gives_the_step_by_step_payload_and_errors(entry):
+    msg = entry.message
+    rng = random.Random(entry.data_id + 7)
+    for _ in range(N_FRAMES):
+        values = {}
+        for s in msg.signals:
+            x = rng.uniform(s.minimum, s.maximum)
+            values[s.name] = (
+                rng.randint(int(s.minimum), int(s.maximum))
+                if s.conversion.scale == 1 and s.conversion.offset == 0
+                else x
+            )
+        counter = rng.randrange(40)
+        want = bytearray(entry.layout.pack(dict(values, Crc=0, AliveCounter=counter % e2e.COUNTER_MODULO)))
+        e2e.protect(want, entry.data_id, counter, entry.id_crc)
+        assert entry.frame.encode(dict(values), counter) == bytes(want)
+    for sig, lo, hi in entry.limits:  # each limit, on both sides, and NaN: the codec's own message
+        for bad in (lo - abs(lo) * 1e-6 - 1e-3, hi + abs(hi) * 1e-6 + 1e-3, math.nan):
+            values = {s.name: max(s.minimum, min(0, s.maximum)) for s in msg.signals}
+            values[sig] = bad
+            with pytest.raises(ValueError) as fast:
+                entry.frame.encode(dict(values), 0)
+            with pytest.raises(ValueError) as slow:
+                _step_by_step_encode(entry, dict(values), 0)
+            assert str(fast.value) == str(slow.value)
+            assert f"{entry.name}.{sig}" in str(fast.value)
+
+
+def _step_by_step_encode(entry, signals, counter):
+    """Matrix.encode's general path on a signal dict: limits, pack, E2E."""
+    signals["Crc"] = 0
+    signals["AliveCounter"] = counter % e2e.COUNTER_MODULO
+    for sig, lo, hi in entry.limits:
+        x = signals[sig]
+        if not lo <= x <= hi:
+            raise ValueError(f"{entry.name}.{sig} = {x!r} is outside [{lo}, {hi}]")
+    payload = bytearray(entry.layout.pack(signals))
+    e2e.protect(payload, entry.data_id, counter, entry.id_crc)
+    return bytes(payload)
+
+
+@pytest.mark.parametrize("length", [2, 3, 8, 12, 64])
+def test_the_unrolled_frame_crc_is_the_frame_crc(length):
+    crc = e2e.compile_frame_crc(length)
+    rng = random.Random(length)
+    for _ in range(200):
+        payload = bytes(rng.getrandbits(8) for _ in range(length))
+        id_crc = rng.getrandbits(8)
+        assert crc(payload, id_crc) == e2e.frame_crc(0, payload, id_crc)
+
+
+@pytest.mark.parametrize("length", [0, 1, 65])
+def test_an_unrolled_frame_crc_outside_2_to_64_bytes_is_refused(length):
+    with pytest.raises(ValueError, match="2..64 bytes"):
+        e2e.compile_frame_crc(length)
+
+
+def test_a_frame_of_another_type_than_bytes_decodes_as_its_bytes_or_is_a_bad_length():
+    entry = MATRIX._by_name["SNS_FL_Velocity"]
+    payload = _random_frame(random.Random(3), entry, crc_ok=True)
+    for data in (list(payload), memoryview(payload), tuple(payload)):
+        assert MATRIX._decode(entry, data) == MATRIX._decode(entry, payload)
+    for bad in (None, 3.5, [300] * 8, "abcdefgh"):
+        assert MATRIX._decode(entry, bad).status is FrameStatus.BAD_LENGTH
