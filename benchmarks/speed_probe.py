@@ -13,7 +13,8 @@ Measures, in this order and in the same process:
 - the closed loop, lockstep on the virtual bus with the ECU embedded: simulated s per wall s;
 - the floor of that loop per control period: the ECU cycle, the plant's step over one period
   (``PlantNode.advance``, sensor frames encoded included), and the bus's share (the command
-  decoded by the driver model, five frames through python-can's virtual bus).
+  decoded by the driver model, five frames through the closed loop's in-process bus: python-can's
+  virtual bus, or ``sim_plant.closedloop.vbus.LocalBus`` where the tree has it).
 
 ``benchmarks/compare_commits.py`` runs this script against two commits side by side. Figures
 from an emulator (qemu-user) are not speed figures.
@@ -206,8 +207,17 @@ def floor_parts(n: int = 2000) -> dict:
         t0 = perf()
         node.handle(cmd)
         dec.append(perf() - t0)
-    a = can.Bus(interface="virtual", channel="probe", receive_own_messages=False)
-    b = can.Bus(interface="virtual", channel="probe", receive_own_messages=False)
+    try:  # the bus the closed loop runs on, where the tree has its own
+        from sim_plant.closedloop.vbus import LocalBus
+
+        def open_bus() -> can.BusABC:
+            return LocalBus(channel="probe", receive_own_messages=False)
+    except ImportError:
+
+        def open_bus() -> can.BusABC:
+            return can.Bus(interface="virtual", channel="probe", receive_own_messages=False)
+
+    a, b = open_bus(), open_bus()
     frames = node.sensor_frames() + [cmd]
     bus_ns = []
     for _ in range(n // 4):

@@ -258,12 +258,13 @@ class DamperDriver:
     def status_frames(self, now_s: float, coil_currents_a=None) -> list[can.Message]:
         """DRV_Status and DRV_Faults when due (their DBC cycle times). ``coil_currents_a``: the
         measured coil currents (the plant's); by default the currents the driver drives now."""
-        out = []
+        out: list[can.Message] = []
         timeout = self.timed_out(now_s)
+        due = [name for name in ("DRV_Status", "DRV_Faults") if not now_s + 1e-12 < self._next_tx[name]]
+        if not due:
+            return out
         bits, volts, failed = self._fault_bits(now_s)
-        for name in ("DRV_Status", "DRV_Faults"):
-            if now_s + 1e-12 < self._next_tx[name]:
-                continue
+        for name in due:
             self._next_tx[name] = now_s + self.matrix.cycle_time_s(name)
             if name == "DRV_Status":
                 cur = coil_currents_a if coil_currents_a is not None else self.coil_currents(now_s)

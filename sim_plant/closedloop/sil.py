@@ -124,16 +124,21 @@ def run(
     n_cycles = int(round(duration_s * rate_hz))
     stats = SilStats()
     rec = _Recorder(log_path)
-    keep = bus_filter or (lambda msgs, t, rx: msgs)
+    keep = bus_filter
+    logged = rec.logger is not None
+    handle, send_frame = node.handle, bus.send
     t_wall0 = clock()
 
     def take(msg: can.Message, t_s: float) -> bool:
         """One frame received by the plant side; True when it was a valid command."""
         stats.frames_received += 1
-        rec(msg, t_s, True)
+        if logged:
+            rec(msg, t_s, True)
+        if keep is None:
+            return handle(msg)
         ok = False
         for m in keep([msg], t_s, True):
-            ok = node.handle(m) or ok
+            ok = handle(m) or ok
         return ok
 
     def answered(echo_ok=(NO_ECHO,)) -> bool:
@@ -142,10 +147,11 @@ def run(
         return echo == node.sensors.last_counter or echo in echo_ok
 
     def send(msgs, t_s: float) -> None:
-        for m in keep(msgs, t_s, False):
-            bus.send(m)
+        for m in msgs if keep is None else keep(msgs, t_s, False):
+            send_frame(m)
             stats.frames_sent += 1
-            rec(m, t_s, False)
+            if logged:
+                rec(m, t_s, False)
 
     try:
         for k in range(n_cycles):
