@@ -119,6 +119,15 @@ class CounterStatus(enum.IntEnum):
     INVALID = 4  # counter value 15
 
 
+_OK, _INITIAL, _REPEATED, _SKIPPED, _INVALID = (
+    CounterStatus.OK,
+    CounterStatus.INITIAL,
+    CounterStatus.REPEATED,
+    CounterStatus.SKIPPED,
+    CounterStatus.INVALID,
+)
+
+
 def check_counter(last: int | None, new: int, max_delta: int = 1) -> CounterStatus:
     """Continuity of the alive counter against the last accepted value (pure)."""
     if new >= COUNTER_MODULO:
@@ -168,13 +177,27 @@ class CounterTracker:
         return seen is not None and now_us - seen >= self.resync_after_us
 
     def update(self, frame_id: int, counter: int, now_us: int | None = None) -> CounterStatus:
-        if self.silent(frame_id, now_us):
-            self._last.pop(frame_id, None)
+        """The counter's status against the last accepted one (:func:`check_counter`, after a
+        silence a new start); an OK, INITIAL or SKIPPED counter becomes the last accepted."""
+        last = self._last.get(frame_id)
         if now_us is not None:
+            resync = self.resync_after_us
+            if resync is not None and last is not None:  # silent(), inlined: once per frame
+                seen = self._seen_us.get(frame_id)
+                if seen is not None and now_us - seen >= resync:
+                    del self._last[frame_id]
+                    last = None
             self._seen_us[frame_id] = now_us
-        status = check_counter(self._last.get(frame_id), counter, self.max_delta)
-        if status in (CounterStatus.OK, CounterStatus.INITIAL, CounterStatus.SKIPPED):
-            self._last[frame_id] = counter
+        if counter >= COUNTER_MODULO:
+            return _INVALID
+        if last is None:
+            status = _INITIAL
+        else:
+            delta = (counter - last) % COUNTER_MODULO
+            if delta == 0:
+                return _REPEATED
+            status = _SKIPPED if delta > self.max_delta else _OK
+        self._last[frame_id] = counter
         return status
 
     def forget(self, frame_id: int | None = None) -> None:

@@ -226,3 +226,39 @@ def test_decode_message_tolerates_a_foreign_object(m):
         data = None
 
     assert m.decode_message(Odd()).status is FrameStatus.NOT_DATA
+
+
+class _ReferenceTracker:
+    """CounterTracker's rule spelled out step by step: silence, then check_counter, then keep."""
+
+    def __init__(self, max_delta: int, resync_after_us: int | None) -> None:
+        self.max_delta, self.resync_after_us = max_delta, resync_after_us
+        self.last: dict[int, int] = {}
+        self.seen: dict[int, int] = {}
+
+    def update(self, frame_id: int, counter: int, now_us: int | None) -> CounterStatus:
+        seen = self.seen.get(frame_id)
+        if self.resync_after_us is not None and now_us is not None and seen is not None:
+            if now_us - seen >= self.resync_after_us:
+                self.last.pop(frame_id, None)
+        if now_us is not None:
+            self.seen[frame_id] = now_us
+        status = check_counter(self.last.get(frame_id), counter, self.max_delta)
+        if status in (CounterStatus.OK, CounterStatus.INITIAL, CounterStatus.SKIPPED):
+            self.last[frame_id] = counter
+        return status
+
+
+@pytest.mark.parametrize("max_delta,resync_us", [(1, None), (1, 3000), (2, 1000), (14, 500)])
+def test_the_tracker_follows_its_rule_step_by_step_on_random_streams(max_delta, resync_us):
+    import random
+
+    rng = random.Random(max_delta * 7919 + (resync_us or 0))
+    fast, ref = CounterTracker(max_delta, resync_us), _ReferenceTracker(max_delta, resync_us)
+    t = 0
+    for _ in range(20_000):
+        fid = rng.choice((0x100, 0x101, 0x200))
+        counter = rng.choice((rng.randrange(16), (ref.last.get(fid, 0) + 1) % 15, ref.last.get(fid, 0)))
+        t += rng.choice((0, 1, 999, 1000, 1001, 2999, 3000, 3001))
+        now = None if rng.random() < 0.1 else t
+        assert fast.update(fid, counter, now) is ref.update(fid, counter, now)
