@@ -59,6 +59,8 @@ def figures(run: dict) -> dict[str, float]:
         out[f"ECU cycle {kind} alloc peak, B"] = r["alloc_peak_bytes_per_cycle_p50"]
     if "sil" in run:
         out["closed loop, sim s / wall s"] = run["sil"]["sim_per_wall"]
+        if "sim_per_cpu" in run["sil"]:
+            out["closed loop, sim s / CPU s"] = run["sil"]["sim_per_cpu"]
         f = run["floor"]
         out["plant step per period, decodes"] = f["plant_advance_us"] / unit
         out["driver decode, decodes"] = f["driver_decode_us"] / unit

@@ -10,7 +10,9 @@ Measures, in this order and in the same process:
   encoded, ECU_Status when due) with velocity and with accelerometer corners:
   p50, p99, p99.9 and max, also in units of the cantools decode; bytes allocated per cycle
   (tracemalloc: the net growth over a run, and the peak of one cycle's allocations);
-- the closed loop, lockstep on the virtual bus with the ECU embedded: simulated s per wall s;
+- the closed loop, lockstep on the virtual bus with the ECU embedded: simulated s per wall s,
+  and per CPU s of this process (on a shared machine the wall clock also counts the time the
+  process waited for a core);
 - the floor of that loop per control period: the ECU cycle, the plant's step over one period
   (``PlantNode.advance``, sensor frames encoded included), and the bus's share (the command
   decoded by the driver model, five frames through the closed loop's in-process bus: python-can's
@@ -174,10 +176,15 @@ def closed_loop(duration_s: float) -> dict:
     run_sil, ControllerSpec = _sil_api()
     road, spec = Harmonic(0.02, 0.02, 1.5, 0.17), ControllerSpec("skyhook", LawGains())
     run_sil(road, spec, 0.2, 500.0)  # warm-up: imports, numba cache
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = run_sil(road, spec, duration_s, 500.0, bus="virtual")
-    wall = time.perf_counter() - t0
-    return {"sim_per_wall": duration_s / wall, "cycles": res.stats.cycles, "wall_s": wall}
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {
+        "sim_per_wall": duration_s / wall,
+        "sim_per_cpu": duration_s / cpu if cpu > 0 else math.inf,
+        "cycles": res.stats.cycles,
+        "wall_s": wall,
+    }
 
 
 def floor_parts(n: int = 2000) -> dict:
@@ -272,7 +279,8 @@ def main(argv: list[str] | None = None) -> int:
         ecu_us = out["ecu"]["velocity"]["p50_us"]
         floor_us = ecu_us + f["plant_advance_us"] + f["driver_decode_us"] + f["virtual_bus_5_frames_us"]
         print(
-            f"closed loop, lockstep, virtual bus, ECU embedded: {s['sim_per_wall']:.2f} sim s per wall s; "
+            f"closed loop, lockstep, virtual bus, ECU embedded: {s['sim_per_wall']:.2f} sim s per wall s "
+            f"({s['sim_per_cpu']:.2f} per CPU s); "
             f"floor per 2 ms period {floor_us:.0f} us (ECU {ecu_us:.0f} + plant {f['plant_advance_us']:.0f} + "
             f"driver decode {f['driver_decode_us']:.0f} + virtual bus {f['virtual_bus_5_frames_us']:.0f}) "
             f"= at most {2000 / floor_us:.1f} sim s per wall s"

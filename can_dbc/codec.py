@@ -332,6 +332,36 @@ def _value_fields(name: str) -> tuple[type, dict[str, str]] | None:
     return None
 
 
+def _value_signals(name: str, no_input: int) -> tuple[tuple[str, ...], dict[str, str]] | None:
+    """The signals of a hot-path frame as expressions over its typed value ``v`` (the same
+    signals as the ``_TO`` functions give), with lines that send a value of an unusual shape
+    (a quad that is not a tuple of four) to the general path: for the encode generated per
+    message. ``no_input``: the DBC's InputCounterEcho for a command before any input."""
+    if name in _CORNER_OF:
+        if name.endswith("_Velocity"):
+            return (), {
+                "SensorStatus": "v.sensor_status",
+                "BodyVelocity_mps": "v.body_velocity_mps",
+                "WheelVelocity_mps": "v.wheel_velocity_mps",
+            }
+        return (), {
+            "SensorStatus": "v.sensor_status",
+            "BodyAccel_mps2": "v.body_accel_mps2",
+            "WheelAccel_mps2": "v.wheel_accel_mps2",
+        }
+    quad = ("    q = v.{}", "    if type(q) is not tuple or len(q) != 4:", "        return None")
+    if name == "DMP_Command":
+        d = {sig: f"q[{k}]" for k, sig in enumerate(_SETPOINTS)}
+        d["EcuMode"] = "v.mode"
+        d["InputCounterEcho"] = f"({no_input!r} if v.input_counter is None else v.input_counter)"
+        return (quad[0].format("currents_a"), *quad[1:]), d
+    if name == "DRV_Status":
+        d = {sig: f"q[{k}]" for k, sig in enumerate(_COILS)}
+        d.update(SupplyVoltage_V="v.supply_voltage_v", DriverState="v.state")
+        return (quad[0].format("coil_currents_a"), *quad[1:]), d
+    return None
+
+
 _E2E_FIELDS = (
     "Crc",
     "AliveCounter",
@@ -401,6 +431,8 @@ class Matrix:
         self._by_name: dict[str, _Entry] = {}
         self._raw_by_id: dict[int, Any] = {}
         self._diag: dict[str, int] = {}  # MrDiag role -> frame ID
+        no_input = _no_input_of(self.db)
+        value_encoders: dict[str, tuple[int, Callable[[Any, int], bytes | None]]] = {}
         for msg in self.db.messages:
             attrs = msg.dbc.attributes if msg.dbc else {}
             role = attrs["MrDiag"].value if "MrDiag" in attrs else ""
@@ -444,12 +476,16 @@ class Matrix:
                     status=FrameStatus,
                     value=_value_fields(msg.name),
                     from_signals=_FROM[msg.name],
+                    value_in=None if no_input is None else _value_signals(msg.name, no_input),
                 )
+                if frame is not None and frame.encode_value is not None:
+                    value_encoders[msg.name] = (msg.frame_id, frame.encode_value)
             entry = _Entry(
                 msg, data_id, id_crc, limits, rx_limits, _FROM[msg.name], layout, msg.name, msg.length, frame
             )
             self._by_id[msg.frame_id] = entry
             self._by_name[msg.name] = entry
+        self._value_encoders = _value_dispatch(value_encoders)
         self._self_test(where)
 
     def _self_test(self, where: str) -> None:
@@ -556,6 +592,15 @@ class Matrix:
         Raises ``ValueError`` for a value outside the DBC range of its signal: the sender
         must limit its outputs before encoding (a wrapped raw value would be worse). An
         :class:`IsoTpFrame` goes out as it is (``counter`` unused)."""
+        fast = self._value_encoders.get(type(value))
+        if fast is not None:
+            out = fast(value, counter)
+            if out is not None:
+                return out
+        return self._encode_general(value, counter)
+
+    def _encode_general(self, value: Any, counter: int) -> tuple[int, bytes]:
+        """:meth:`encode` step by step: the value's signals as a dict, limits, pack, E2E."""
         if type(value) is IsoTpFrame:
             fid = self.frame_id(value.name)
             if not 1 <= len(value.data) <= self._raw_by_id[fid].length:
@@ -659,9 +704,60 @@ class Matrix:
             entry = None if ext else self._by_id.get(msg.arbitration_id)
             if entry is None:
                 return self._decode_raw(msg.arbitration_id, msg.data, ext)
-            return self._decode(entry, msg.data)
+            data = msg.data
+            frame = entry.frame
+            if frame is not None and type(data) is bytearray and len(data) == entry.length:
+                return frame.decode(data)  # the usual frame: _decode's own first steps, inlined
+            return self._decode(entry, data)
         except Exception:  # a foreign object with odd attributes: still a dropped frame, not a crash
             return Decoded(FrameStatus.NOT_DATA, None, -1, "")
+
+
+def _no_input_of(db: Any) -> int | None:
+    """The DBC's InputCounterEcho value NoInput, None when it has none (the self-test says so)."""
+    for m in db.messages:
+        if m.name == "DMP_Command":
+            for s in m.signals:
+                if s.name == "InputCounterEcho":
+                    for raw, text in (s.choices or {}).items():
+                        if str(text) == "NoInput":
+                            return int(raw)
+    return None
+
+
+_ValueEncoder = Callable[[Any, int], "tuple[int, bytes] | None"]
+
+
+def _value_dispatch(
+    by_name: dict[str, tuple[int, Callable[[Any, int], bytes | None]]],
+) -> dict[type, _ValueEncoder]:
+    """Per value type, the generated encode of its message (sensor values by their corner):
+    (frame ID, payload), or None for a value the general path must take (an unusual shape, a
+    corner that is not 0..3)."""
+    out: dict[type, _ValueEncoder] = {}
+    for cls, kind in ((CornerVelocity, "Velocity"), (CornerAccel, "Accel")):
+        table = {k: by_name[f"SNS_{c}_{kind}"] for k, c in enumerate(CORNERS) if f"SNS_{c}_{kind}" in by_name}
+        if len(table) == len(CORNERS):
+
+            def by_corner(v: Any, counter: int, table: dict[int, Any] = table) -> tuple[int, bytes] | None:
+                corner = v.corner
+                hit = table.get(corner) if type(corner) is int else None
+                if hit is None:
+                    return None
+                payload = hit[1](v, counter)
+                return None if payload is None else (hit[0], payload)
+
+            out[cls] = by_corner
+    for cls, name in ((DamperCommand, "DMP_Command"), (DriverStatus, "DRV_Status")):
+        if name in by_name:
+            fid, fn = by_name[name]
+
+            def one(v: Any, counter: int, fid: int = fid, fn: Any = fn) -> tuple[int, bytes] | None:
+                payload = fn(v, counter)
+                return None if payload is None else (fid, payload)
+
+            out[cls] = one
+    return out
 
 
 _FRAME_CRC: dict[int, Callable[[Any, int], int]] = {}

@@ -110,19 +110,23 @@ def _unpack_lines(rows: tuple[SignalLayout, ...]) -> tuple[list[str], list[str]]
     return lines, exprs
 
 
-def _pack_lines(rows: tuple[SignalLayout, ...], env: dict[str, Any]) -> list[str]:
-    """Lines that build ``raw`` from the dict ``values`` (physical values), each raw value checked
-    against its bits; the conversions it needs go into ``env``."""
+def _pack_lines(
+    rows: tuple[SignalLayout, ...], env: dict[str, Any], src: dict[str, str] | None = None
+) -> list[str]:
+    """Lines that build ``raw`` from the dict ``values`` (physical values), or from the
+    expressions ``src`` gives per signal, each raw value checked against its bits; the
+    conversions it needs go into ``env``."""
     pk = ["    raw = 0"]
     for k, r in enumerate(rows):
+        x = src[r.name] if src is not None else f"values[{r.name!r}]"
         env[f"_to_raw{k}"] = r.to_raw
         lo, hi = (-r.sign_bit, r.sign_bit - 1) if r.sign_bit else (0, r.mask)
         if r.to_raw is round:
-            pk.append(f"    v = round(values[{r.name!r}])")
+            pk.append(f"    v = round({x})")
         elif r.kind == "linear":  # LinearConversion.numeric_scaled_to_raw, inlined
-            pk.append(f"    v = round((values[{r.name!r}] - {r.offset!r}) / {r.scale!r})")
+            pk.append(f"    v = round(({x} - {r.offset!r}) / {r.scale!r})")
         else:
-            pk.append(f"    v = _to_raw{k}(values[{r.name!r}])")
+            pk.append(f"    v = _to_raw{k}({x})")
         pk.append(f"    if not {lo} <= v <= {hi}:")
         pk.append(
             f"        raise ValueError({r.name!r} + ': raw value ' + str(v) + "
@@ -154,6 +158,9 @@ class FrameCodec(NamedTuple):
 
     decode: Callable[[Any], Any]  # payload of the right length -> Decoded
     encode: Callable[[Signals, int], bytes]  # signals (E2E fields aside), counter -> payload
+    #: typed value, counter -> payload (None for a value of an unusual shape: the general path);
+    #: None when the message has no value template
+    encode_value: Callable[[Any, int], bytes | None] | None
 
 
 def compile_frame_codec(
@@ -169,6 +176,7 @@ def compile_frame_codec(
     status: Any,
     value: tuple[Callable[..., Any], dict[str, str]] | None,
     from_signals: Callable[[str, Signals], Any],
+    value_in: tuple[tuple[str, ...], dict[str, str]] | None = None,
 ) -> FrameCodec | None:
     """The decode and encode of one E2E-protected message as two straight-line functions (None
     when the message's CRC and counter signals are not plain integers where the E2E layout puts
@@ -182,7 +190,10 @@ def compile_frame_codec(
     ``encode(signals, counter)``: the alive counter and a zero CRC into the signals, every signal
     of ``limits`` checked against its range (the same error text), pack, then the CRC.
     ``e2e_fields``: (CRC signal, counter signal, CRC byte, counter byte, counter mask, invalid
-    counter value, counter modulo) as :mod:`can_dbc.e2e` defines them."""
+    counter value, counter modulo) as :mod:`can_dbc.e2e` defines them. ``value_in`` = (lines
+    that may ``return None``, signal -> expression over the value ``v``) gives a third function,
+    ``encode_value(v, counter)``, the same as ``encode`` of the signals those expressions give.
+    """
     crc_sig, ctr_sig, crc_byte, ctr_byte, ctr_mask, ctr_invalid, ctr_mod = e2e_fields
     rows = layout.signals
     by_name = {r.name: r for r in rows}
@@ -250,10 +261,24 @@ def compile_frame_codec(
         en.append(
             f"        raise ValueError({name + '.' + sig!r} + ' = ' + repr(x) + {f' is outside [{lo}, {hi}]'!r})"
         )
-    en += _pack_lines(rows, env)
-    en += [
+    tail = [
         f"    payload = raw.to_bytes({layout.length}, 'little')",
         f"    return (raw | (_crc(payload, {id_crc}) << {8 * crc_byte})).to_bytes({layout.length}, 'little')",
     ]
-    _compile(de + [""] + en, f"<frame codec of {name}>", env)
-    return FrameCodec(env["decode"], env["encode"])
+    en += _pack_lines(rows, env) + tail
+    ev: list[str] = []
+    if value_in is not None and set(value_in[1]) | {crc_sig, ctr_sig} == set(by_name):
+        pre, exprs_in = value_in
+        local = {r.name: f"s{k}" for k, r in enumerate(rows)}
+        ev = ["", "def encode_value(v, counter):", *pre]
+        ev += [f"    {local[sig]} = {expr}" for sig, expr in exprs_in.items()]
+        ev += [f"    {local[crc_sig]} = 0", f"    {local[ctr_sig]} = counter % {ctr_mod}"]
+        for sig, lo, hi in limits:
+            ev.append(f"    if not {lo!r} <= {local[sig]} <= {hi!r}:  # also rejects NaN")
+            ev.append(
+                f"        raise ValueError({name + '.' + sig!r} + ' = ' + repr({local[sig]}) + "
+                f"{f' is outside [{lo}, {hi}]'!r})"
+            )
+        ev += _pack_lines(rows, env, local) + tail
+    _compile(de + [""] + en + ev, f"<frame codec of {name}>", env)
+    return FrameCodec(env["decode"], env["encode"], env.get("encode_value"))

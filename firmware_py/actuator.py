@@ -176,6 +176,7 @@ class ActuatorMonitor:
         self._start_us: int | None = None
         self._last_valid_us: dict[int, int] = {}
         self._channels = tuple(_Channel() for _ in CORNERS)
+        self._verdict: Verdict | None = None  # the last verdict given (immutable: given again while it holds)
         self._commands: deque[tuple[int, tuple[float, ...]]] = deque()
         self._supply_out_since: int | None = None
         self._supply_in_since: int | None = None
@@ -324,8 +325,12 @@ class ActuatorMonitor:
             if lost and not self._lost:
                 self._onset("driver_lost")
             self._lost = lost
-        off = tuple(bool(ch.latched) or ch.over_temp for ch in self._channels)
-        return Verdict(off, self._lost or self._supply_fault or self._driver_fault)  # type: ignore[arg-type]
+        off = tuple([bool(ch.latched) or ch.over_temp for ch in self._channels])
+        failsafe = self._lost or self._supply_fault or self._driver_fault
+        v = self._verdict
+        if v is None or v.failsafe != failsafe or v.channel_off != off:  # a new verdict only on a change
+            v = self._verdict = Verdict(off, failsafe)  # type: ignore[arg-type]
+        return v
 
     # --- what the ECU reports ----------------------------------------------------------------
     def corner_fault(self, index: int) -> str | None:

@@ -52,8 +52,12 @@ class SenderMonitor:
         recent.append((now_us, counter_ok))
         if len(recent) < WINDOW_FRAMES:
             return False
-        span_us = now_us - recent[0][0]
-        return 0 <= span_us < self.window_us[frame_id] and not all(ok for _, ok in recent)
+        if not 0 <= now_us - recent[0][0] < self.window_us[frame_id]:
+            return False
+        for _, ok in recent:
+            if not ok:
+                return True
+        return False
 
     def forget(self, frame_id: int | None = None) -> None:
         for fid, recent in self._recent.items():

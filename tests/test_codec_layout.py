@@ -9,7 +9,14 @@ import cantools
 import pytest
 
 from can_dbc import dbc_path, e2e
-from can_dbc.codec import FrameStatus, default_matrix
+from can_dbc.codec import (
+    CornerAccel,
+    CornerVelocity,
+    DamperCommand,
+    DriverStatus,
+    FrameStatus,
+    default_matrix,
+)
 from can_dbc.layout import compile_message
 
 DB = cantools.database.load_file(str(dbc_path()))
@@ -202,3 +209,48 @@ def test_a_frame_of_another_type_than_bytes_decodes_as_its_bytes_or_is_a_bad_len
         assert MATRIX._decode(entry, data) == MATRIX._decode(entry, payload)
     for bad in (None, 3.5, [300] * 8, "abcdefgh"):
         assert MATRIX._decode(entry, bad).status is FrameStatus.BAD_LENGTH
+
+
+def _hot_values(rng: random.Random):
+    """Typed values of the hot-path messages, inside and outside their ranges, odd shapes too."""
+    for _ in range(300):
+        c = rng.randrange(4)
+        yield CornerVelocity(c, rng.uniform(-3, 3), rng.uniform(-3, 3), rng.randrange(4))
+        yield CornerAccel(c, rng.uniform(-120, 120), rng.uniform(-400, 400), rng.randrange(4))
+        cur = tuple(rng.uniform(-0.1, 0.6) for _ in range(4))
+        yield DamperCommand(cur, rng.randrange(5), rng.choice((None, rng.randrange(15))))
+        yield DriverStatus(cur, rng.uniform(0, 30), rng.randrange(4))
+    odd = [
+        CornerVelocity(-1, 0.1, 0.2),  # the general path reads CORNERS[-1]
+        CornerVelocity(True, 0.1, 0.2),
+        CornerVelocity(7, 0.1, 0.2),
+        CornerAccel(2, math.nan, 0.0),
+        CornerVelocity(0, math.inf, 0.0),
+        DamperCommand([0.1, 0.2, 0.3, 0.4], 1, 2),  # a list, not a tuple
+        DamperCommand((0.1, 0.2, 0.3), 1, 2),
+        DamperCommand((0.1, 0.2, 0.3, 0.4, 0.5), 1, 2),
+        DamperCommand((0.1, 0.2, 0.3, None), 1, 2),
+        DriverStatus((0.1, 0.2), 12.0, 1),
+        DriverStatus((0.1, 0.2, 0.3, 0.4), "12", 1),
+    ]
+    yield from odd
+
+
+def _outcome(fn, *args):
+    try:
+        return ("ok", fn(*args))
+    except Exception as exc:  # the error a caller sees: its type and text
+        return (type(exc).__name__, str(exc))
+
+
+def test_the_generated_encode_of_a_typed_value_gives_the_general_path_result_or_error():
+    assert set(MATRIX._value_encoders) == {CornerVelocity, CornerAccel, DamperCommand, DriverStatus}
+    rng = random.Random(11)
+    seen = set()
+    for value in _hot_values(rng):
+        counter = rng.randrange(30)
+        got = _outcome(MATRIX.encode, value, counter)
+        want = _outcome(MATRIX._encode_general, value, counter)
+        assert got == want, value
+        seen.add(got[0])
+    assert seen >= {"ok", "ValueError"}
