@@ -137,3 +137,27 @@ def test_filters_apply_as_on_a_plain_virtual_bus():
             seen[name] = [getattr(bus.recv(0), "arbitration_id", None) for _ in range(3)]
         assert seen["fast"] == seen["plain"]
         assert 0x101 in seen["fast"] and FRAMES[1].arbitration_id not in seen["fast"]
+
+
+@pytest.mark.parametrize("rx_queue_size", [0, 16])
+def test_polled_frames_come_in_the_order_sent_then_nothing(rx_queue_size):
+    chan = _chan()
+    with LocalBus(channel=chan) as tx, LocalBus(channel=chan, rx_queue_size=rx_queue_size) as rx:
+        for k in range(10):
+            tx.send(can.Message(arbitration_id=0x100 + k, data=bytes([k]), is_extended_id=False))
+        got = [rx.recv(0) for _ in range(10)]
+        assert [m.arbitration_id for m in got] == [0x100 + k for k in range(10)]
+        assert [bytes(m.data) for m in got] == [bytes([k]) for k in range(10)]
+        assert rx.recv(0) is None
+
+
+def test_a_blocking_receive_still_waits_for_a_frame_from_another_thread():
+    import threading
+
+    chan = _chan()
+    with LocalBus(channel=chan) as tx, LocalBus(channel=chan) as rx:
+        sender = threading.Timer(0.05, lambda: tx.send(FRAMES[0]))
+        sender.start()
+        got = rx.recv(5.0)
+        sender.join()
+        assert got is not None and got.arbitration_id == FRAMES[0].arbitration_id
