@@ -1,14 +1,17 @@
 """The closed loop's results of this tree against another commit's: identical to the last digit?
 
-    python benchmarks/same_results.py [--base REV] [--report]
+    python benchmarks/same_results.py [--base REV] [--report quick|full]
+    python benchmarks/same_results.py --dirs BASE_REPORT HEAD_REPORT
 
 A set of lockstep closed-loop runs (every road kind, velocity and accelerometer corners, sensor
 noise, bus and driver faults) is run once against the base commit's sources (exported with
 ``git archive``) and once against this working tree, each in a fresh process with ``PYTHONPATH``
 pointing at the tree under test. Each run's trace CSV, its bus counters and the ECU's counters
 are hashed (SHA-256); the script prints one line per run and exits non-zero if any differs.
-``--report`` also runs ``mr-sim report --quick`` on both trees and compares every file under
-``data/`` byte for byte. Lockstep on the virtual bus is deterministic, so a speed change must
+``--report`` also runs ``mr-sim report`` (``--quick`` or the whole report) on both trees and
+compares every file under ``data/`` byte for byte (``metrics.json`` on its results: the commit,
+command, machine, date and wall-clock times it records are left out); ``--dirs`` compares two
+reports already written. Lockstep on the virtual bus is deterministic, so a speed change must
 leave every digit as it was.
 """
 
@@ -101,33 +104,85 @@ def run_tree(tree: Path, out_dir: str) -> dict[str, str]:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
-def report_tree(tree: Path, out_dir: str) -> None:
+def report_tree(tree: Path, out_dir: str, full: bool) -> None:
     env = dict(os.environ, PYTHONPATH=str(tree))
-    cmd = [sys.executable, "-m", "sim_plant.cli.main", "report", "--quick", "--out", out_dir]
+    quick = () if full else ("--quick",)
+    cmd = [sys.executable, "-m", "sim_plant.cli.main", "report", *quick, "--out", out_dir]
     res = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
     if res.returncode:
         sys.exit(f"same_results: the report against {tree} failed: {res.stderr.strip().splitlines()[-1:]}")
 
 
+#: What metrics.json records about the run itself rather than its results (the commit, the
+#: command, the machine, the date, wall-clock times): left out of the comparison.
+RUN_KEYS = ("commit", "command", "wall_s", "machine", "date")
+CASE_RUN_KEYS = ("sil_wall_s",)
+
+
+def results_of(metrics_path: str) -> dict:
+    """metrics.json without what describes the run rather than its results."""
+    with open(metrics_path) as f:
+        m = json.load(f)
+    for k in RUN_KEYS:
+        m.get("setup", {}).pop(k, None)
+    for case in m.get("cases", {}).values():
+        for k in CASE_RUN_KEYS:
+            case.pop(k, None)
+    return m
+
+
 def same_tree(a: str, b: str) -> list[str]:
-    """Files under a and b (recursively) that differ or exist on one side only."""
+    """Files under a and b (recursively) that differ or exist on one side only (metrics.json
+    compared on its results)."""
     cmp = filecmp.dircmp(a, b)
     bad = [os.path.join(a, x) for x in cmp.left_only + cmp.right_only + cmp.funny_files]
-    _, mismatch, errors = filecmp.cmpfiles(a, b, cmp.common_files, shallow=False)
+    files = [f for f in cmp.common_files if f != "metrics.json"]
+    _, mismatch, errors = filecmp.cmpfiles(a, b, files, shallow=False)
     bad += [os.path.join(a, x) for x in mismatch + errors]
+    if "metrics.json" in cmp.common_files:
+        if results_of(os.path.join(a, "metrics.json")) != results_of(os.path.join(b, "metrics.json")):
+            bad.append(os.path.join(a, "metrics.json"))
     for sub in cmp.common_dirs:
         bad += same_tree(os.path.join(a, sub), os.path.join(b, sub))
     return bad
 
 
+def compare_dirs(a: str, b: str) -> int:
+    """Two reports' data folders, file by file; prints the verdict, returns the number differing."""
+    da, db = os.path.join(a, "data"), os.path.join(b, "data")
+    for d in (da, db):
+        if not os.path.isdir(d):
+            sys.exit(f"same_results: {d} is not a report's data folder")
+    diff = same_tree(da, db)
+    n = sum(len(f) for _, _, f in os.walk(db))
+    print(
+        f"report data {a} against {b}: {n} files, " + ("identical" if not diff else f"{len(diff)} DIFFERENT")
+    )
+    for f in diff:
+        print(f"    {os.path.relpath(f, da)}")
+    return len(diff)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", default="HEAD~1", help="commit to compare against (default HEAD~1)")
-    ap.add_argument("--report", action="store_true", help="also compare `mr-sim report --quick` data")
+    ap.add_argument(
+        "--report",
+        choices=("quick", "full"),
+        help="also run `mr-sim report` (--quick, or the whole report) on both trees and compare its data",
+    )
+    ap.add_argument(
+        "--dirs",
+        nargs=2,
+        metavar=("BASE", "HEAD"),
+        help="only compare the data of two reports already written",
+    )
     ap.add_argument("--child", metavar="DIR", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.child:
         return child(args.child)
+    if args.dirs:
+        return 1 if compare_dirs(*args.dirs) else 0
     with tempfile.TemporaryDirectory(prefix="mr-same-") as tmp:
         base_tree = Path(tmp, "tree")
         base_short = export(args.base, base_tree)
@@ -144,17 +199,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {name:<18} {'identical' if same else 'DIFFERENT'} {head[name][:16]}")
         if args.report:
             rdirs = {side: os.path.join(tmp, "report-" + side) for side in ("base", "head")}
-            report_tree(base_tree, rdirs["base"])
-            report_tree(ROOT, rdirs["head"])
-            diff = same_tree(os.path.join(rdirs["base"], "data"), os.path.join(rdirs["head"], "data"))
-            n = sum(len(f) for _, _, f in os.walk(os.path.join(rdirs["head"], "data")))
-            print(
-                f"  report --quick data: {n} files, "
-                + ("identical" if not diff else f"{len(diff)} DIFFERENT")
-            )
-            for f in diff:
-                print(f"    {os.path.relpath(f, rdirs['base'])}")
-            bad += bool(diff)
+            report_tree(base_tree, rdirs["base"], args.report == "full")
+            report_tree(ROOT, rdirs["head"], args.report == "full")
+            bad += bool(compare_dirs(rdirs["base"], rdirs["head"]))
     return 1 if bad else 0
 
 

@@ -208,7 +208,7 @@ class Plant:
         cmd = np.asarray(current_cmd_a, dtype=float).reshape(-1)
         if cmd.shape != (4,):
             raise ValueError(f"current command must have 4 values (FL, FR, RL, RR), got {cmd.size}")
-        if not np.all(np.isfinite(cmd)):
+        if not np.isfinite(cmd).all():
             raise ValueError(f"current command must be finite, got {cmd.tolist()}")
         n = self._steps_of.get(duration_s)
         if n is None:
