@@ -56,6 +56,9 @@ def figures(run: dict) -> dict[str, float]:
     for kind, r in run["ecu"].items():
         for q in ("p50", "p99", "p999"):
             out[f"ECU cycle {kind} {q}, decodes"] = r[f"{q}_us"] / unit
+        for q in ("p50", "p99", "p999"):
+            if f"cpu_{q}_us" in r:
+                out[f"ECU cycle {kind} CPU {q}, decodes"] = r[f"cpu_{q}_us"] / unit
         out[f"ECU cycle {kind} alloc peak, B"] = r["alloc_peak_bytes_per_cycle_p50"]
     if "sil" in run:
         out["closed loop, sim s / wall s"] = run["sil"]["sim_per_wall"]

@@ -8,7 +8,8 @@ Measures, in this order and in the same process:
 - the ECU cycle (``Ecu.handle`` of the cycle's four sensor frames, and of a healthy damper
   driver's DRV_Status / DRV_Faults when due, + ``Ecu.tick``: law, output stage, DMP_Command
   encoded, ECU_Status when due) with velocity and with accelerometer corners:
-  p50, p99, p99.9 and max, also in units of the cantools decode; bytes allocated per cycle
+  p50, p99, p99.9 and max, also in units of the cantools decode, by the wall clock and by the
+  thread's CPU time (which leaves out the time the process waited for a core); bytes allocated per cycle
   (tracemalloc: the net growth over a run, and the peak of one cycle's allocations);
 - the closed loop, lockstep on the virtual bus with the ECU embedded: simulated s per wall s,
   and per CPU s of this process (on a shared machine the wall clock also counts the time the
@@ -102,18 +103,22 @@ def ecu_cycles(cycles: int, kind: str) -> dict:
     ecu = make()
     gc.collect()
     gc.freeze()  # as `mr-ecu run` does after start-up
-    handle, tick, perf = ecu.handle, ecu.tick, time.perf_counter_ns
-    ns = []
+    handle, tick, perf, cpu = ecu.handle, ecu.tick, time.perf_counter_ns, time.thread_time_ns
+    ns, cpu_ns = [], []
     for k, row in enumerate(rows):
         now = k * 0.002
+        c0 = cpu()
         t0 = perf()
         for msg in row:
             handle(msg, now)
         tick(now)
-        ns.append(perf() - t0)
+        t1 = perf()
+        cpu_ns.append(cpu() - c0)
+        ns.append(t1 - t0)
     gc.unfreeze()
     state = getattr(ecu.state, "name", str(ecu.state))
     ns.sort()
+    cpu_ns.sort()
     # allocations: net growth over a second run, and one cycle's peak (tracemalloc slows the run)
     ecu2 = make()
     for k, row in enumerate(warm):
@@ -143,6 +148,12 @@ def ecu_cycles(cycles: int, kind: str) -> dict:
         "p999_us": _pct(ns, 0.999),
         "max_us": ns[-1] / 1000.0,
         "mean_us": statistics.fmean(ns) / 1000.0,
+        # the thread's CPU time per cycle (no time spent waiting for a core on a shared machine;
+        # the clock's own cost, about a microsecond, included)
+        "cpu_p50_us": _pct(cpu_ns, 0.5),
+        "cpu_p99_us": _pct(cpu_ns, 0.99),
+        "cpu_p999_us": _pct(cpu_ns, 0.999),
+        "cpu_max_us": cpu_ns[-1] / 1000.0,
         "alloc_peak_bytes_per_cycle_p50": statistics.median(peaks),
         "alloc_net_bytes_per_cycle": (end - base) / n_alloc,
     }
@@ -271,7 +282,9 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"ECU cycle, {kind}: p50 {r['p50_us']:.1f} us = {r['p50_us'] / unit:.1f} decodes, "
             f"p99 {r['p99_us']:.1f} us = {r['p99_us'] / unit:.1f}, p99.9 {r['p999_us']:.1f} us, "
-            f"max {r['max_us']:.0f} us; allocated per cycle: peak {r['alloc_peak_bytes_per_cycle_p50']:.0f} B, "
+            f"max {r['max_us']:.0f} us; CPU time p50 {r['cpu_p50_us'] / unit:.1f} decodes, "
+            f"p99 {r['cpu_p99_us'] / unit:.1f}, p99.9 {r['cpu_p999_us'] / unit:.1f}, max {r['cpu_max_us'] / unit:.1f}; "
+            f"allocated per cycle: peak {r['alloc_peak_bytes_per_cycle_p50']:.0f} B, "
             f"net {r['alloc_net_bytes_per_cycle']:.1f} B ({r['state']})"
         )
     if "sil" in out:

@@ -329,14 +329,17 @@ def _value_fields(name: str) -> tuple[type, dict[str, str]] | None:
             "supply_voltage_v": "{SupplyVoltage_V}",
             "state": "{DriverState}",
         }
+    if name == "DRV_Faults":
+        d = {f: "(" + ", ".join("bool({" + p + c + "})" for c in CORNERS) + ")" for f, p in _FAULTS}
+        d["command_timeout"] = "bool({CommandTimeout})"
+        return DriverFaults, d
     return None
 
 
 def _value_signals(name: str, no_input: int) -> tuple[tuple[str, ...], dict[str, str]] | None:
-    """The signals of a hot-path frame as expressions over its typed value ``v`` (the same
-    signals as the ``_TO`` functions give), with lines that send a value of an unusual shape
-    (a quad that is not a tuple of four) to the general path: for the encode generated per
-    message. ``no_input``: the DBC's InputCounterEcho for a command before any input."""
+    """The signals of a frame as expressions over its typed value ``v`` (the same signals as
+    the ``_TO`` functions give), with lines that send a value of an unusual shape (a quad that
+    is not a tuple of four) to the general path: for the encode generated per message. ``no_input``: the DBC's InputCounterEcho for a command before any input."""
     if name in _CORNER_OF:
         if name.endswith("_Velocity"):
             return (), {
@@ -349,16 +352,53 @@ def _value_signals(name: str, no_input: int) -> tuple[tuple[str, ...], dict[str,
             "BodyAccel_mps2": "v.body_accel_mps2",
             "WheelAccel_mps2": "v.wheel_accel_mps2",
         }
-    quad = ("    q = v.{}", "    if type(q) is not tuple or len(q) != 4:", "        return None")
+
+    def quads(*fields: str) -> tuple[str, ...]:
+        lines: list[str] = []
+        for k, f in enumerate(fields):
+            lines += [
+                f"    q{k} = v.{f}",
+                f"    if type(q{k}) is not tuple or len(q{k}) != 4:",
+                "        return None",
+            ]
+        return tuple(lines)
+
     if name == "DMP_Command":
-        d = {sig: f"q[{k}]" for k, sig in enumerate(_SETPOINTS)}
+        d = {sig: f"q0[{k}]" for k, sig in enumerate(_SETPOINTS)}
         d["EcuMode"] = "v.mode"
         d["InputCounterEcho"] = f"({no_input!r} if v.input_counter is None else v.input_counter)"
-        return (quad[0].format("currents_a"), *quad[1:]), d
+        return quads("currents_a"), d
     if name == "DRV_Status":
-        d = {sig: f"q[{k}]" for k, sig in enumerate(_COILS)}
+        d = {sig: f"q0[{k}]" for k, sig in enumerate(_COILS)}
         d.update(SupplyVoltage_V="v.supply_voltage_v", DriverState="v.state")
-        return (quad[0].format("coil_currents_a"), *quad[1:]), d
+        return quads("coil_currents_a"), d
+    if name == "DRV_Faults":
+        d = {f"{p}{c}": f"int(q{j}[{k}])" for j, (_, p) in enumerate(_FAULTS) for k, c in enumerate(CORNERS)}
+        d["CommandTimeout"] = "int(v.command_timeout)"
+        return quads(*(f for f, _ in _FAULTS)), d
+    if name == "ECU_Status":
+        d = {f"CornerStale{c}": f"int(q0[{k}])" for k, c in enumerate(CORNERS)}
+        d.update({f"CornerInvalid{c}": f"int(q1[{k}])" for k, c in enumerate(CORNERS)})
+        d.update(
+            EcuState="v.state",
+            ControlLaw="v.control_law",
+            InternalFault="int(v.internal_fault)",
+            TesterFailSafe="int(v.tester_failsafe)",
+            RejectedFrames="v.rejected_frames % 65536",
+            CycleOverruns="v.cycle_overruns % 65536",
+        )
+        return quads("corner_stale", "corner_invalid"), d
+    if name == "ECU_Faults":
+        d = {f"CornerFault{c}": f"q0[{k}]" for k, c in enumerate(CORNERS)}
+        d.update(
+            BusState="v.bus_state",
+            SecondEcu="int(v.second_ecu)",
+            DriverFault="int(v.driver_fault)",
+            MissedCycles="v.missed_cycles % 65536",
+        )
+        return quads("corner_fault"), d
+    if name == "TST_Command":
+        return (), {"TesterCommand": "v.command"}
     return None
 
 
@@ -748,7 +788,14 @@ def _value_dispatch(
                 return None if payload is None else (hit[0], payload)
 
             out[cls] = by_corner
-    for cls, name in ((DamperCommand, "DMP_Command"), (DriverStatus, "DRV_Status")):
+    for cls, name in (
+        (DamperCommand, "DMP_Command"),
+        (DriverStatus, "DRV_Status"),
+        (DriverFaults, "DRV_Faults"),
+        (EcuStatus, "ECU_Status"),
+        (EcuFaults, "ECU_Faults"),
+        (DiagnosticRequest, "TST_Command"),
+    ):
         if name in by_name:
             fid, fn = by_name[name]
 

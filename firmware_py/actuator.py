@@ -335,10 +335,12 @@ class ActuatorMonitor:
     # --- what the ECU reports ----------------------------------------------------------------
     def corner_fault(self, index: int) -> str | None:
         """CornerFault label (DBC value table) of the actuator fault holding a corner, or None."""
-        keys = self._channels[index].keys()
-        for key, label in CHANNEL_FAULTS:
-            if key in keys:
-                return label
+        ch = self._channels[index]
+        if ch.latched or ch.over_temp:  # the channel's keys() without building the set
+            latched, over_temp = ch.latched, ch.over_temp
+            for key, label in CHANNEL_FAULTS:
+                if key in latched or (over_temp and key == "over_temp"):
+                    return label
         if self._lost:
             return "DriverLost"
         if self._supply_fault:

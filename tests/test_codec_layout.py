@@ -13,7 +13,11 @@ from can_dbc.codec import (
     CornerAccel,
     CornerVelocity,
     DamperCommand,
+    DiagnosticRequest,
+    DriverFaults,
     DriverStatus,
+    EcuFaults,
+    EcuStatus,
     FrameStatus,
     default_matrix,
 )
@@ -220,6 +224,22 @@ def _hot_values(rng: random.Random):
         cur = tuple(rng.uniform(-0.1, 0.6) for _ in range(4))
         yield DamperCommand(cur, rng.randrange(5), rng.choice((None, rng.randrange(15))))
         yield DriverStatus(cur, rng.uniform(0, 30), rng.randrange(4))
+        b4 = tuple(rng.random() < 0.5 for _ in range(4))
+        yield DriverFaults(b4, b4[::-1], (b4[0],) * 4, rng.random() < 0.5)
+        yield EcuStatus(
+            rng.randrange(5),
+            b4,
+            b4[::-1],
+            rng.randrange(7),
+            b4[0],
+            b4[1],
+            rng.randrange(200_000),
+            rng.randrange(200_000),
+        )
+        yield EcuFaults(
+            rng.randrange(4), tuple(rng.randrange(12) for _ in range(4)), b4[2], b4[3], rng.randrange(200_000)
+        )
+        yield DiagnosticRequest(rng.randrange(-2, 300))
     odd = [
         CornerVelocity(-1, 0.1, 0.2),  # the general path reads CORNERS[-1]
         CornerVelocity(True, 0.1, 0.2),
@@ -232,6 +252,13 @@ def _hot_values(rng: random.Random):
         DamperCommand((0.1, 0.2, 0.3, None), 1, 2),
         DriverStatus((0.1, 0.2), 12.0, 1),
         DriverStatus((0.1, 0.2, 0.3, 0.4), "12", 1),
+        DriverFaults((True,) * 3, (False,) * 4, (False,) * 4, False),
+        DriverFaults([True] * 4, (False,) * 4, (False,) * 4, 1),
+        EcuStatus(1, (False,) * 5, (False,) * 4, 0, False, False, 0, 0),
+        EcuStatus(1, (False,) * 4, (False,) * 4, 0, 2, False, -1, 70_000),
+        EcuFaults(3, (0, 1, 5, 99), True, False, 9),
+        EcuFaults(3, [0, 1, 5, 4], True, False, -3),
+        DiagnosticRequest(None),
     ]
     yield from odd
 
@@ -244,7 +271,16 @@ def _outcome(fn, *args):
 
 
 def test_the_generated_encode_of_a_typed_value_gives_the_general_path_result_or_error():
-    assert set(MATRIX._value_encoders) == {CornerVelocity, CornerAccel, DamperCommand, DriverStatus}
+    assert set(MATRIX._value_encoders) == {
+        CornerVelocity,
+        CornerAccel,
+        DamperCommand,
+        DriverStatus,
+        DriverFaults,
+        EcuStatus,
+        EcuFaults,
+        DiagnosticRequest,
+    }
     rng = random.Random(11)
     seen = set()
     for value in _hot_values(rng):
