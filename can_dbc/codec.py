@@ -297,11 +297,10 @@ _TO: dict[type, Callable] = {
 
 
 def _value_fields(name: str) -> tuple[type, dict[str, str]] | None:
-    """The typed value of a frame on the hot path (sensor frames, the command, the driver's
-    status) as its class and field -> expression over the message's signals (``{Signal}``), for
-    the decode generated per message (:func:`can_dbc.layout.compile_frame_codec`): the same
-    values as the ``_FROM`` functions give (``tests/test_codec_layout.py``). None: the frame's
-    value is built by its ``_FROM`` function from the signals."""
+    """The typed value of a frame as its class and field -> expression over the message's
+    signals (``{Signal}``), for the decode generated per message
+    (:func:`can_dbc.layout.compile_frame_codec`): the same values as the ``_FROM`` functions give
+    (``tests/test_codec_layout.py``). None: the value is built by its ``_FROM`` function."""
     if name in _CORNER_OF:
         corner = repr(_CORNER_OF[name])
         if name.endswith("_Velocity"):
@@ -333,6 +332,27 @@ def _value_fields(name: str) -> tuple[type, dict[str, str]] | None:
         d = {f: "(" + ", ".join("bool({" + p + c + "})" for c in CORNERS) + ")" for f, p in _FAULTS}
         d["command_timeout"] = "bool({CommandTimeout})"
         return DriverFaults, d
+    if name == "ECU_Status":
+        return EcuStatus, {
+            "state": "{EcuState}",
+            "corner_stale": "(" + ", ".join("bool({CornerStale" + c + "})" for c in CORNERS) + ")",
+            "corner_invalid": "(" + ", ".join("bool({CornerInvalid" + c + "})" for c in CORNERS) + ")",
+            "control_law": "{ControlLaw}",
+            "internal_fault": "bool({InternalFault})",
+            "tester_failsafe": "bool({TesterFailSafe})",
+            "rejected_frames": "{RejectedFrames}",
+            "cycle_overruns": "{CycleOverruns}",
+        }
+    if name == "ECU_Faults":
+        return EcuFaults, {
+            "bus_state": "{BusState}",
+            "corner_fault": "(" + ", ".join("{CornerFault" + c + "}" for c in CORNERS) + ")",
+            "second_ecu": "bool({SecondEcu})",
+            "driver_fault": "bool({DriverFault})",
+            "missed_cycles": "{MissedCycles}",
+        }
+    if name == "TST_Command":
+        return DiagnosticRequest, {"command": "{TesterCommand}"}
     return None
 
 

@@ -128,6 +128,9 @@ def _random_frame(rng: random.Random, entry, crc_ok: bool) -> bytes:
 
 def test_every_message_of_the_matrix_has_its_generated_frame_path():
     assert [e.name for e in ENTRIES if e.frame is None] == []
+    # every value built in the generated decode, none through a signal dict
+    assert [e.name for e in ENTRIES if "_from_signals" in e.frame.decode.__code__.co_names] == []
+    assert [e.name for e in ENTRIES if e.frame.encode_value is None] == []
 
 
 @pytest.mark.parametrize("entry", ENTRIES, ids=lambda e: e.name)
