@@ -223,6 +223,9 @@ class ActuatorMonitor:
 
     def _on_faults(self, v: DriverFaults, t: int) -> None:
         for k, ch in enumerate(self._channels):
+            if not (v.open_load[k] or v.short[k] or v.over_temp[k] or ch.over_temp):
+                ch.flags_now = set()  # a healthy channel: no bit, nothing to latch or recover
+                continue
             bits = {name for name, on in (("open_load", v.open_load[k]), ("short", v.short[k])) if on}
             for key in bits - ch.latched:
                 self._onset(key)
