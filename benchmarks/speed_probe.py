@@ -105,16 +105,19 @@ def ecu_cycles(cycles: int, kind: str) -> dict:
     gc.freeze()  # as `mr-ecu run` does after start-up
     handle, tick, perf, cpu = ecu.handle, ecu.tick, time.perf_counter_ns, time.thread_time_ns
     ns, cpu_ns = [], []
+    by_shape: dict[str, list[int]] = {}  # frames in / out of the cycle -> CPU times
     for k, row in enumerate(rows):
         now = k * 0.002
         c0 = cpu()
         t0 = perf()
         for msg in row:
             handle(msg, now)
-        tick(now)
+        out = tick(now)
         t1 = perf()
-        cpu_ns.append(cpu() - c0)
+        d = cpu() - c0
+        cpu_ns.append(d)
         ns.append(t1 - t0)
+        by_shape.setdefault(f"{len(row)} in, {len(out)} out", []).append(d)
     gc.unfreeze()
     state = getattr(ecu.state, "name", str(ecu.state))
     ns.sort()
@@ -154,6 +157,10 @@ def ecu_cycles(cycles: int, kind: str) -> dict:
         "cpu_p99_us": _pct(cpu_ns, 0.99),
         "cpu_p999_us": _pct(cpu_ns, 0.999),
         "cpu_max_us": cpu_ns[-1] / 1000.0,
+        # per kind of cycle (4 sensor frames in and the command out; with DRV_Status; with
+        # DRV_Faults too and ECU_Status, ECU_Faults out): how many, and the CPU time's median
+        "cpu_p50_us_by_cycle": {k: _pct(sorted(v), 0.5) for k, v in sorted(by_shape.items())},
+        "cycles_by_kind": {k: len(v) for k, v in sorted(by_shape.items())},
         "alloc_peak_bytes_per_cycle_p50": statistics.median(peaks),
         "alloc_net_bytes_per_cycle": (end - base) / n_alloc,
     }
@@ -287,6 +294,11 @@ def main(argv: list[str] | None = None) -> int:
             f"allocated per cycle: peak {r['alloc_peak_bytes_per_cycle_p50']:.0f} B, "
             f"net {r['alloc_net_bytes_per_cycle']:.1f} B ({r['state']})"
         )
+        kinds = ", ".join(
+            f"{shape}: {r['cycles_by_kind'][shape]} at {us / unit:.1f}"
+            for shape, us in r["cpu_p50_us_by_cycle"].items()
+        )
+        print(f"  CPU time p50 per kind of cycle (frames in, out: cycles at decodes): {kinds}")
     if "sil" in out:
         s, f = out["sil"], out["floor"]
         ecu_us = out["ecu"]["velocity"]["p50_us"]
