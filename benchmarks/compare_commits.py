@@ -53,6 +53,9 @@ def probe(tree: Path, args: argparse.Namespace) -> dict:
 def figures(run: dict) -> dict[str, float]:
     unit = run["cantools_decode_us"]
     out = {"cantools decode, us": unit}
+    if "codec" in run:
+        out["sensor frame decode, decodes"] = run["codec"]["sensor_decode_us"] / unit
+        out["command message_for, decodes"] = run["codec"]["command_encode_us"] / unit
     for kind, r in run["ecu"].items():
         for q in ("p50", "p99", "p999"):
             out[f"ECU cycle {kind} {q}, decodes"] = r[f"{q}_us"] / unit

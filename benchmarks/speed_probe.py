@@ -5,6 +5,7 @@
 Measures, in this order and in the same process:
 
 - the unit: one cantools ``decode_message`` of an 8-byte frame (DMP_Command), p50;
+- the codec's own steps: a sensor frame's decode and the command's encode into a ``can.Message``;
 - the ECU cycle (``Ecu.handle`` of the cycle's four sensor frames, and of a healthy damper
   driver's DRV_Status / DRV_Faults when due, + ``Ecu.tick``: law, output stage, DMP_Command
   encoded, ECU_Status when due) with velocity and with accelerometer corners:
@@ -55,6 +56,28 @@ def cantools_decode_us(n: int = 20_000) -> float:
         out.append(perf() - t0)
     out.sort()
     return _pct(out, 0.5)
+
+
+def codec_us(n: int = 20_000) -> dict:
+    """The codec's own steps, p50: a sensor frame's decode (``Matrix.decode_message``) and the
+    command's ``Matrix.message_for`` (encode, E2E, the ``can.Message``)."""
+    from can_dbc.codec import CornerVelocity, DamperCommand, default_matrix
+
+    m = default_matrix()
+    frame = m.message_for(CornerVelocity(2, 0.1, -0.2, 0), 3)
+    cmd = DamperCommand((0.1, 0.2, 0.3, 0.4), 1, 3)
+    perf = time.perf_counter_ns
+    dec, enc = [], []
+    for _ in range(n):
+        t0 = perf()
+        m.decode_message(frame)
+        t1 = perf()
+        m.message_for(cmd, 3)
+        enc.append(perf() - t1)
+        dec.append(t1 - t0)
+    dec.sort()
+    enc.sort()
+    return {"sensor_decode_us": _pct(dec, 0.5), "command_encode_us": _pct(enc, 0.5)}
 
 
 def _rows(cycles: int, kind: str) -> list[list]:
@@ -277,6 +300,7 @@ def main(argv: list[str] | None = None) -> int:
         "cantools_decode_us": unit,
         "ecu": {k: ecu_cycles(args.cycles, k) for k in ("velocity", "accel")},
     }
+    out["codec"] = codec_us()
     out["cantools_decode_us_after"] = cantools_decode_us()
     if not args.no_sil:
         out["sil"] = closed_loop(args.sil_duration)
@@ -285,6 +309,11 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(out))
         return 0
     print(f"python {out['python']} on {out['machine']}; one cantools decode (8 bytes) p50 {unit:.2f} us")
+    cod = out["codec"]
+    print(
+        f"codec: a sensor frame's decode {cod['sensor_decode_us'] / unit:.2f} decodes, "
+        f"the command's message_for {cod['command_encode_us'] / unit:.2f} decodes"
+    )
     for kind, r in out["ecu"].items():
         print(
             f"ECU cycle, {kind}: p50 {r['p50_us']:.1f} us = {r['p50_us'] / unit:.1f} decodes, "
