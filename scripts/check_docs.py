@@ -82,6 +82,15 @@ METRIC_FACTS = (
         "closed-loop cycles and missed commands of the whole report",
     ),
     Fact(
+        "docs/performance.md",
+        r"runs (\d+) s of closed loop \(([\d,]+) lockstep cycles\)",
+        lambda m: (
+            f"{sum(c['cycles'] for c in m['cases'].values()) / m['setup']['rate_hz']:.0f}",
+            f"{sum(c['cycles'] for c in m['cases'].values()):,}",
+        ),
+        "the report's closed loop: simulated seconds and lockstep cycles",
+    ),
+    Fact(
         "docs/report.md",
         r"beyond 5 % of its peak until ([\d.]+) s, ([\d.]+) s after the onset against ([\d.]+) s passive",
         _pulse_f_t1,
@@ -352,6 +361,19 @@ def check_test_counts() -> list[str]:
     return problems
 
 
+# --- the speed figures' commands ------------------------------------------------------------
+
+
+def check_performance_commands() -> list[str]:
+    """Every benchmark and script that docs/performance.md quotes a figure from exists (the figures
+    themselves are the machine's: the doc gives the command, the date and the load)."""
+    text = (ROOT / "docs" / "performance.md").read_text()
+    named = sorted(set(re.findall(r"\b((?:benchmarks|scripts)/[\w.-]+)", text)))
+    missing = [p for p in named if not (ROOT / p).exists()]
+    print(f"  docs/performance.md: {len(named)} benchmarks and scripts named, {len(missing)} missing")
+    return [f"docs/performance.md names {p}, which does not exist" for p in missing]
+
+
 # --- main -------------------------------------------------------------------------------------
 
 
@@ -366,7 +388,7 @@ def fast_checks(metrics: dict[str, Any]) -> list[str]:
         problems += got
     got = check_command_lines()
     print(f"  options on the docs' mr-sim/mr-ecu command lines exist: {'ok' if not got else 'differs'}")
-    return problems + got
+    return problems + got + check_performance_commands()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -82,3 +82,16 @@ def test_an_option_the_command_line_does_not_have_is_found():
     assert problem == "bad.md: `mr-sim run` has no option --noise"
     (problem,) = check_docs.check_command_lines({"bad.md": "mr-ecu busload --rat 1000   # --comment"})
     assert "`mr-ecu busload` has no option --rat" in problem
+
+
+def test_a_benchmark_the_performance_doc_names_must_exist(tmp_path, monkeypatch):
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "benchmarks").mkdir()
+    (tmp_path / "benchmarks" / "here.py").write_text("")
+    (tmp_path / "docs" / "performance.md").write_text(
+        "    python benchmarks/here.py\n    python benchmarks/gone.py --base 07c7f5c\n"
+    )
+    monkeypatch.setattr(check_docs, "ROOT", tmp_path)
+    assert check_docs.check_performance_commands() == [
+        "docs/performance.md names benchmarks/gone.py, which does not exist"
+    ]
