@@ -739,7 +739,8 @@ class Matrix:
             return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
         frame = entry.frame
         if frame is not None:
-            return frame.decode(payload)
+            decoded: Decoded = frame.decode(payload)
+            return decoded
         counter = e2e.counter_of(payload)
         if payload[0] != e2e.frame_crc(entry.data_id, payload, entry.id_crc):
             return Decoded(FrameStatus.BAD_CRC, None, counter, name)
@@ -767,7 +768,8 @@ class Matrix:
             data = msg.data
             frame = entry.frame
             if frame is not None and type(data) is bytearray and len(data) == entry.length:
-                return frame.decode(data)  # the usual frame: _decode's own first steps, inlined
+                decoded: Decoded = frame.decode(data)  # the usual frame: _decode's first steps, inlined
+                return decoded
             return self._decode(entry, data)
         except Exception:  # a foreign object with odd attributes: still a dropped frame, not a crash
             return Decoded(FrameStatus.NOT_DATA, None, -1, "")
@@ -795,7 +797,8 @@ def _value_dispatch(
     (frame ID, payload), or None for a value the general path must take (an unusual shape, a
     corner that is not 0..3)."""
     out: dict[type, _ValueEncoder] = {}
-    for cls, kind in ((CornerVelocity, "Velocity"), (CornerAccel, "Accel")):
+    corners: tuple[tuple[type, str], ...] = ((CornerVelocity, "Velocity"), (CornerAccel, "Accel"))
+    for cls, kind in corners:
         table = {k: by_name[f"SNS_{c}_{kind}"] for k, c in enumerate(CORNERS) if f"SNS_{c}_{kind}" in by_name}
         if len(table) == len(CORNERS):
 
@@ -808,14 +811,15 @@ def _value_dispatch(
                 return None if payload is None else (hit[0], payload)
 
             out[cls] = by_corner
-    for cls, name in (
+    singles: tuple[tuple[type, str], ...] = (
         (DamperCommand, "DMP_Command"),
         (DriverStatus, "DRV_Status"),
         (DriverFaults, "DRV_Faults"),
         (EcuStatus, "ECU_Status"),
         (EcuFaults, "ECU_Faults"),
         (DiagnosticRequest, "TST_Command"),
-    ):
+    )
+    for value_type, name in singles:
         if name in by_name:
             fid, fn = by_name[name]
 
@@ -823,7 +827,7 @@ def _value_dispatch(
                 payload = fn(v, counter)
                 return None if payload is None else (fid, payload)
 
-            out[cls] = one
+            out[value_type] = one
     return out
 
 

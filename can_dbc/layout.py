@@ -41,7 +41,7 @@ class SignalLayout(NamedTuple):
 class Layout(NamedTuple):
     length: int  # payload bytes
     signals: tuple[SignalLayout, ...]
-    unpack: Callable[[bytes], Signals]
+    unpack: Callable[[bytes | bytearray], Signals]
     pack: Callable[[Signals], bytes]
 
 
