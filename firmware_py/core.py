@@ -50,9 +50,11 @@ from . import trigger
 from . import validity as V
 from .actuator import ActuatorCounters, ActuatorMonitor, apply_verdict
 from .config import EcuConfig, to_us
+from .estimator import MAX_GAP_PERIODS, periods_between
 from .intrusion import SenderMonitor
 from .laws import law_function
 from .output import OutputLimits, setpoint_raw
+from .plausibility import IMPLAUSIBLE, PlausibilityMonitor
 from .states import LAW_CODES, EcuCounters, EcuState, TesterCommand, usable_sensor_status
 
 __all__ = ["Ecu", "EcuCounters", "EcuState", "LAW_CODES", "TesterCommand"]
@@ -68,6 +70,16 @@ _BUS_FAULT_KEYS = {
     "LinkDown": "link_down",
     "SendFailing": "send_failing",
 }
+
+
+#: Rejection reason of a frame whose value fails the range or rate check (firmware_py.plausibility).
+IMPLAUSIBLE_VALUE = "implausible_value"
+
+
+def _body_wheel(value) -> tuple[float, float]:
+    if type(value) is CornerVelocity:
+        return value.body_velocity_mps, value.wheel_velocity_mps
+    return value.body_accel_mps2, value.wheel_accel_mps2
 
 
 def _bind(raw_law, gains):
@@ -118,6 +130,14 @@ class Ecu:
                 name = f"SNS_{CORNERS[c.index]}_{suffix}"
                 self._source_of_id[m.frame_id(name)] = (c, kind)
                 sensor_cycle_us[m.frame_id(name)] = to_us(m.cycle_time_s(name) or 0.0)
+        # sample period of each sensor frame, the accelerometer integrator's step per counter
+        # step: its DBC cycle time (the control period if the DBC gives none)
+        self._sample_us = {i: cyc or self._period_us for i, cyc in sensor_cycle_us.items()}
+        # sensors faster than the control rate: one cycle per control period, not one per burst
+        fastest_us = min(self._sample_us.values())
+        self._min_spacing_us = self._period_us - fastest_us // 2 if fastest_us < self._period_us else 0
+        self._plaus = PlausibilityMonitor(self._period_us) if cfg.plausibility else None
+        self._verdicts: tuple[str | None, ...] = (None,) * 4
         # after a silence as long as the sensor timeout the sender's counter may have wrapped
         self._tracker = e2e.CounterTracker(cfg.max_counter_jump, resync_after_us=self._timeout_us)
         # on a lockstep bench the plant, not the DBC cycle, paces the frames: no density evidence
@@ -227,9 +247,15 @@ class Ecu:
             if value.sensor_status not in self._status_usable:
                 self._reject(V.SENSOR_NOT_OK, corner, src)
                 return
-            if value.sensor_status == self._status_saturated:
+            sat = value.sensor_status == self._status_saturated
+            if sat:
                 self._saturated += 1
-            self._accept(corner, src, value, now_us)
+            if self._plaus is not None and not self._plaus.check_sample(
+                corner.index, kind, *_body_wheel(value), now_us, sat
+            ):
+                self._reject(IMPLAUSIBLE_VALUE, corner, src)
+                return
+            self._accept(corner, src, value, now_us, dec.counter, self._sample_us[frame_id])
             self._input_counter = dec.counter
         elif frame_id in self._drv_ids:
             now_s = now_us / 1e6 if now_us is not None else math.nan  # the monitor's own clock rule
@@ -284,20 +310,36 @@ class Ecu:
             return True
         return now_us < until_us
 
-    def _accept(self, corner: V.Corner, src: V.Source, value, now_us: int | None) -> None:
+    def _accept(
+        self, corner: V.Corner, src: V.Source, value, now_us: int | None, counter: int, sample_us: int
+    ) -> None:
         if type(value) is CornerVelocity:
             src.body_mps = value.body_velocity_mps
             src.wheel_mps = value.wheel_velocity_mps
         elif type(value) is CornerAccel:
+            # integrate over the true interval: counter step x the frame's DBC cycle time
             eb, ew = src.est_body, src.est_wheel
-            if src.stale and src.good_run == 0:
+            dt_s = None
+            if src.stale and src.good_run == 0 or src.last_counter is None:
                 # cold start of the integrator: from the last velocity frame if there is one
                 vel = corner.sources.get("velocity")
                 known = vel is not None and vel.frames > 0
                 eb.seed(vel.body_mps if known else 0.0)
                 ew.seed(vel.wheel_mps if known else 0.0)
-            src.body_mps = eb.step(value.body_accel_mps2)
-            src.wheel_mps = ew.step(value.wheel_accel_mps2)
+            else:
+                last_us = src.last_sample_us
+                elapsed_us = None if last_us is None or now_us is None else now_us - last_us
+                n = periods_between(counter - src.last_counter, elapsed_us, sample_us)
+                if n > MAX_GAP_PERIODS:
+                    eb.seed(0.0)
+                    ew.seed(0.0)
+                else:
+                    dt_s = n * sample_us / 1e6
+            sat = value.sensor_status == self._status_saturated
+            src.body_mps = eb.step(value.body_accel_mps2, dt_s, saturated=sat)
+            src.wheel_mps = ew.step(value.wheel_accel_mps2, dt_s, saturated=sat)
+            src.last_counter = counter
+            src.last_sample_us = now_us
         src.fresh = True
         src.good_run += 1
         src.frames += 1
@@ -380,6 +422,7 @@ class Ecu:
             period_us=self._period_us,
             margin_us=self._margin_us,
             gather_window_us=self.config.gather_window_us,
+            min_spacing_us=self._min_spacing_us,
         )
 
     def timer_due(self, now: float) -> bool:
@@ -448,6 +491,8 @@ class Ecu:
         self._second_ecu = self._held(until, now_us)
         if not self._second_ecu:
             self._second_ecu_until_us = None
+        if self._plaus is not None:
+            healthy -= self._plausibility(self._plaus)
         # state without the internal fault
         if self._forced or self._second_ecu:
             base = EcuState.FAILSAFE
@@ -505,6 +550,35 @@ class Ecu:
             out.append(self._faults_message(now))
         return out
 
+    def _plausibility(self, plaus: PlausibilityMonitor) -> int:
+        """This cycle's plausibility verdicts (firmware_py.plausibility); a flagged corner loses its
+        active source (fail-safe current). Returns how many healthy corners that took."""
+        values: list[tuple[str, float] | None] = []
+        for c in self._corners:
+            s = next((c.sources[k] for k in c.order if c.sources[k].usable), None)
+            values.append(None if s is None else (s.kind, s.body_mps))
+        self._verdicts = plaus.update(values)
+        for i in plaus.resumed:  # an accelerometer corner after saturation: from the other three
+            c = self._corners[i]
+            s = c.sources.get("accel")
+            v = plaus.rigid_value(i, values)
+            if (
+                s is not None
+                and s.est_body is not None
+                and v is not None
+                and values[i] == ("accel", s.body_mps)
+            ):
+                s.est_body.seed(v)
+                s.body_mps = v
+        removed = 0
+        for c, v in zip(self._corners, self._verdicts):
+            if v is not None:
+                c.invalid_since_status = True
+                if c.active is not None:
+                    c.active = None
+                    removed += 1
+        return removed
+
     def _status_due(self, now_us: int) -> bool:
         due, self._next_status_us = trigger.periodic_due(self._next_status_us, self._status_period_us, now_us)
         return due
@@ -543,6 +617,9 @@ class Ecu:
             return self._fault_code["SecondSender"]
         if self._stale(c):
             return self._fault_code["SensorLost"]
+        v = self._verdicts[c.index]
+        if v is not None:
+            return self._fault_code["SensorImplausible" if v == IMPLAUSIBLE else "SensorSaturated"]
         if c.active is None:
             return self._fault_code["SensorInvalid"]
         return self._fault_code["None"]
@@ -589,10 +666,13 @@ class Ecu:
         out: set[str] = set()
         for c in self._corners:
             name = CORNERS[c.index]
+            v = self._verdicts[c.index]
             if c.intrusion_until_us is not None:
                 out.add(f"second_sender:{name}")
             elif self._stale(c):
                 out.add(f"sensor_lost:{name}")
+            elif v is not None:
+                out.add(f"sensor_{'implausible' if v == IMPLAUSIBLE else 'saturated'}:{name}")
             elif c.active is None and self._left_startup:
                 out.add(f"sensor_invalid:{name}")
         if self._fault_active:
@@ -618,6 +698,12 @@ class Ecu:
     def actuator_counters(self) -> ActuatorCounters:
         """Driver faults and DRV frames counted by the actuator monitor (firmware_py.actuator)."""
         return self._actuator.counters
+
+    @property
+    def plausibility(self) -> PlausibilityMonitor | None:
+        """The plausibility monitor (firmware_py.plausibility; its ``counters`` and
+        ``residual_mps``), None when ``inputs.plausibility`` is off."""
+        return self._plaus
 
     @property
     def missed_cycles(self) -> int:

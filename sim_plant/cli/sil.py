@@ -66,6 +66,29 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     n.add_argument("--velocity-bias", type=float, default=0.0, help="velocity sensors: bias, m/s")
     n.add_argument("--accel-noise", type=float, default=0.0, help="accelerometers: white noise std, m/s^2")
     n.add_argument("--accel-bias", type=float, default=0.0, help="accelerometers: bias, m/s^2")
+    n.add_argument(
+        "--accel-bias-drift", type=float, default=0.0, help="accelerometers: bias drift, m/s^2 per s"
+    )
+    n.add_argument(
+        "--random-bias-signs",
+        action="store_true",
+        help="each corner and axis gets the bias with its own seeded sign (independent sensors)",
+    )
+    n.add_argument(
+        "--sensor-rate",
+        type=float,
+        help="sensors free-running at this rate, Hz (whole ms per frame; the DBC's cycle time follows)",
+    )
+    n.add_argument(
+        "--sensor-phase",
+        help="first sample time per corner, s: one value or FL,FR,RL,RR (free-running sensors)",
+    )
+    n.add_argument(
+        "--switch-band",
+        type=float,
+        default=0.0,
+        help="chatter remedy of the switching laws, m/s (0: the paper's Eq. 5 exactly; docs/sensors.md)",
+    )
     return p
 
 
@@ -79,6 +102,21 @@ def _sensor_model(args: argparse.Namespace) -> SensorModel:
     for name in ("velocity_noise", "accel_noise"):
         if not getattr(args, name) >= 0:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
+    phase: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    text = getattr(args, "sensor_phase", None)
+    if text:
+        try:
+            ph = [float(x) for x in text.split(",")]
+        except ValueError:
+            raise ValueError(f"--sensor-phase takes numbers, got {text!r}") from None
+        if len(ph) == 1:
+            ph *= 4
+        if len(ph) != 4:
+            raise ValueError(f"--sensor-phase takes one value or four (FL,FR,RL,RR), got {text!r}")
+        phase = (ph[0], ph[1], ph[2], ph[3])
+    rate = getattr(args, "sensor_rate", None)
+    if rate is None and phase != (0.0,) * 4:
+        raise ValueError("--sensor-phase needs --sensor-rate")
     return SensorModel(
         kinds=tuple(kinds),
         velocity_noise_mps=args.velocity_noise,
@@ -86,6 +124,10 @@ def _sensor_model(args: argparse.Namespace) -> SensorModel:
         accel_noise_mps2=args.accel_noise,
         accel_bias_mps2=args.accel_bias,
         seed=args.seed,
+        accel_bias_drift_mps2_per_s=getattr(args, "accel_bias_drift", 0.0),
+        random_bias_signs=getattr(args, "random_bias_signs", False),
+        rate_hz=rate,
+        phase_s=phase,
     )
 
 
@@ -93,6 +135,8 @@ def run(args: argparse.Namespace) -> int:
     params = params_from_args(args)
     road = road_from_args(args, params)
     spec = controller_spec_from_args(args)
+    if args.switch_band and spec.gains is not None:
+        spec = type(spec)(spec.name, spec.gains.replace(switch_band_mps=args.switch_band))
     base = None
     if args.ecu_config:
         base = EcuConfig.from_toml(args.ecu_config)
@@ -132,6 +176,14 @@ def run(args: argparse.Namespace) -> int:
     print(f"  rms a_g {s['rms_a_g']:.4f} m/s^2   peak a_g {s['peak_a_g']:.4f} m/s^2")
     if injector is not None:
         print(f"  faults: {injector.counters.summary()}")
+    mon = res.ecu.plausibility if res.ecu is not None else None
+    if mon is not None:
+        c = mon.counters
+        print(
+            f"  plausibility: {c.detections} corner flags, {c.residual_alarms} residual alarms, "
+            f"{c.implausible_samples} implausible samples, {c.saturated_episodes} saturations; "
+            f"peak residual {mon.peak_residual_mps:.4f} m/s"
+        )
     if args.out:
         print(f"  wrote {len(out)} rows x {len(out.names)} columns to {args.out}")
     return 0

@@ -54,7 +54,7 @@ def ecu_config_for(spec: ControllerSpec, rate_hz: float, base: EcuConfig | None 
 
     if spec.name == "passive":
         raise ValueError("--control passive needs no ECU: use `mr-sim run --control passive`")
-    cfg = base or EcuConfig()
+    cfg = base or EcuConfig(plausibility=True)  # as deployed (firmware_py/deploy/ecu.toml)
     # a simulated rate other than the DBC's command cycle is a bench setting: allowed explicitly
     other_rate = round(1e6 / float(rate_hz)) != round(1e6 / dbc_control_rate_hz())
     return cfg.replace(
@@ -204,7 +204,7 @@ def run_sil(
             LocalBus(channel=chan) as plant_bus,
             LocalBus(channel=chan) as ecu_bus,
         ):
-            ecu = Ecu(cfg)
+            ecu = Ecu(cfg, matrix=node.sensors.matrix)  # the sensors' cycle times (sensor_matrix)
             stats = sil.run(
                 node,
                 plant_bus,
