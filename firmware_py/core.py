@@ -60,6 +60,9 @@ from .states import LAW_CODES, EcuCounters, EcuState, TesterCommand, usable_sens
 __all__ = ["Ecu", "EcuCounters", "EcuState", "LAW_CODES", "TesterCommand"]
 
 #: Tester commands TST_Command may carry out: only towards safety (the others are refused).
+#: The counter outcomes that take a frame in (looked up once, not per frame).
+_COUNTER_OK = e2e.CounterStatus.OK
+_COUNTER_INITIAL = e2e.CounterStatus.INITIAL
 _TST_ALLOWED = frozenset((TesterCommand.NONE, TesterCommand.FORCE_FAILSAFE))
 
 
@@ -236,13 +239,13 @@ class Ecu:
                 self._ignore(V.IGNORED_OTHER_KIND)
                 return
             st = self._tracker.update(frame_id, dec.counter, now_us)
-            counter_ok = st is e2e.CounterStatus.OK or st is e2e.CounterStatus.INITIAL
+            counter_ok = st is _COUNTER_OK or st is _COUNTER_INITIAL
             if not self._backlog and self._senders.observe(frame_id, now_us, counter_ok):  # before use
                 self._second_sender(corner, now_us)
                 if counter_ok:  # else counted under its counter's reason just below
                     self._reject(V.SECOND_SENDER, corner, src)
                     return
-            if not self._counter_ok(st, corner, src):
+            if not counter_ok and not self._counter_ok(st, corner, src):  # OK, INITIAL: nothing to count
                 return
             if value.sensor_status not in self._status_usable:
                 self._reject(V.SENSOR_NOT_OK, corner, src)
@@ -543,8 +546,10 @@ class Ecu:
             raw[self._override[0]] = self._override[1]
         self._state = base
         self._raw = raw
-        self._actuator.note_command(self.setpoints_a, now)
-        out = [self._command_message(now)]
+        lsb = self.limits.lsb_a
+        currents = tuple([r * lsb for r in raw])  # setpoints_a, computed once for both uses
+        self._actuator.note_command(currents, now)
+        out = [self._command_message(now, currents)]
         if now_us is not None and self._status_due(now_us):
             out.append(self._status_message(now))
             out.append(self._faults_message(now))
@@ -584,9 +589,12 @@ class Ecu:
         return due
 
     # --- output -------------------------------------------------------------------------------
-    def _command_message(self, now: float):
-        lsb = self.limits.lsb_a
-        cmd = DamperCommand(tuple(r * lsb for r in self._raw), int(self._state), self._input_counter)
+    def _command_message(self, now: float, currents: tuple[float, ...] | None = None):
+        """DMP_Command of the current setpoints (``currents``: :attr:`setpoints_a`, when known)."""
+        if currents is None:
+            lsb = self.limits.lsb_a
+            currents = tuple([r * lsb for r in self._raw])
+        cmd = DamperCommand(currents, int(self._state), self._input_counter)  # type: ignore[arg-type]
         msg = self.matrix.message_for(cmd, self._cmd_counter, now if now == now else 0.0)
         self._cmd_counter = e2e.next_counter(self._cmd_counter)
         return msg
@@ -730,7 +738,7 @@ class Ecu:
     @property
     def setpoints_a(self) -> tuple[float, float, float, float]:
         lsb = self.limits.lsb_a
-        return tuple(r * lsb for r in self._raw)  # type: ignore[return-value]
+        return tuple([r * lsb for r in self._raw])  # type: ignore[return-value]
 
     @property
     def setpoints_raw(self) -> tuple[int, int, int, int]:
