@@ -53,12 +53,20 @@ def probe(tree: Path, args: argparse.Namespace) -> dict:
 def figures(run: dict) -> dict[str, float]:
     unit = run["cantools_decode_us"]
     out = {"cantools decode, us": unit}
+    if "codec" in run:
+        out["sensor frame decode, decodes"] = run["codec"]["sensor_decode_us"] / unit
+        out["command message_for, decodes"] = run["codec"]["command_encode_us"] / unit
     for kind, r in run["ecu"].items():
         for q in ("p50", "p99", "p999"):
             out[f"ECU cycle {kind} {q}, decodes"] = r[f"{q}_us"] / unit
+        for q in ("p50", "p99", "p999"):
+            if f"cpu_{q}_us" in r:
+                out[f"ECU cycle {kind} CPU {q}, decodes"] = r[f"cpu_{q}_us"] / unit
         out[f"ECU cycle {kind} alloc peak, B"] = r["alloc_peak_bytes_per_cycle_p50"]
     if "sil" in run:
         out["closed loop, sim s / wall s"] = run["sil"]["sim_per_wall"]
+        if "sim_per_cpu" in run["sil"]:
+            out["closed loop, sim s / CPU s"] = run["sil"]["sim_per_cpu"]
         f = run["floor"]
         out["plant step per period, decodes"] = f["plant_advance_us"] / unit
         out["driver decode, decodes"] = f["driver_decode_us"] / unit

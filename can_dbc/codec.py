@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
 from . import e2e, load_database
-from .layout import Layout, Signals, compile_message
+from .layout import FrameCodec, Layout, Signals, compile_frame_codec, compile_message
 
 if TYPE_CHECKING:
     import can
@@ -307,6 +307,143 @@ _TO: dict[type, Callable[[Any], tuple[str, Signals]]] = {
 }
 
 
+def _value_fields(name: str) -> tuple[type, dict[str, str]] | None:
+    """The typed value of a frame as its class and field -> expression over the message's
+    signals (``{Signal}``), for the decode generated per message
+    (:func:`can_dbc.layout.compile_frame_codec`): the same values as the ``_FROM`` functions give
+    (``tests/test_codec_layout.py``). None: the value is built by its ``_FROM`` function."""
+    if name in _CORNER_OF:
+        corner = repr(_CORNER_OF[name])
+        if name.endswith("_Velocity"):
+            return CornerVelocity, {
+                "corner": corner,
+                "body_velocity_mps": "{BodyVelocity_mps}",
+                "wheel_velocity_mps": "{WheelVelocity_mps}",
+                "sensor_status": "{SensorStatus}",
+            }
+        return CornerAccel, {
+            "corner": corner,
+            "body_accel_mps2": "{BodyAccel_mps2}",
+            "wheel_accel_mps2": "{WheelAccel_mps2}",
+            "sensor_status": "{SensorStatus}",
+        }
+    if name == "DMP_Command":
+        return DamperCommand, {
+            "currents_a": "(" + ", ".join("{" + s + "}" for s in _SETPOINTS) + ")",
+            "mode": "{EcuMode}",
+            "input_counter": "{InputCounterEcho}",
+        }
+    if name == "DRV_Status":
+        return DriverStatus, {
+            "coil_currents_a": "(" + ", ".join("{" + s + "}" for s in _COILS) + ")",
+            "supply_voltage_v": "{SupplyVoltage_V}",
+            "state": "{DriverState}",
+        }
+    if name == "DRV_Faults":
+        d = {f: "(" + ", ".join("bool({" + p + c + "})" for c in CORNERS) + ")" for f, p in _FAULTS}
+        d["command_timeout"] = "bool({CommandTimeout})"
+        return DriverFaults, d
+    if name == "ECU_Status":
+        return EcuStatus, {
+            "state": "{EcuState}",
+            "corner_stale": "(" + ", ".join("bool({CornerStale" + c + "})" for c in CORNERS) + ")",
+            "corner_invalid": "(" + ", ".join("bool({CornerInvalid" + c + "})" for c in CORNERS) + ")",
+            "control_law": "{ControlLaw}",
+            "internal_fault": "bool({InternalFault})",
+            "tester_failsafe": "bool({TesterFailSafe})",
+            "rejected_frames": "{RejectedFrames}",
+            "cycle_overruns": "{CycleOverruns}",
+        }
+    if name == "ECU_Faults":
+        return EcuFaults, {
+            "bus_state": "{BusState}",
+            "corner_fault": "(" + ", ".join("{CornerFault" + c + "}" for c in CORNERS) + ")",
+            "second_ecu": "bool({SecondEcu})",
+            "driver_fault": "bool({DriverFault})",
+            "missed_cycles": "{MissedCycles}",
+        }
+    if name == "TST_Command":
+        return DiagnosticRequest, {"command": "{TesterCommand}"}
+    return None
+
+
+def _value_signals(name: str, no_input: int) -> tuple[tuple[str, ...], dict[str, str]] | None:
+    """The signals of a frame as expressions over its typed value ``v`` (the same signals as
+    the ``_TO`` functions give), with lines that send a value of an unusual shape (a quad that
+    is not a tuple of four) to the general path: for the encode generated per message. ``no_input``: the DBC's InputCounterEcho for a command before any input."""
+    if name in _CORNER_OF:
+        if name.endswith("_Velocity"):
+            return (), {
+                "SensorStatus": "v.sensor_status",
+                "BodyVelocity_mps": "v.body_velocity_mps",
+                "WheelVelocity_mps": "v.wheel_velocity_mps",
+            }
+        return (), {
+            "SensorStatus": "v.sensor_status",
+            "BodyAccel_mps2": "v.body_accel_mps2",
+            "WheelAccel_mps2": "v.wheel_accel_mps2",
+        }
+
+    def quads(*fields: str) -> tuple[str, ...]:
+        lines: list[str] = []
+        for k, f in enumerate(fields):
+            lines += [
+                f"    q{k} = v.{f}",
+                f"    if type(q{k}) is not tuple or len(q{k}) != 4:",
+                "        return None",
+            ]
+        return tuple(lines)
+
+    if name == "DMP_Command":
+        d = {sig: f"q0[{k}]" for k, sig in enumerate(_SETPOINTS)}
+        d["EcuMode"] = "v.mode"
+        d["InputCounterEcho"] = f"({no_input!r} if v.input_counter is None else v.input_counter)"
+        return quads("currents_a"), d
+    if name == "DRV_Status":
+        d = {sig: f"q0[{k}]" for k, sig in enumerate(_COILS)}
+        d.update(SupplyVoltage_V="v.supply_voltage_v", DriverState="v.state")
+        return quads("coil_currents_a"), d
+    if name == "DRV_Faults":
+        d = {f"{p}{c}": f"int(q{j}[{k}])" for j, (_, p) in enumerate(_FAULTS) for k, c in enumerate(CORNERS)}
+        d["CommandTimeout"] = "int(v.command_timeout)"
+        return quads(*(f for f, _ in _FAULTS)), d
+    if name == "ECU_Status":
+        d = {f"CornerStale{c}": f"int(q0[{k}])" for k, c in enumerate(CORNERS)}
+        d.update({f"CornerInvalid{c}": f"int(q1[{k}])" for k, c in enumerate(CORNERS)})
+        d.update(
+            EcuState="v.state",
+            ControlLaw="v.control_law",
+            InternalFault="int(v.internal_fault)",
+            TesterFailSafe="int(v.tester_failsafe)",
+            RejectedFrames="v.rejected_frames % 65536",
+            CycleOverruns="v.cycle_overruns % 65536",
+        )
+        return quads("corner_stale", "corner_invalid"), d
+    if name == "ECU_Faults":
+        d = {f"CornerFault{c}": f"q0[{k}]" for k, c in enumerate(CORNERS)}
+        d.update(
+            BusState="v.bus_state",
+            SecondEcu="int(v.second_ecu)",
+            DriverFault="int(v.driver_fault)",
+            MissedCycles="v.missed_cycles % 65536",
+        )
+        return quads("corner_fault"), d
+    if name == "TST_Command":
+        return (), {"TesterCommand": "v.command"}
+    return None
+
+
+_E2E_FIELDS = (
+    "Crc",
+    "AliveCounter",
+    e2e.CRC_BYTE,
+    e2e.COUNTER_BYTE,
+    e2e.COUNTER_MASK,
+    e2e.COUNTER_INVALID,
+    e2e.COUNTER_MODULO,
+)
+
+
 _F4 = (False, False, False, False)
 #: One value of every message, for the self-test of a loaded DBC (exactly representable values).
 _SAMPLES = tuple(
@@ -333,6 +470,7 @@ class _Entry(NamedTuple):
     layout: Layout | None  # compiled unpack/pack (None: cantools' general codec)
     name: str
     length: int
+    frame: FrameCodec | None  # the whole frame path generated from the layout (None: step by step)
 
 
 _E2E_SIGNALS = ("Crc", "AliveCounter")  # filled in by encode, checked by CRC and counter rules
@@ -364,6 +502,8 @@ class Matrix:
         self._by_name: dict[str, _Entry] = {}
         self._raw_by_id: dict[int, Any] = {}
         self._diag: dict[str, int] = {}  # MrDiag role -> frame ID
+        no_input = _no_input_of(self.db)
+        value_encoders: dict[str, tuple[int, Callable[[Any, int], bytes | None]]] = {}
         for msg in self.db.messages:
             attrs = msg.dbc.attributes if msg.dbc else {}
             role = str(attrs["MrDiag"].value) if "MrDiag" in attrs else ""
@@ -391,19 +531,32 @@ class Matrix:
                 )
             )
             data_id = int(attrs["E2EDataId"].value)
+            id_crc = e2e.data_id_crc(data_id)
+            layout = compile_message(msg)
+            frame = None
+            if layout is not None and 2 <= msg.length <= 64:
+                frame = compile_frame_codec(
+                    msg.name,
+                    layout,
+                    id_crc=id_crc,
+                    crc=_frame_crc(msg.length),
+                    e2e_fields=_E2E_FIELDS,
+                    rx_limits=rx_limits,
+                    limits=limits,
+                    decoded=Decoded,
+                    status=FrameStatus,
+                    value=_value_fields(msg.name),
+                    from_signals=_FROM[msg.name],
+                    value_in=None if no_input is None else _value_signals(msg.name, no_input),
+                )
+                if frame is not None and frame.encode_value is not None:
+                    value_encoders[msg.name] = (msg.frame_id, frame.encode_value)
             entry = _Entry(
-                msg,
-                data_id,
-                e2e.data_id_crc(data_id),
-                limits,
-                rx_limits,
-                _FROM[msg.name],
-                compile_message(msg),
-                msg.name,
-                msg.length,
+                msg, data_id, id_crc, limits, rx_limits, _FROM[msg.name], layout, msg.name, msg.length, frame
             )
             self._by_id[msg.frame_id] = entry
             self._by_name[msg.name] = entry
+        self._value_encoders = _value_dispatch(value_encoders)
         self._self_test(where)
 
     def _self_test(self, where: str) -> None:
@@ -510,6 +663,15 @@ class Matrix:
         Raises ``ValueError`` for a value outside the DBC range of its signal: the sender
         must limit its outputs before encoding (a wrapped raw value would be worse). An
         :class:`IsoTpFrame` goes out as it is (``counter`` unused)."""
+        fast = self._value_encoders.get(type(value))
+        if fast is not None:
+            out = fast(value, counter)
+            if out is not None:
+                return out
+        return self._encode_general(value, counter)
+
+    def _encode_general(self, value: Any, counter: int) -> tuple[int, bytes]:
+        """:meth:`encode` step by step: the value's signals as a dict, limits, pack, E2E."""
         if type(value) is IsoTpFrame:
             fid = self.frame_id(value.name)
             if not 1 <= len(value.data) <= self._raw_by_id[fid].length:
@@ -527,6 +689,9 @@ class Matrix:
             x = signals[sig]
             if not lo <= x <= hi:  # also rejects NaN
                 raise ValueError(f"{name}.{sig} = {x!r} is outside [{lo}, {hi}]")
+        frame = entry.frame
+        if frame is not None:
+            return entry.message.frame_id, frame.encode(signals, counter)
         layout = entry.layout
         if layout is not None:
             payload = bytearray(layout.pack(signals))
@@ -537,10 +702,11 @@ class Matrix:
 
     def message_for(self, value: Any, counter: int, timestamp: float = 0.0) -> can.Message:
         """A ``can.Message`` carrying ``value``."""
-        import can
-
         frame_id, data = self.encode(value, counter)
-        return can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp)
+        msg: can.Message = _can_message()(
+            arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp
+        )
+        return msg
 
     # -- decode ----------------------------------------------------------------------------
     def decode(
@@ -576,12 +742,19 @@ class Matrix:
 
     def _decode(self, entry: _Entry, data: Any) -> Decoded:
         name = entry.name
-        try:
-            payload = bytes(data)
-        except (TypeError, ValueError):
-            return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
+        if type(data) is bytearray or type(data) is bytes:
+            payload = data  # read, never kept: the value holds numbers only
+        else:
+            try:
+                payload = bytes(data)
+            except (TypeError, ValueError):
+                return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
         if len(payload) != entry.length:
             return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
+        frame = entry.frame
+        if frame is not None:
+            decoded: Decoded = frame.decode(payload)
+            return decoded
         counter = e2e.counter_of(payload)
         if payload[0] != e2e.frame_crc(entry.data_id, payload, entry.id_crc):
             return Decoded(FrameStatus.BAD_CRC, None, counter, name)
@@ -593,7 +766,7 @@ class Matrix:
             signals = layout.unpack(payload)
         else:
             # a message without multiplexed containers decodes to a signal dict
-            signals = cast(Signals, entry.message.decode(payload, decode_choices=False, scaling=True))
+            signals = cast(Signals, entry.message.decode(bytes(payload), decode_choices=False, scaling=True))
         for sig, lo, hi in entry.rx_limits:  # values from integers: finite; only these can stray
             if not lo - 1e-9 <= signals[sig] <= hi + 1e-9:
                 return Decoded(FrameStatus.OUT_OF_RANGE, None, counter, name)
@@ -608,9 +781,94 @@ class Matrix:
             entry = None if ext else self._by_id.get(msg.arbitration_id)
             if entry is None:
                 return self._decode_raw(msg.arbitration_id, msg.data, ext)
-            return self._decode(entry, msg.data)
+            data = msg.data
+            frame = entry.frame
+            if frame is not None and type(data) is bytearray and len(data) == entry.length:
+                decoded: Decoded = frame.decode(data)  # the usual frame: _decode's first steps, inlined
+                return decoded
+            return self._decode(entry, data)
         except Exception:  # a foreign object with odd attributes: still a dropped frame, not a crash
             return Decoded(FrameStatus.NOT_DATA, None, -1, "")
+
+
+def _no_input_of(db: Any) -> int | None:
+    """The DBC's InputCounterEcho value NoInput, None when it has none (the self-test says so)."""
+    for m in db.messages:
+        if m.name == "DMP_Command":
+            for s in m.signals:
+                if s.name == "InputCounterEcho":
+                    for raw, text in (s.choices or {}).items():
+                        if str(text) == "NoInput":
+                            return int(raw)
+    return None
+
+
+_ValueEncoder = Callable[[Any, int], "tuple[int, bytes] | None"]
+
+
+def _value_dispatch(
+    by_name: dict[str, tuple[int, Callable[[Any, int], bytes | None]]],
+) -> dict[type, _ValueEncoder]:
+    """Per value type, the generated encode of its message (sensor values by their corner):
+    (frame ID, payload), or None for a value the general path must take (an unusual shape, a
+    corner that is not 0..3)."""
+    out: dict[type, _ValueEncoder] = {}
+    corners: tuple[tuple[type, str], ...] = ((CornerVelocity, "Velocity"), (CornerAccel, "Accel"))
+    for cls, kind in corners:
+        table = {k: by_name[f"SNS_{c}_{kind}"] for k, c in enumerate(CORNERS) if f"SNS_{c}_{kind}" in by_name}
+        if len(table) == len(CORNERS):
+
+            def by_corner(v: Any, counter: int, table: dict[int, Any] = table) -> tuple[int, bytes] | None:
+                corner = v.corner
+                hit = table.get(corner) if type(corner) is int else None
+                if hit is None:
+                    return None
+                payload = hit[1](v, counter)
+                return None if payload is None else (hit[0], payload)
+
+            out[cls] = by_corner
+    singles: tuple[tuple[type, str], ...] = (
+        (DamperCommand, "DMP_Command"),
+        (DriverStatus, "DRV_Status"),
+        (DriverFaults, "DRV_Faults"),
+        (EcuStatus, "ECU_Status"),
+        (EcuFaults, "ECU_Faults"),
+        (DiagnosticRequest, "TST_Command"),
+    )
+    for value_type, name in singles:
+        if name in by_name:
+            fid, fn = by_name[name]
+
+            def one(v: Any, counter: int, fid: int = fid, fn: Any = fn) -> tuple[int, bytes] | None:
+                payload = fn(v, counter)
+                return None if payload is None else (fid, payload)
+
+            out[value_type] = one
+    return out
+
+
+_FRAME_CRC: dict[int, Callable[[Any, int], int]] = {}
+
+
+def _frame_crc(length: int) -> Callable[[Any, int], int]:
+    """The unrolled frame CRC for one payload length (shared by the messages of that length)."""
+    fn = _FRAME_CRC.get(length)
+    if fn is None:
+        fn = _FRAME_CRC[length] = e2e.compile_frame_crc(length)
+    return fn
+
+
+_MESSAGE: Any = None
+
+
+def _can_message() -> Any:
+    """``can.Message``, imported on first use (the codec itself needs no python-can)."""
+    global _MESSAGE
+    if _MESSAGE is None:
+        from can import Message
+
+        _MESSAGE = Message
+    return _MESSAGE
 
 
 _DEFAULT: Matrix | None = None

@@ -177,6 +177,7 @@ class ActuatorMonitor:
         self._start_us: int | None = None
         self._last_valid_us: dict[int, int] = {}
         self._channels = tuple(_Channel() for _ in CORNERS)
+        self._verdict: Verdict | None = None  # the last verdict given (immutable: given again while it holds)
         self._commands: deque[tuple[int, tuple[float, ...]]] = deque()
         self._supply_out_since: int | None = None
         self._supply_in_since: int | None = None
@@ -225,6 +226,9 @@ class ActuatorMonitor:
 
     def _on_faults(self, v: DriverFaults, t: int) -> None:
         for k, ch in enumerate(self._channels):
+            if not (v.open_load[k] or v.short[k] or v.over_temp[k] or ch.over_temp):
+                ch.flags_now = set()  # a healthy channel: no bit, nothing to latch or recover
+                continue
             bits = {name for name, on in (("open_load", v.open_load[k]), ("short", v.short[k])) if on}
             for key in bits - ch.latched:
                 self._onset(key)
@@ -328,16 +332,22 @@ class ActuatorMonitor:
             if lost and not self._lost:
                 self._onset("driver_lost")
             self._lost = lost
-        off = tuple(bool(ch.latched) or ch.over_temp for ch in self._channels)
-        return Verdict(off, self._lost or self._supply_fault or self._driver_fault)  # type: ignore[arg-type]
+        off = tuple([bool(ch.latched) or ch.over_temp for ch in self._channels])
+        failsafe = self._lost or self._supply_fault or self._driver_fault
+        v = self._verdict
+        if v is None or v.failsafe != failsafe or v.channel_off != off:  # a new verdict only on a change
+            v = self._verdict = Verdict(off, failsafe)  # type: ignore[arg-type]
+        return v
 
     # --- what the ECU reports ----------------------------------------------------------------
     def corner_fault(self, index: int) -> str | None:
         """CornerFault label (DBC value table) of the actuator fault holding a corner, or None."""
-        keys = self._channels[index].keys()
-        for key, label in CHANNEL_FAULTS:
-            if key in keys:
-                return label
+        ch = self._channels[index]
+        if ch.latched or ch.over_temp:  # the channel's keys() without building the set
+            latched, over_temp = ch.latched, ch.over_temp
+            for key, label in CHANNEL_FAULTS:
+                if key in latched or (over_temp and key == "over_temp"):
+                    return label
         if self._lost:
             return "DriverLost"
         if self._supply_fault:

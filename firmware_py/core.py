@@ -45,6 +45,7 @@ from can_dbc.codec import (
     EcuStatus,
     FrameStatus,
     Matrix,
+    Quad,
     default_matrix,
 )
 
@@ -67,6 +68,9 @@ if TYPE_CHECKING:
 __all__ = ["Ecu", "EcuCounters", "EcuState", "LAW_CODES", "TesterCommand"]
 
 #: Tester commands TST_Command may carry out: only towards safety (the others are refused).
+#: The counter outcomes that take a frame in (looked up once, not per frame).
+_COUNTER_OK = e2e.CounterStatus.OK
+_COUNTER_INITIAL = e2e.CounterStatus.INITIAL
 _TST_ALLOWED = frozenset((TesterCommand.NONE, TesterCommand.FORCE_FAILSAFE))
 
 
@@ -243,13 +247,13 @@ class Ecu:
                 self._ignore(V.IGNORED_OTHER_KIND)
                 return
             st = self._tracker.update(frame_id, dec.counter, now_us)
-            counter_ok = st is e2e.CounterStatus.OK or st is e2e.CounterStatus.INITIAL
+            counter_ok = st is _COUNTER_OK or st is _COUNTER_INITIAL
             if not self._backlog and self._senders.observe(frame_id, now_us, counter_ok):  # before use
                 self._second_sender(corner, now_us)
                 if counter_ok:  # else counted under its counter's reason just below
                     self._reject(V.SECOND_SENDER, corner, src)
                     return
-            if not self._counter_ok(st, corner, src):
+            if not counter_ok and not self._counter_ok(st, corner, src):  # OK, INITIAL: nothing to count
                 return
             if value.sensor_status not in self._status_usable:
                 self._reject(V.SENSOR_NOT_OK, corner, src)
@@ -564,8 +568,10 @@ class Ecu:
             raw[self._override[0]] = self._override[1]
         self._state = base
         self._raw = raw
-        self._actuator.note_command(self.setpoints_a, now)
-        out = [self._command_message(now)]
+        lsb = self.limits.lsb_a
+        currents = (raw[0] * lsb, raw[1] * lsb, raw[2] * lsb, raw[3] * lsb)  # setpoints_a, once for both uses
+        self._actuator.note_command(currents, now)
+        out = [self._command_message(now, currents)]
         if now_us is not None and self._status_due(now_us):
             out.append(self._status_message(now))
             out.append(self._faults_message(now))
@@ -605,12 +611,13 @@ class Ecu:
         return due
 
     # --- output -------------------------------------------------------------------------------
-    def _command_message(self, now: float) -> can.Message:
-        lsb = self.limits.lsb_a
-        raw = self._raw
-        cmd = DamperCommand(
-            (raw[0] * lsb, raw[1] * lsb, raw[2] * lsb, raw[3] * lsb), int(self._state), self._input_counter
-        )
+    def _command_message(self, now: float, currents: Quad | None = None) -> can.Message:
+        """DMP_Command of the current setpoints (``currents``: :attr:`setpoints_a`, when known)."""
+        if currents is None:
+            lsb = self.limits.lsb_a
+            raw = self._raw
+            currents = (raw[0] * lsb, raw[1] * lsb, raw[2] * lsb, raw[3] * lsb)
+        cmd = DamperCommand(currents, int(self._state), self._input_counter)
         msg = self.matrix.message_for(cmd, self._cmd_counter, now if now == now else 0.0)
         self._cmd_counter = e2e.next_counter(self._cmd_counter)
         return msg
@@ -761,7 +768,8 @@ class Ecu:
     @property
     def setpoints_a(self) -> tuple[float, float, float, float]:
         lsb = self.limits.lsb_a
-        return tuple(r * lsb for r in self._raw)  # type: ignore[return-value]
+        raw = self._raw
+        return (raw[0] * lsb, raw[1] * lsb, raw[2] * lsb, raw[3] * lsb)
 
     @property
     def setpoints_raw(self) -> tuple[int, int, int, int]:
