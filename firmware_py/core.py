@@ -136,6 +136,10 @@ class Ecu:
         # sensors faster than the control rate: one cycle per control period, not one per burst
         fastest_us = min(self._sample_us.values())
         self._min_spacing_us = self._period_us - fastest_us // 2 if fastest_us < self._period_us else 0
+        # the control grid the minimum spacing counts from: a cycle that came early (by at most the
+        # spacing's slack) keeps the grid, so free-running corners at different phases, whose
+        # frames come more often than one sensor period, cannot pull every cycle early
+        self._grid_us: int | None = None
         self._plaus = PlausibilityMonitor(self._period_us) if cfg.plausibility else None
         self._verdicts: tuple[str | None, ...] = (None,) * 4
         # after a silence as long as the sensor timeout the sender's counter may have wrapped
@@ -422,7 +426,22 @@ class Ecu:
             period_us=self._period_us,
             margin_us=self._margin_us,
             gather_window_us=self.config.gather_window_us,
-            min_spacing_us=self._min_spacing_us,
+            min_spacing_us=self._spacing_from_last_us(),
+        )
+
+    def _spacing_from_last_us(self) -> int:
+        """The minimum spacing counted from the control grid, as a time since the last cycle."""
+        if self._min_spacing_us <= 0 or self._grid_us is None or self._last_cycle_us is None:
+            return self._min_spacing_us
+        return self._min_spacing_us + self._grid_us - self._last_cycle_us
+
+    def _advance_grid(self, now_us: int) -> None:
+        """The grid point of a cycle at ``now_us``: one period on from the last when the cycle is
+        early by no more than the spacing's slack, else the cycle's own time."""
+        g = self._grid_us
+        early_us = g + self._period_us - now_us if g is not None and self._min_spacing_us > 0 else -1
+        self._grid_us = (
+            g + self._period_us if 0 <= early_us <= self._period_us - self._min_spacing_us else now_us
         )
 
     def timer_due(self, now: float) -> bool:
@@ -470,6 +489,7 @@ class Ecu:
             if self._t_start_us is None or now_us < self._t_start_us:
                 self._t_start_us = now_us
             self._last_cycle_us = now_us
+            self._advance_grid(now_us)
         healthy = 0
         for c in self._corners:
             c.active = None

@@ -211,3 +211,33 @@ def test_an_ecu_with_1_khz_sensors_runs_one_cycle_per_period_not_one_per_burst()
             ecu.tick(t)
             cycles += 1
     assert cycles == 20
+
+
+def _free_running_cycle_times_us(
+    phases_us: tuple[int, int, int, int], duration_us: int = 40_000
+) -> list[int]:
+    """Cycle times of an ECU at 500 Hz served after every frame of 1 kHz sensors, each corner
+    free-running at its own phase."""
+    from sim_plant.closedloop.node import sensor_matrix
+
+    ecu, s = Ecu(EcuConfig(), matrix=sensor_matrix(1000.0)), Sensors()
+    arrivals = sorted((p + k * 1000, c) for c, p in enumerate(phases_us) for k in range(duration_us // 1000))
+    times = []
+    for t_us, c in arrivals:
+        ecu.handle(s.frame(c), t_us / 1e6)
+        if ecu.cycle_due(t_us / 1e6):
+            ecu.tick(t_us / 1e6)
+            times.append(t_us)
+    return times
+
+
+@pytest.mark.parametrize("phases_us", [(250, 750, 750, 250), (0, 250, 500, 750), (100, 600, 350, 850)])
+def test_free_running_1_khz_corners_at_different_phases_still_get_one_cycle_per_period(phases_us):
+    """Corners at different phases send more often than one sensor period between them; counted
+    from the last cycle, the minimum spacing let a cycle come every 1.5 ms (667 Hz, each early by
+    half a sensor period). Counted from the control grid, the cycles keep the control rate."""
+    times = _free_running_cycle_times_us(phases_us)
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    assert len(times) in (20, 21)  # 40 ms at 2 ms, the first cycle at the first frame
+    assert all(1500 <= g <= 2000 for g in gaps), gaps
+    assert sum(g == 2000 for g in gaps) >= len(gaps) - 1  # at most one early cycle locks the grid
