@@ -16,8 +16,14 @@ previous design, s/(s + wc)^2; what changes is that the bias lives in its own st
   last velocity frame (or 0) with the bias already removed, so the bias transient b/(e*wc) does not
   come back (a 0.2 m/s^2 bias gave 0.12 m/s for seconds after every outage before);
 - it starts as a running time average (until it spans tau_b), so a car that starts still has its
-  bias removed within a few samples instead of the 1/wc transient. (A car that starts moving pays
-  for it: the average then holds the mean of the motion too, a transient that dies with 1/wc.)
+  bias removed within a few samples instead of the 1/wc transient. A car that starts moving puts
+  its motion into that average too: over a span t_b the average is off by (v(t) - v(0))/t_b, and
+  the integral of that error is an offset of the velocity (about the motion's own amplitude) that
+  a leak of wc would keep for seconds (1/wc = 8 s at the default). So while the running mean
+  spans t_b < 1/wc the integrator leaks at 1/t_b instead: it forgets what it integrated with the
+  young bias estimate as fast as the estimate itself renews; from t_b = 1/wc on it is the design
+  filter below. (At 1.5 Hz this costs some lead in the first seconds only: atan(1/(t_b*w)),
+  1.1 deg at t_b = 6 s.)
 - it is not fed with samples the sensor flagged Saturated (their mean is not the bias).
 
 Gain and phase against the true velocity: gain 1/sqrt((1 + (fb/f)^2)(1 + (fc/f)^2)), lead
@@ -79,6 +85,7 @@ class VelocityEstimator:
         "_wc",
         "_coef",
         "v",
+        "_v_seed",
         "bias_mps2",
         "bias_samples",
         "bias_time_s",
@@ -99,6 +106,7 @@ class VelocityEstimator:
         self._wc = 2.0 * math.pi * corner_hz
         self._coef: dict[float, tuple[float, float, float]] = {}
         self.v = 0.0
+        self._v_seed = 0.0  # the part of v that is a seeded (known) velocity, fading at wc
         self.bias_mps2 = 0.0
         self.bias_samples = 0  # samples in the bias estimate
         self.bias_time_s = 0.0  # time they span (the running-mean start lasts tau_b)
@@ -126,6 +134,13 @@ class VelocityEstimator:
         if not (dt > 0 and math.isfinite(dt)):
             dt = self.period_s
         p, g, kb = self._coefficients(dt)
+        p_int = p
+        if 0.0 < self.bias_time_s < self.bias_tau_s and self.bias_time_s * self._wc < 1.0:
+            # start: what is integrated with the young bias estimate is forgotten at the running
+            # mean's own rate, 1/(time it spans); a seeded velocity still fades at wc
+            wl = 1.0 / self.bias_time_s
+            p_int = math.exp(-wl * dt)
+            g = (1.0 - p_int) / wl
         prev = self.last_accel_mps2
         a_mean = accel_mps2 if prev is None else 0.5 * (prev + accel_mps2)
         self.last_accel_mps2 = accel_mps2
@@ -134,7 +149,9 @@ class VelocityEstimator:
         if self.bias_samples == 0 and not saturated:
             self.bias_mps2 = accel_mps2  # the first sample is the best guess there is
         # the interval's input with the bias known before this sample
-        self.v = p * self.v + g * (a_mean - self.bias_mps2)
+        v_seed = p * self._v_seed
+        self.v = v_seed + p_int * (self.v - self._v_seed) + g * (a_mean - self.bias_mps2)
+        self._v_seed = v_seed
         if not clipped:
             # bias: the time average of the interval means until tau_b of samples, then an EMA
             # with time constant tau_b (weights by time, so lost frames do not skew it)
@@ -152,6 +169,7 @@ class VelocityEstimator:
         """Restart the integrator from a known velocity (bumpless switch from a velocity sensor,
         or 0 after an outage). The bias estimate is kept."""
         self.v = velocity_mps if math.isfinite(velocity_mps) else 0.0
+        self._v_seed = self.v
         self.last_accel_mps2 = None
         self.last_saturated = False
 

@@ -242,3 +242,41 @@ def test_fixed_kind_ignores_the_other():
     t, _ = feed.drive(ecu, 20, body_mps=(0.2,) * 4)  # velocity frames only
     assert [c.healthy for c in ecu.corners] == [False, True, True, True]
     assert ecu.state is EcuState.STARTUP and ecu.corners[0].ignored == 20
+
+
+def _start_moving_error(f_hz: float, bias: float, from_s: float, to_s: float) -> tuple[float, float]:
+    """A car that moves from power-up on: v = 0.1*sin(w t) from t = 0, with an accelerometer bias;
+    (mean, RMS) of the estimate's error over [from_s, to_s), relative to the amplitude."""
+    est = VelocityEstimator(ACCEL_HIGHPASS_HZ, T)
+    w = 2 * math.pi * f_hz
+    errs = []
+    for k in range(round(to_s / T)):
+        t = k * T
+        v = est.step(0.1 * w * math.cos(w * t) + bias)
+        if t >= from_s:
+            errs.append(v - 0.1 * math.sin(w * t))
+    mean = sum(errs) / len(errs)
+    return mean / 0.1, math.sqrt(sum(e * e for e in errs) / len(errs)) / 0.1
+
+
+@pytest.mark.parametrize("f_hz", [1.1, 1.5, 2.3])
+@pytest.mark.parametrize("bias", [0.0, -0.2])
+def test_a_car_that_moves_from_power_up_on_gets_no_lasting_velocity_offset(f_hz, bias):
+    """The running mean of the bias start holds the motion too ((v(t) - v(0))/t); integrated, that
+    was an offset of about 60 % of the amplitude still there 6-10 s after the start (it faded at
+    wc, 8 s). With the integrator forgetting at the running mean's rate during the start, what is
+    left 6-10 s after power-up is an offset of about 5 % (and 1-2 % at 20-24 s, fading at wc)."""
+    mean, rms = _start_moving_error(f_hz, bias, 6.0, 10.0)
+    assert abs(mean) < 0.08
+    assert rms < 0.08
+    mean_late, rms_late = _start_moving_error(f_hz, bias, 20.0, 24.0)
+    assert abs(mean_late) < 0.02
+    assert rms_late < 0.03
+
+
+def test_a_still_car_is_unaffected_by_the_fast_start():
+    """A bias on a still car is removed by the first sample: the start's faster forgetting has
+    nothing to forget, the estimate stays at 0."""
+    est = VelocityEstimator(ACCEL_HIGHPASS_HZ, T)
+    peak = max(abs(est.step(0.2)) for _ in range(round(3.0 / T)))
+    assert peak < 1e-12

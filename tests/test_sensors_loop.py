@@ -76,6 +76,19 @@ def expected(sample_s: float) -> tuple[float, float]:
     return error_vs_integrator(F_HZ, ACCEL_HIGHPASS_HZ, sample_s)
 
 
+def expected_in_start(sample_s: float, duration_s: float) -> tuple[float, float]:
+    """(gain, lead deg) of the estimator alone on an exact sinusoid sampled every ``sample_s`` from
+    power-up, in the window :func:`estimate_vs_truth` measures: the design filter as it is in the
+    first 1/wc = 8 s, while the bias start's faster forgetting adds lead."""
+    est = VelocityEstimator(ACCEL_HIGHPASS_HZ, sample_s)
+    w = 2 * math.pi * F_HZ
+    t = np.arange(round(duration_s / sample_s)) * sample_s
+    out = np.array([est.step(0.1 * w * math.cos(w * tk), sample_s) for tk in t])
+    keep = t >= duration_s - 3 / F_HZ
+    ratio = fit(out[keep], t[keep]) / fit(0.1 * np.sin(w * t[keep]), t[keep])
+    return abs(ratio), math.degrees(cmath.phase(ratio))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "rate_hz, phase_s, loss",
@@ -83,7 +96,9 @@ def expected(sample_s: float) -> tuple[float, float]:
 )
 def test_the_estimator_gain_holds_at_sensor_rates_and_frame_loss(rate_hz, phase_s, loss):
     """Gain within 1 % of the filter's design at 250 Hz-1 kHz and up to 20 % loss (the integrator
-    used to step one control period per accepted frame: +98 % at 1 kHz, -9 % at 10 % loss)."""
+    used to step one control period per accepted frame: +98 % at 1 kHz, -9 % at 10 % loss). The
+    design is the estimator's response on an exact sinusoid in the same window (3-5 s after
+    power-up, within the bias start)."""
     sensor = SensorModel(
         kinds=("accel",) * 4,
         accel_bias_mps2=0.2,
@@ -98,7 +113,7 @@ def test_the_estimator_gain_holds_at_sensor_rates_and_frame_loss(rate_hz, phase_
     # costs the next frame, and a burst of them makes the corner stale and restarts its integrator)
     cfg = EcuConfig(input_kinds=("accel",) * 4, plausibility=True, max_counter_jump=3)
     gain, lead, ecu = estimate_vs_truth(sensor, 5.0, faults, cfg)
-    g0, lead0 = expected(1.0 / rate_hz)
+    g0, lead0 = expected_in_start(1.0 / rate_hz, 5.0)
     assert gain == pytest.approx(g0, rel=0.01)
     assert lead == pytest.approx(lead0, abs=2.0)
     assert ecu.counters.handler_errors == 0
