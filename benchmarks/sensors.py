@@ -5,6 +5,7 @@
     .venv/bin/python benchmarks/sensors.py --bands 0,0.01,0.02,0.03   # choose the switch band
     .venv/bin/python benchmarks/sensors.py --plausibility   # detection time and false alarms
     .venv/bin/python benchmarks/sensors.py --filter         # the estimator's phase and gain
+    .venv/bin/python benchmarks/sensors.py --errors         # the FL estimate's error, decomposed
 
 Cases: harmonic 1.1, 1.5 and 2.3 Hz, symmetric (2 cm both sides) and asymmetric (2.5 / 0.5 cm),
 rear delay 0.17 s; the rounded pulse of the report (0.5 s onset); ISO 8608 class C at 50 km/h
@@ -292,6 +293,79 @@ def _detect(case: Case, sensor: SensorModel, fault: str):
     return seen[0] if seen else (None, set())
 
 
+def estimate_errors(case: Case, sensor: SensorModel, band: float, from_s: float = 6.0) -> list[str]:
+    """The accelerometer estimates of FL and FR (body, wheel) against the plant's true velocities
+    from ``from_s`` on, in the closed loop: the error's part at the road frequency (the filter's
+    gain and lead: the least-squares sinusoid of the error) and the rest (offsets, start
+    transient, noise), each as RMS relative to the true signal's RMS."""
+    import cmath
+    import math
+    import uuid
+
+    import can
+    import numpy as np
+
+    from firmware_py import Ecu
+    from sim_plant.closedloop import sil
+    from sim_plant.closedloop.node import DamperDriver, PlantNode
+    from sim_plant.physics.plant import Plant
+
+    gains = LawGains(kd=3.0, m=2.0, switch_band_mps=band)
+    cfg = EcuConfig(input_kinds=("accel",) * 4, plausibility=True).replace(gains=gains)
+    plant = Plant(case.road, "mr", dt_s=2.5e-4, record_dt_s=2.5e-4)
+    node = PlantNode(plant, sensor, DamperDriver())
+    ecu = Ecu(cfg, matrix=node.sensors.matrix)
+    samples: list[tuple[int, float, float, float]] = []
+
+    def on_cycle(k):
+        for i in (0, 1):
+            c = ecu.corners[i]
+            if c.last_valid_time_s is not None:
+                samples.append((i, c.last_valid_time_s, c.body_velocity_mps, c.wheel_velocity_mps))
+
+    chan = f"mr-bench-{uuid.uuid4().hex}"
+    with can.Bus(interface="virtual", channel=chan) as pb, can.Bus(interface="virtual", channel=chan) as eb:
+        sil.run(node, pb, case.duration_s, ecu=sil.EmbeddedEcu(ecu, eb), on_cycle=on_cycle)
+    tr = plant.trace()
+    w = 2 * math.pi * case.f_hz
+    out = []
+    for i, corner in ((0, "FL"), (1, "FR")):
+        arr = np.array([x[1:] for x in samples if x[0] == i])
+        keep = arr[:, 0] >= from_s
+        t = arr[keep, 0]
+        basis = np.column_stack([np.sin(w * t), np.cos(w * t)])
+        for col, sig, what in ((1, f"v_s{i + 1}", "body"), (2, f"v_u{i + 1}", "wheel")):
+            truth = np.interp(t, tr.t, tr[sig])
+            err = arr[keep, col] - truth
+            c_err = np.linalg.lstsq(basis, err, rcond=None)[0]
+            c_true = np.linalg.lstsq(basis, truth, rcond=None)[0]
+            at_f = basis @ c_err
+            rest = err - at_f
+            ref = float(np.sqrt(np.mean(truth**2)))
+            z = 1 + complex(*c_err) / complex(*c_true)
+            out.append(
+                f"  {corner} {what}: true RMS {ref:.4f} m/s; error at {case.f_hz:g} Hz"
+                f" {np.sqrt(np.mean(at_f**2)) / ref:.1%} (gain {abs(z):.3f}, lead"
+                f" {math.degrees(cmath.phase(z)):+.2f} deg), rest {np.sqrt(np.mean(rest**2)) / ref:.1%}"
+                f" (mean {rest.mean():+.4f} m/s)"
+            )
+    return out
+
+
+def errors_main() -> int:
+    """The decomposition of :func:`estimate_errors` on the harmonic cases at 1.1 and 1.5 Hz,
+    6-10 s, accelerometers with bias and noise and without (the filter alone)."""
+    clean = SensorModel(kinds=("accel",) * 4)
+    for case in cases(False):
+        if case.f_hz is None or case.f_hz > 2.0:
+            continue
+        for label, sensor in (("accel", _accel_model()), ("noiseless unbiased accel", clean)):
+            print(f"{case.name}, {label}, 6-10 s:", flush=True)
+            for line in estimate_errors(case, sensor, ECU_SWITCH_BAND_MPS):
+                print(line, flush=True)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs")
@@ -299,6 +373,7 @@ def main(argv=None) -> int:
     ap.add_argument("--band", type=float, default=ECU_SWITCH_BAND_MPS, help="switch band of the table")
     ap.add_argument("--plausibility", action="store_true", help="detection and false-alarm figures")
     ap.add_argument("--filter", action="store_true", help="phase and gain of the accelerometer estimate")
+    ap.add_argument("--errors", action="store_true", help="the accelerometer estimate's error, decomposed")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     if args.plausibility:
@@ -306,6 +381,8 @@ def main(argv=None) -> int:
     if args.filter:
         filter_table()
         return 0
+    if args.errors:
+        return errors_main()
     if args.bands:
         for band in (float(b) for b in args.bands.split(",")):
             table(args.quick, band, ["ideal", "ideal+band", "accel"])
