@@ -385,7 +385,7 @@ def main(argv=None) -> int:
         return errors_main()
     if args.bands:
         for band in (float(b) for b in args.bands.split(",")):
-            table(args.quick, band, ["ideal", "ideal+band", "accel"])
+            table(args.quick, band, ["ideal", "ideal+band", "accel", "accel-1k"])
             print()
     else:
         ok = table(args.quick, args.band)
