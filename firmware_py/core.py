@@ -464,10 +464,12 @@ class Ecu:
         """The grid point of a cycle at ``now_us``: one period on from the last when the cycle is
         early by no more than the spacing's slack, else the cycle's own time."""
         g = self._grid_us
-        early_us = g + self._period_us - now_us if g is not None and self._min_spacing_us > 0 else -1
-        self._grid_us = (
-            g + self._period_us if 0 <= early_us <= self._period_us - self._min_spacing_us else now_us
-        )
+        if g is not None and self._min_spacing_us > 0:
+            early_us = g + self._period_us - now_us
+            if 0 <= early_us <= self._period_us - self._min_spacing_us:
+                self._grid_us = g + self._period_us
+                return
+        self._grid_us = now_us
 
     def timer_due(self, now: float) -> bool:
         """The back-up timer has run out: period + margin have passed since the last cycle."""
