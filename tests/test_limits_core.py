@@ -1,0 +1,546 @@
+"""The ECU core's decisions at their bounds: each fault's reaction and its recovery, counted.
+
+Through the public API only (frames in, frames and read-only state out); every count and bound
+is taken from the configuration or the matrix, never repeated as a number.
+"""
+
+from __future__ import annotations
+
+import math
+
+import can
+import pytest
+
+from can_dbc.codec import DamperCommand, DiagnosticRequest, DriverStatus, EcuStatus, default_matrix
+from firmware_py import Ecu, EcuConfig, EcuState
+from firmware_py import TesterCommand as Cmd
+from firmware_py.estimator import VelocityEstimator
+from firmware_py.testing import SensorFeed, commands
+
+M = default_matrix()
+PERIOD = M.cycle_time_s("DMP_Command")
+STATUS_PERIOD = M.cycle_time_s("ECU_Status")
+LSB = M.signal("DMP_Command", "CurrentSetpointFL_A").scale
+S, R, D, F = EcuState.STARTUP, EcuState.RUNNING, EcuState.DEGRADED, EcuState.FAILSAFE
+FAULT = M.value_table("ECU_Faults", "CornerFaultFL")
+BUS = M.value_table("ECU_Faults", "BusState")
+
+
+def running(cfg: EcuConfig | None = None, law=None) -> tuple[Ecu, SensorFeed, float]:
+    ecu = Ecu(cfg or EcuConfig(), law=law)
+    feed = SensorFeed()
+    t, _ = feed.drive(ecu, ecu.config.recovery_frames, body_mps=(0.2,) * 4)
+    assert ecu.state is R
+    return ecu, feed, t
+
+
+def of(name: str, frames) -> list:
+    fid = M.frame_id(name)
+    return [M.decode_message(f).value for f in frames if f.arbitration_id == fid]
+
+
+def states_over(ecu: Ecu, feed: SensorFeed, t: float, n: int, corners=range(4)) -> tuple[list, float]:
+    out = []
+    for _ in range(n):
+        t, _ = feed.drive(ecu, 1, t, body_mps=(0.2,) * 4, corners=corners)
+        out.append(ecu.state)
+    return out, t
+
+
+def send_tester(ecu: Ecu, cmd: Cmd, counter: int, t: float) -> None:
+    ecu.handle(M.message_for(DiagnosticRequest(int(cmd)), counter), t)
+
+
+class FlakyMessage:
+    """A frame object whose ID can be read once (the codec's read) and then raises: a defect in
+    the shell, which the core must survive and count."""
+
+    def __init__(self, msg: can.Message) -> None:
+        self._msg = msg
+        self._reads = 0
+        self.data = msg.data
+        self.is_extended_id = False
+        self.is_remote_frame = False
+        self.is_error_frame = False
+        self.is_fd = False
+
+    @property
+    def arbitration_id(self) -> int:
+        self._reads += 1
+        if self._reads > 1:
+            raise RuntimeError("defect")
+        return self._msg.arbitration_id
+
+
+# --- counters: every reason counted per frame ------------------------------------------------------
+
+
+def test_each_rejected_frame_is_counted_by_reason_and_corner():
+    ecu, feed, t = running()
+    for _ in range(3):
+        bad = feed.velocity(1, 0.0, 0.0, t)
+        bad.data[0] ^= 1
+        ecu.handle(bad, t)
+    assert ecu.counters.rejected == {"bad_crc": 3}
+    assert ecu.counters.rejected_total == 3
+    assert ecu.corners[1].rejected == {"bad_crc": 3}
+    assert all(ecu.corners[c].rejected == {} for c in (0, 2, 3))
+
+
+def test_each_ignored_frame_is_counted_by_reason():
+    ecu = Ecu()
+    drv = M.message_for(DriverStatus((0.0,) * 4, 12.0, 0), 0)
+    for k in range(2):
+        ecu.handle(M.message_for(DamperCommand((0.0,) * 4, 0), k), 0.0)
+    ecu.handle(drv, 0.0)
+    assert dict(ecu.counters.ignored) == {"own_id": 2, "not_input": 1}
+    assert ecu.counters.rejected_total == 0
+
+
+def test_an_ecu_status_of_another_sender_is_an_own_id():
+    ecu = Ecu()
+    ecu.handle(M.message_for(EcuStatus(0, (False,) * 4, (False,) * 4, 0, False, False, 0, 0), 0), 0.0)
+    assert dict(ecu.counters.ignored) == {"own_id": 1}
+
+
+def test_saturated_frames_are_used_and_each_is_counted():
+    ecu = Ecu()
+    feed = SensorFeed()
+    for k in range(3):
+        ecu.handle(feed.velocity(0, 0.1, 0.0, k * PERIOD, status=2), k * PERIOD)
+    assert ecu.counters.saturated_frames == 3 and ecu.counters.rejected_total == 0
+
+
+def test_a_sensor_fault_frame_restarts_the_recovery_run():
+    n = EcuConfig().recovery_frames
+    ecu = Ecu()
+    feed = SensorFeed()
+    t, _ = feed.drive(ecu, n - 1)
+    for c in range(4):
+        ecu.handle(feed.velocity(c, 0.0, 0.0, t, status=3), t)  # SensorStatus Fault, valid E2E
+    ecu.tick(t)
+    assert ecu.counters.rejected == {"sensor_not_ok": 4}
+    t, _ = feed.drive(ecu, n - 1, t + PERIOD)
+    assert ecu.state is S  # n - 1 good frames since the fault frame: not yet
+    feed.drive(ecu, 1, t)
+    assert ecu.state is R
+
+
+# --- shell-noted times: overruns and missed cycles ----------------------------------------------------
+
+
+def test_a_cycle_time_over_the_period_is_an_overrun_at_the_period_is_not():
+    ecu = Ecu()
+    ecu.record_cycle_time(PERIOD)
+    assert ecu.counters.cycle_overruns == 0
+    assert ecu.counters.last_cycle_time_s == PERIOD and ecu.counters.max_cycle_time_s == PERIOD
+    ecu.record_cycle_time(PERIOD * 1.0001)
+    assert ecu.counters.cycle_overruns == 1
+    ecu.record_cycle_time(PERIOD / 2)
+    c = ecu.counters
+    assert (c.cycle_overruns, c.last_cycle_time_s, c.max_cycle_time_s) == (1, PERIOD / 2, PERIOD * 1.0001)
+    ecu.record_cycle_time(float("nan"))  # not a measurement: nothing changes
+    assert ecu.counters.last_cycle_time_s == PERIOD / 2
+
+
+def test_the_maximum_cycle_time_keeps_the_first_of_equal_values():
+    ecu = Ecu()
+    ecu.record_cycle_time(0.001)
+    ecu.record_cycle_time(0.001)
+    ecu.record_cycle_time(0.0005)
+    assert ecu.counters.max_cycle_time_s == 0.001 and ecu.counters.last_cycle_time_s == 0.0005
+
+
+@pytest.mark.parametrize("n,total", [(-1, 0), (0, 0), (1, 1), (2, 2)])
+def test_missed_cycles_add_up_only_for_positive_counts(n, total):
+    ecu = Ecu()
+    ecu.note_missed_cycles(n)
+    assert ecu.missed_cycles == total
+    ecu.note_missed_cycles(3)
+    assert ecu.missed_cycles == total + 3
+    (fl,) = of("ECU_Faults", ecu.tick(0.0))
+    assert fl.missed_cycles == total + 3
+
+
+# --- faults: reaction and recovery -----------------------------------------------------------------------
+
+
+def test_a_defect_in_frame_handling_is_counted_and_holds_failsafe_for_the_recovery_run():
+    ecu, feed, t = running()
+    n = ecu.config.recovery_frames
+    ecu.handle(FlakyMessage(feed.velocity(0, 0.2, 0.0, t)), t)
+    assert ecu.counters.handler_errors == 1 and ecu.internal_fault
+    assert "internal_fault" in ecu.active_faults
+    seen, t = states_over(ecu, feed, t, n)
+    assert seen == [F] * (n - 1) + [R]
+    ecu.handle(FlakyMessage(feed.velocity(0, 0.2, 0.0, t)), t)
+    assert ecu.counters.handler_errors == 2
+
+
+def test_a_defect_in_the_cycle_sends_the_failsafe_command():
+    ecu, feed, t = running()
+    frames = ecu.tick("not a time")  # type: ignore[arg-type]
+    (cmd,) = commands(M, frames)
+    assert cmd.mode == F and cmd.currents_a == (ecu.config.failsafe_current_a,) * 4
+    assert ecu.counters.handler_errors == 1 and ecu.internal_fault and ecu.state is F
+
+
+def test_an_internal_fault_recovers_after_exactly_the_recovery_run_and_stays_latched():
+    box = {"i": float("nan")}
+    ecu = Ecu(EcuConfig(), law=lambda vb, vw: box["i"])
+    feed = SensorFeed()
+    n = ecu.config.recovery_frames
+    t, _ = feed.drive(ecu, n)
+    assert ecu.state is F and ecu.internal_fault and ecu.counters.internal_faults == 1
+    box["i"] = 0.3
+    seen, t = states_over(ecu, feed, t, n)
+    assert seen == [F] * (n - 1) + [R] and not ecu.internal_fault
+    t, frames = feed.drive(ecu, round(STATUS_PERIOD / PERIOD), t)
+    assert of("ECU_Status", frames)[-1].internal_fault  # latched
+    ecu.reset_counters()
+    t, frames = feed.drive(ecu, round(STATUS_PERIOD / PERIOD), t)
+    assert not of("ECU_Status", frames)[-1].internal_fault
+    assert ecu.counters.internal_faults == 0
+
+
+def test_reset_counters_keeps_a_fault_that_is_still_active():
+    ecu = Ecu(EcuConfig(), law=lambda vb, vw: float("nan"))
+    feed = SensorFeed()
+    t, _ = feed.drive(ecu, ecu.config.recovery_frames)
+    ecu.reset_counters()
+    t, frames = feed.drive(ecu, round(STATUS_PERIOD / PERIOD), t)
+    st = of("ECU_Status", frames)[-1]
+    assert st.internal_fault and st.state == F
+
+
+def test_a_fault_on_one_corner_holds_every_corner_at_the_failsafe_current():
+    def law(vb, vw):
+        return float("inf") if vb > 0.25 else 0.4
+
+    ecu = Ecu(EcuConfig(), law=law)
+    feed = SensorFeed()
+    t, _ = feed.drive(ecu, ecu.config.recovery_frames, body_mps=(0.3, 0.1, 0.1, 0.1))
+    assert ecu.state is F and ecu.setpoints_a == (ecu.config.failsafe_current_a,) * 4
+
+
+def test_force_and_release_failsafe_by_tester_frame():
+    ecu, feed, t = running()
+    send_tester(ecu, Cmd.FORCE_FAILSAFE, 0, t)
+    seen, t = states_over(ecu, feed, t, 3)
+    assert seen == [F] * 3 and "tester_failsafe" in ecu.active_faults
+    send_tester(ecu, Cmd.RELEASE_FAILSAFE, 1, t)
+    seen, t = states_over(ecu, feed, t, 1)
+    assert seen == [R] and not ecu.tester_failsafe and "tester_failsafe" not in ecu.active_faults
+    assert ecu.counters.tester_requests == 2
+
+
+def test_a_tester_frame_with_a_repeated_counter_is_dropped_a_skipped_one_is_taken():
+    ecu, feed, t = running()
+    send_tester(ecu, Cmd.FORCE_FAILSAFE, 3, t)
+    send_tester(ecu, Cmd.RELEASE_FAILSAFE, 3, t)  # repeated: dropped, still forced
+    assert ecu.tester_failsafe and ecu.counters.rejected == {"repeated_counter": 1}
+    send_tester(ecu, Cmd.RELEASE_FAILSAFE, 7, t)  # a jump: a tester may send whenever it likes
+    assert not ecu.tester_failsafe and ecu.counters.tester_requests == 2
+
+
+def test_tester_reset_clears_the_counters():
+    ecu, feed, t = running()
+    bad = feed.velocity(0, 0.0, 0.0, t)
+    bad.data[0] ^= 1
+    ecu.handle(bad, t)
+    ecu.record_cycle_time(1.0)
+    send_tester(ecu, Cmd.RESET_COUNTERS, 0, t)
+    c = ecu.counters
+    assert (c.rejected_total, dict(c.rejected), c.cycle_overruns, c.max_cycle_time_s) == (0, {}, 0, 0.0)
+    assert c.last_cycle_time_s is None and ecu.corners[0].rejected == {}
+    send_tester(ecu, Cmd.NONE, 1, t)  # no command: only counted
+    assert ecu.counters.tester_requests == 2 and ecu.state is R
+
+
+# --- start-up ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("before_us,state", [(1, S), (0, D)])
+def test_startup_ends_exactly_at_its_timeout(before_us, state):
+    cfg = EcuConfig()
+    ecu = Ecu(cfg)
+    feed = SensorFeed()
+    t0 = 100.0
+    n = cfg.recovery_frames + 1
+    feed.drive(ecu, n, t0, corners=(0, 1, 2))
+    end = t0 + cfg.startup_timeout_s - before_us * 1e-6
+    for msg in feed.velocity_frames(t=end, corners=(0, 1, 2)):
+        ecu.handle(msg, end)
+    ecu.tick(end)
+    assert ecu.state is state
+
+
+def test_startup_time_counts_from_the_earliest_cycle_even_if_time_went_back():
+    cfg = EcuConfig()
+    ecu = Ecu(cfg)
+    ecu.tick(10.0)
+    ecu.tick(5.0)  # time went back: start-up counts from 5.0
+    ecu.tick(5.0 + cfg.startup_timeout_s - 1e-6)
+    assert ecu.state is S
+    ecu.tick(5.0 + cfg.startup_timeout_s)
+    assert ecu.state is F  # no corner healthy after the timeout
+
+
+def test_startup_is_left_for_good():
+    ecu, feed, t = running()
+    t, _ = feed.drive(ecu, ecu.config.stale_cycles, t, corners=())
+    assert ecu.state is F  # not back to Startup
+
+
+def test_non_finite_times_do_not_start_the_startup_clock_nor_send_status():
+    cfg = EcuConfig()
+    ecu = Ecu(cfg)
+    for bad in (float("nan"), float("inf"), float("-inf")):
+        frames = ecu.tick(bad)
+        assert len(commands(M, frames)) == 1 and of("ECU_Status", frames) == []
+        assert ecu.next_deadline_s() is None
+    ecu.tick(1.0)
+    ecu.tick(1.0 + cfg.startup_timeout_s - 1e-6)
+    assert ecu.state is S
+
+
+def test_the_command_frame_carries_the_cycle_time_and_zero_for_nan():
+    ecu = Ecu()
+    (a,) = [f for f in ecu.tick(1.5) if f.arbitration_id == M.frame_id("DMP_Command")]
+    (b,) = [f for f in ecu.tick(float("nan")) if f.arbitration_id == M.frame_id("DMP_Command")]
+    assert a.timestamp == 1.5 and b.timestamp == 0.0
+
+
+# --- state by healthy corners and what each corner gets -----------------------------------------------
+
+
+@pytest.mark.parametrize("live,state", [((0, 1, 2, 3), R), ((0, 1, 2), D), ((3,), D), ((), F)])
+def test_state_by_the_number_of_healthy_corners(live, state):
+    ecu, feed, t = running(law=lambda vb, vw: 0.4)
+    t, frames = feed.drive(ecu, ecu.config.stale_cycles, t, corners=live)
+    assert ecu.state is state
+    (cmd,) = commands(M, frames)[-1:]
+    fs = ecu.config.failsafe_current_a
+    assert cmd.currents_a == pytest.approx(tuple(0.4 if c in live else fs for c in range(4)), abs=LSB / 2)
+    assert cmd.mode == state
+
+
+def test_shutdown_sends_failsafe_on_every_corner_at_the_given_time():
+    ecu, feed, t = running(law=lambda vb, vw: 0.4)
+    (msg,) = ecu.shutdown(t)
+    cmd = M.decode_message(msg).value
+    assert cmd.mode == F and cmd.currents_a == (ecu.config.failsafe_current_a,) * 4
+    assert msg.timestamp == t and ecu.state is F
+    assert ecu.setpoints_raw == (ecu.limits.raw_of(ecu.config.failsafe_current_a),) * 4
+
+
+# --- ECU_Status and ECU_Faults: what they report -----------------------------------------------------------
+
+
+def test_ecu_status_reports_the_state_flags_law_and_counts():
+    cfg = EcuConfig(law="groundhook")
+    ecu, feed, t = running(cfg)
+    bad = feed.velocity(1, 0.0, 0.0, t)
+    bad.data[0] ^= 1
+    ecu.handle(bad, t)
+    ecu.record_cycle_time(2 * PERIOD)
+    t, frames = feed.drive(ecu, 2 * round(STATUS_PERIOD / PERIOD), t, corners=(0, 1, 2))
+    st = of("ECU_Status", frames)
+    first, last = st[0], st[-1]
+    assert first.corner_invalid == (False, True, False, False)
+    assert last.corner_invalid == (False,) * 4  # cleared once reported
+    assert last.corner_stale == (False, False, False, True)
+    assert last.state == D and last.control_law == 3
+    assert last.rejected_frames == 2 and last.cycle_overruns == 1  # the bad frame, the next skip
+    assert not last.internal_fault and not last.tester_failsafe
+    send_tester(ecu, Cmd.FORCE_FAILSAFE, 0, t)
+    _, frames = feed.drive(ecu, round(STATUS_PERIOD / PERIOD), t)
+    assert of("ECU_Status", frames)[-1].tester_failsafe
+
+
+def test_ecu_faults_names_each_corner_fault_and_the_bus_state():
+    """FL fine, FR and RR silent (lost), RL back after a silence but every frame followed by a
+    repeat of it, so its run of good frames never completes (present, not usable: invalid)."""
+    ecu, feed, t = running()
+    ecu.note_bus_state(BUS["ErrorPassive"])
+    t, _ = feed.drive(ecu, ecu.config.stale_cycles, t, corners=(0,))
+    faults = []
+    for _ in range(2 * round(STATUS_PERIOD / PERIOD)):
+        ecu.handle(feed.velocity(0, 0.2, 0.0, t), t)
+        rl = feed.velocity(2, 0.2, 0.0, t)
+        ecu.handle(rl, t)
+        ecu.handle(rl, t)
+        faults += of("ECU_Faults", ecu.tick(t))
+        t += PERIOD
+    assert faults, "no ECU_Faults in two status periods"
+    fl = faults[-1]
+    assert fl.corner_fault == (
+        FAULT["None"],
+        FAULT["SensorLost"],
+        FAULT["SensorInvalid"],
+        FAULT["SensorLost"],
+    )
+    assert fl.bus_state == BUS["ErrorPassive"] and ecu.bus_state == BUS["ErrorPassive"]
+    assert ecu.active_faults >= {"sensor_lost:FR", "sensor_invalid:RL", "sensor_lost:RR", "bus_error_passive"}
+    assert not any(k.endswith(":FL") for k in ecu.active_faults)
+    assert "sensor_lost:RL" not in ecu.active_faults and "sensor_invalid:FR" not in ecu.active_faults
+
+
+@pytest.mark.parametrize(
+    "label,key", [("ErrorPassive", "bus_error_passive"), ("BusOff", "bus_off"), ("LinkDown", "link_down")]
+)
+def test_each_bus_state_is_its_fault_and_ok_or_warning_is_none(label, key):
+    ecu = Ecu()
+    ecu.note_bus_state(BUS[label])
+    assert key in ecu.active_faults
+    for quiet in ("Ok", "ErrorWarning"):
+        ecu.note_bus_state(BUS[quiet])
+        assert not {"bus_error_passive", "bus_off", "link_down", "send_failing"} & ecu.active_faults
+
+
+def test_send_failing_is_a_fault():
+    ecu = Ecu()
+    ecu.note_bus_state(BUS["SendFailing"])
+    assert "send_failing" in ecu.active_faults
+
+
+def test_sensor_invalid_is_reported_only_after_startup():
+    ecu = Ecu()
+    feed = SensorFeed()
+    feed.drive(ecu, 1)  # frames, but no run of good frames yet
+    assert not any(k.startswith("sensor_invalid") for k in ecu.active_faults)
+    assert not any(k.startswith("sensor_lost") for k in ecu.active_faults)
+
+
+# --- corner status ----------------------------------------------------------------------------------------------
+
+
+def test_corner_status_reports_the_source_in_use_and_its_values():
+    ecu = Ecu()
+    feed = SensorFeed()
+    n = ecu.config.recovery_frames
+    t, _ = feed.drive(ecu, n, body_mps=(0.1, 0.2, 0.3, 0.4), wheel_mps=(-0.1, -0.2, -0.3, -0.4))
+    last = t - PERIOD
+    for i, c in enumerate(ecu.corners):
+        assert (c.corner, c.active_kind, c.healthy, c.stale) == (i, "velocity", True, False)
+        assert c.last_valid_time_s == pytest.approx(last)
+        assert c.body_velocity_mps == pytest.approx(0.1 * (i + 1), abs=1e-3)
+        assert c.wheel_velocity_mps == pytest.approx(-0.1 * (i + 1), abs=1e-3)
+        vel = c.sources[0]
+        assert (vel.kind, vel.stale, vel.usable, vel.missed_cycles, vel.good_run, vel.frames) == (
+            "velocity",
+            False,
+            True,
+            0,
+            n,
+            n,
+        )
+        assert vel.last_valid_time_s == pytest.approx(last)
+        acc = c.sources[1]
+        assert (acc.kind, acc.stale, acc.usable, acc.frames, acc.last_valid_time_s) == (
+            "accel",
+            True,
+            False,
+            0,
+            None,
+        )
+
+
+def test_a_corner_without_a_usable_source_reports_zero_velocities():
+    ecu = Ecu()
+    feed = SensorFeed()
+    feed.drive(ecu, 1, body_mps=(0.3,) * 4)
+    c = ecu.corners[0]
+    assert (c.active_kind, c.healthy, c.body_velocity_mps, c.wheel_velocity_mps) == (None, False, 0.0, 0.0)
+    assert c.last_valid_time_s == 0.0
+
+
+def test_a_frame_at_a_nan_time_counts_but_leaves_no_time():
+    ecu = Ecu()
+    feed = SensorFeed()
+    ecu.handle(feed.velocity(0, 0.1, 0.0), float("nan"))
+    s = ecu.corners[0].sources[0]
+    assert s.frames == 1 and s.good_run == 1 and s.last_valid_time_s is None
+    assert ecu.corners[0].last_valid_time_s is None
+
+
+# --- accelerometer corners: where the integrator starts -------------------------------------------------------
+
+
+def accel_ecu(kind: str = "accel") -> tuple[Ecu, SensorFeed]:
+    return Ecu(EcuConfig(input_kinds=(kind,) * 4)), SensorFeed()
+
+
+def feed_accel(ecu, feed, n, t, a_body, corners=range(4)):
+    for _ in range(n):
+        for c in corners:
+            ecu.handle(feed.accel(c, a_body, 0.0, t), t)
+        ecu.tick(t)
+        t += PERIOD
+    return t
+
+
+def reference(n: int, a_body: float, seed_mps: float = 0.0) -> float:
+    cfg = EcuConfig()
+    est = VelocityEstimator(cfg.accel_highpass_hz, cfg.period_s)
+    est.seed(seed_mps)
+    v = 0.0
+    for _ in range(n):
+        v = est.step(a_body)
+    return v
+
+
+def test_an_accel_corner_starts_its_integrator_from_rest():
+    ecu, feed = accel_ecu()
+    n = ecu.config.recovery_frames
+    feed_accel(ecu, feed, n, 0.0, 2.0)
+    assert ecu.state is R
+    assert ecu.corners[0].body_velocity_mps == pytest.approx(reference(n, 2.0), rel=1e-3)
+
+
+def test_a_rejected_frame_does_not_restart_a_live_integrator():
+    ecu, feed = accel_ecu()
+    n = ecu.config.recovery_frames
+    t = feed_accel(ecu, feed, n, 0.0, 2.0)
+    msgs = [feed.accel(c, 2.0, 0.0, t) for c in range(4)]
+    for m in msgs:
+        ecu.handle(m, t)
+    ecu.handle(msgs[0], t)  # FL's frame again: a repeated counter, its good run restarts
+    ecu.tick(t)
+    assert ecu.corners[0].rejected == {"repeated_counter": 1} and not ecu.corners[0].stale
+    t = feed_accel(ecu, feed, n, t + PERIOD, 2.0)
+    assert ecu.corners[0].body_velocity_mps == pytest.approx(reference(2 * n + 1, 2.0), rel=1e-6)
+    assert ecu.corners[0].body_velocity_mps == pytest.approx(ecu.corners[1].body_velocity_mps, rel=1e-9)
+
+
+def test_an_accel_source_back_after_exactly_the_stale_time_restarts_from_rest():
+    ecu, feed = accel_ecu()
+    n, stale = ecu.config.recovery_frames, ecu.config.stale_cycles
+    t = feed_accel(ecu, feed, n, 0.0, 2.0)
+    t = feed_accel(ecu, feed, stale, t, 2.0, corners=(1, 2, 3))  # FL silent: stale
+    assert ecu.corners[0].stale and ecu.corners[0].sources[0].missed_cycles == stale
+    t = feed_accel(ecu, feed, n, t, 2.0)
+    # cold start from 0: the estimate of n samples, not the one of 2n
+    assert ecu.corners[0].body_velocity_mps == pytest.approx(reference(n, 2.0), rel=1e-3)
+
+
+def test_an_auto_corner_seeds_its_integrator_from_the_velocity_sensor():
+    ecu = Ecu(EcuConfig(input_kinds=("auto",) * 4))
+    feed = SensorFeed()
+    n, stale = ecu.config.recovery_frames, ecu.config.stale_cycles
+    t, _ = feed.drive(ecu, n, body_mps=(0.3,) * 4)
+    t, _ = feed.drive(ecu, stale, t, body_mps=(0.3,) * 4, corners=(1, 2, 3))
+    t = feed_accel(ecu, feed, n, t, 0.0, corners=(0,))  # FL: velocity lost, accelerometer only
+    assert ecu.corners[0].active_kind == "accel"
+    expect = reference(n, 0.0, seed_mps=0.3)
+    assert expect > 0.25  # the seed is visible
+    assert ecu.corners[0].body_velocity_mps == pytest.approx(expect, rel=1e-3)
+
+
+def test_an_auto_corner_whose_velocity_sensor_never_sent_starts_from_rest():
+    ecu = Ecu(EcuConfig(input_kinds=("auto",) * 4))
+    feed = SensorFeed()
+    n = ecu.config.recovery_frames
+    feed_accel(ecu, feed, n, 0.0, 0.0)
+    assert ecu.corners[0].active_kind == "accel" and ecu.corners[0].body_velocity_mps == 0.0
+    assert math.isfinite(ecu.corners[0].wheel_velocity_mps)

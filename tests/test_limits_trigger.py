@@ -1,0 +1,186 @@
+"""The cycle trigger and the status schedule at their time bounds, through Ecu.cycle_due.
+
+Every case stays inside the back-up timer (period + margin after the last cycle), so that only
+the rule under test can make the cycle due. Times are on the microsecond grid the shell keeps.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from can_dbc.codec import default_matrix
+from firmware_py import Ecu, EcuConfig
+from firmware_py.testing import SensorFeed
+from firmware_py.trigger import periodic_due, timer_due, us
+
+M = default_matrix()
+PERIOD = M.cycle_time_s("DMP_Command")
+CFG = EcuConfig()
+MARGIN = CFG.backup_margin_s
+WINDOW = CFG.gather_window  # half a period by default
+NAN = float("nan")
+
+
+def started(cfg: EcuConfig = CFG, t0: float = 0.0) -> tuple[Ecu, SensorFeed]:
+    """An ECU with every corner live (frames in every cycle) and its last cycle at ``t0``."""
+    ecu, feed = Ecu(cfg), SensorFeed()
+    n = cfg.recovery_frames + 1
+    feed.drive(ecu, n, t0 - n * cfg.period_s)
+    for msg in feed.velocity_frames(t=t0):
+        ecu.handle(msg, t0)
+    ecu.tick(t0)
+    return ecu, feed
+
+
+def test_the_timer_is_due_exactly_at_period_plus_margin_not_a_microsecond_before():
+    ecu, _ = started(t0=1.0)
+    deadline = 1.0 + PERIOD + MARGIN
+    assert ecu.next_deadline_s() == pytest.approx(deadline)
+    assert not ecu.timer_due(deadline - 1e-6) and not ecu.cycle_due(deadline - 1e-6)
+    assert ecu.timer_due(deadline) and ecu.cycle_due(deadline)
+
+
+def test_before_the_first_cycle_the_timer_is_not_due_but_a_cycle_is():
+    ecu = Ecu(CFG)
+    assert ecu.next_deadline_s() is None
+    assert not ecu.timer_due(0.0) and not ecu.timer_due(100.0)
+    assert ecu.cycle_due(0.0)
+
+
+def test_nothing_new_since_the_last_cycle_is_not_due():
+    ecu, _ = started()
+    for dt in (0.0, 1e-6, PERIOD / 2, PERIOD):
+        assert not ecu.cycle_due(dt), dt
+
+
+def test_a_nan_time_or_time_going_backwards_makes_a_cycle_due():
+    ecu, _ = started(t0=1.0)
+    assert ecu.cycle_due(NAN)
+    assert ecu.cycle_due(1.0 - 1e-6)
+    assert ecu.cycle_due(0.0)
+    assert not ecu.cycle_due(1.0)  # the same time: not backwards
+
+
+def test_the_cycle_is_due_on_the_last_frame_of_the_burst():
+    ecu, feed = started()
+    t = PERIOD
+    for c in range(3):
+        ecu.handle(feed.velocity(c, 0.1, 0.0, t), t)
+        assert not ecu.cycle_due(t)
+    ecu.handle(feed.velocity(3, 0.1, 0.0, t), t)
+    assert ecu.cycle_due(t)
+
+
+@pytest.mark.parametrize("age_us,due", [(0, True), (int(us(WINDOW)) - 1, True), (int(us(WINDOW)), True)])
+def test_a_frame_as_old_as_the_gather_window_still_belongs_to_the_burst(age_us, due):
+    ecu, feed = started()
+    t = PERIOD
+    ecu.handle(feed.velocity(0, 0.1, 0.0, t - age_us * 1e-6), t - age_us * 1e-6)
+    for c in (1, 2, 3):
+        ecu.handle(feed.velocity(c, 0.1, 0.0, t), t)
+    assert ecu.cycle_due(t) is due
+
+
+def test_a_frame_a_microsecond_older_than_the_gather_window_is_left_over():
+    ecu, feed = started()
+    t = PERIOD
+    early = t - WINDOW - 1e-6
+    ecu.handle(feed.velocity(0, 0.1, 0.0, early), early)
+    for c in (1, 2, 3):
+        ecu.handle(feed.velocity(c, 0.1, 0.0, t), t)
+    assert not ecu.cycle_due(t)
+
+
+def test_with_gather_window_zero_any_age_of_fresh_frame_is_taken():
+    cfg = EcuConfig(gather_window_s=0.0)
+    ecu, feed = started(cfg)
+    early = 0.0001
+    ecu.handle(feed.velocity(0, 0.1, 0.0, early), early)
+    t = 0.0019  # inside the timer, the first frame 1.8 ms old
+    for c in (1, 2, 3):
+        ecu.handle(feed.velocity(c, 0.1, 0.0, t), t)
+    assert ecu.cycle_due(t)
+
+
+def test_a_corner_that_just_went_stale_is_not_waited_for():
+    """FL silent for exactly stale_cycles cycles: stale, so the other three trigger the cycle."""
+    ecu, feed = started()
+    n = CFG.stale_cycles
+    t = PERIOD
+    for _ in range(n):
+        for msg in feed.velocity_frames(t=t, corners=(1, 2, 3)):
+            ecu.handle(msg, t)
+        ecu.tick(t)
+        t += PERIOD
+    assert ecu.corners[0].stale and ecu.corners[0].sources[0].missed_cycles == n
+    for msg in feed.velocity_frames(t=t, corners=(1, 2, 3)):
+        ecu.handle(msg, t)
+    assert ecu.cycle_due(t)
+
+
+def test_a_corner_one_cycle_short_of_stale_is_waited_for():
+    ecu, feed = started()
+    n = CFG.stale_cycles - 1
+    t = PERIOD
+    for _ in range(n):
+        for msg in feed.velocity_frames(t=t, corners=(1, 2, 3)):
+            ecu.handle(msg, t)
+        ecu.tick(t)
+        t += PERIOD
+    assert not ecu.corners[0].stale
+    for msg in feed.velocity_frames(t=t, corners=(1, 2, 3)):
+        ecu.handle(msg, t)
+    assert not ecu.cycle_due(t)
+    ecu.handle(feed.velocity(0, 0.1, 0.0, t), t)
+    assert ecu.cycle_due(t)
+
+
+def test_with_every_corner_stale_only_the_timer_triggers():
+    ecu = Ecu(CFG)
+    ecu.tick(0.0)  # no sensor has ever sent: every corner stale
+    assert not ecu.cycle_due(PERIOD)
+    assert not ecu.cycle_due(PERIOD + MARGIN - 1e-6)
+    assert ecu.cycle_due(PERIOD + MARGIN)
+
+
+def test_a_stale_corner_that_sends_again_counts_at_once():
+    ecu = Ecu(CFG)
+    feed = SensorFeed()
+    ecu.tick(0.0)
+    ecu.handle(feed.velocity(2, 0.1, 0.0, PERIOD), PERIOD)
+    assert ecu.cycle_due(PERIOD)  # fresh, so live: the one live corner has its frame
+
+
+# --- the pure functions, where the ECU cannot reach a case ---------------------------------------
+
+
+def test_timer_due_on_both_sides_of_the_bound():
+    assert timer_due(0.0, 0.0025, 0.002, 0.0005)
+    assert not timer_due(0.0, 0.002499, 0.002, 0.0005)
+    assert timer_due(0.0, 0.0026, 0.002, 0.0005)
+    assert not timer_due(None, 1e9, 0.002, 0.0005)
+
+
+def test_us_rounds_to_whole_microseconds_and_passes_non_finite_through():
+    assert us(0.0000014) == 1 and us(0.0000016) == 2 and us(-0.0000016) == -2
+    assert us(0.002 - 0.001) == 1000
+    assert us(float("inf")) == float("inf") and us(float("-inf")) == float("-inf")
+    assert us(NAN) != us(NAN)
+
+
+@pytest.mark.parametrize(
+    "next_s,now,due,nxt",
+    [
+        (None, 5.0, True, 5.1),
+        (5.1, 5.099999, False, 5.1),
+        (5.1, 5.1, True, 5.2),
+        (5.1, 5.100001, True, 5.2),
+        (5.1, 5.199999, True, 5.2),  # late by just under a period: the schedule holds
+        (5.1, 5.2, True, 5.3),  # late by a whole period: restart from now
+        (5.1, 5.0, False, 5.1),  # a whole period early: still waiting
+        (5.1, 4.999999, True, 5.099999),  # more than a period early: time went backwards, restart
+    ],
+)
+def test_the_status_schedule_on_both_sides_of_each_bound(next_s, now, due, nxt):
+    got_due, got_next = periodic_due(next_s, 0.1, now)
+    assert got_due is due and got_next == pytest.approx(nxt, abs=1e-9)
