@@ -1,0 +1,94 @@
+"""Validity of a sensor source at its bounds: stale after exactly ``stale_cycles`` cycles without
+a valid frame, usable again after exactly ``recovery_frames`` good frames, and what each corner
+reports about its sources."""
+
+from __future__ import annotations
+
+import pytest
+
+from can_dbc.codec import default_matrix
+from firmware_py import Ecu, EcuConfig, EcuState
+from firmware_py.testing import SensorFeed
+
+M = default_matrix()
+PERIOD = M.cycle_time_s("DMP_Command")
+
+
+def running(**cfg) -> tuple[Ecu, SensorFeed, float]:
+    ecu = Ecu(EcuConfig(**cfg))
+    feed = SensorFeed()
+    t, _ = feed.drive(ecu, ecu.config.recovery_frames)
+    assert ecu.state is EcuState.RUNNING
+    return ecu, feed, t
+
+
+@pytest.mark.parametrize("stale_cycles", [1, 3, 10])
+def test_a_source_is_stale_after_exactly_stale_cycles_silent_cycles(stale_cycles):
+    ecu, feed, t = running(stale_cycles=stale_cycles)
+    for k in range(1, stale_cycles + 2):
+        t, _ = feed.drive(ecu, 1, t, corners=(1, 2, 3))
+        vel = ecu.corners[0].sources[0]
+        assert vel.missed_cycles == k
+        assert vel.stale is (k >= stale_cycles), k
+        assert vel.usable is (k < stale_cycles), k
+        assert ecu.corners[0].stale is (k >= stale_cycles)
+        assert ecu.corners[0].healthy is (k < stale_cycles)
+        # a stale source's run of good frames starts again from nothing
+        assert vel.good_run == (ecu.config.recovery_frames if k < stale_cycles else 0)
+
+
+@pytest.mark.parametrize("recovery", [1, 2, 10])
+def test_a_stale_source_is_usable_after_exactly_recovery_frames_good_frames(recovery):
+    ecu, feed, t = running(recovery_frames=recovery)
+    t, _ = feed.drive(ecu, ecu.config.stale_cycles, t, corners=(1, 2, 3))
+    assert not ecu.corners[0].sources[0].usable
+    for k in range(1, recovery + 2):
+        t, _ = feed.drive(ecu, 1, t)
+        vel = ecu.corners[0].sources[0]
+        assert vel.good_run == k and vel.missed_cycles == 0 and not vel.stale
+        assert vel.usable is (k >= recovery), k
+
+
+def test_a_frame_in_every_cycle_keeps_a_source_fresh_for_ever():
+    ecu, feed, t = running(stale_cycles=1)
+    t, _ = feed.drive(ecu, 50, t)
+    assert all(c.healthy and not c.stale for c in ecu.corners)
+    assert all(c.sources[0].missed_cycles == 0 for c in ecu.corners)
+
+
+def test_an_auto_corner_lists_its_preferred_kind_first():
+    ecu = Ecu(EcuConfig(auto_prefer="accel"))
+    assert [s.kind for s in ecu.corners[0].sources] == ["accel", "velocity"]
+    ecu = Ecu(EcuConfig(auto_prefer="velocity"))
+    assert [s.kind for s in ecu.corners[0].sources] == ["velocity", "accel"]
+
+
+def test_a_fixed_kind_corner_has_one_source_and_ignores_the_other_kind():
+    ecu = Ecu(EcuConfig(input_kinds=("velocity", "accel", "velocity", "accel")))
+    assert [[s.kind for s in c.sources] for c in ecu.corners] == [["velocity"], ["accel"]] * 2
+    assert [c.input_kind for c in ecu.corners] == ["velocity", "accel", "velocity", "accel"]
+    feed = SensorFeed()
+    ecu.handle(feed.accel(0, 1.0, 0.0), 0.0)
+    ecu.handle(feed.accel(0, 1.0, 0.0), 0.0)
+    assert ecu.corners[0].ignored == 2 and dict(ecu.counters.ignored) == {"other_kind": 2}
+    assert ecu.corners[1].ignored == 0
+
+
+def test_every_source_starts_stale_and_unusable():
+    ecu = Ecu(EcuConfig(stale_cycles=7))
+    for c in ecu.corners:
+        assert c.stale and not c.healthy and c.active_kind is None and c.last_valid_time_s is None
+        for s in c.sources:
+            assert (s.stale, s.usable, s.missed_cycles, s.good_run, s.frames) == (True, False, 7, 0, 0)
+
+
+def test_valid_frames_are_counted_per_source():
+    ecu = Ecu()
+    feed = SensorFeed()
+    for k in range(3):
+        ecu.handle(feed.velocity(1, 0.0, 0.0, k * PERIOD), k * PERIOD)
+    ecu.handle(feed.accel(1, 0.0, 0.0, 0.01), 0.01)
+    vel, acc = ecu.corners[1].sources
+    assert (vel.frames, acc.frames) == (3, 1)
+    assert vel.last_valid_time_s == pytest.approx(2 * PERIOD) and acc.last_valid_time_s == 0.01
+    assert ecu.corners[1].last_valid_time_s == 0.01  # the newest of its sources
