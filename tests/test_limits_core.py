@@ -10,6 +10,7 @@ import math
 
 import can
 import pytest
+from limits_support import tick
 
 from can_dbc.codec import DamperCommand, DiagnosticRequest, DriverStatus, EcuStatus, default_matrix
 from firmware_py import Ecu, EcuConfig, EcuState
@@ -118,7 +119,7 @@ def test_a_sensor_fault_frame_restarts_the_recovery_run():
     t, _ = feed.drive(ecu, n - 1)
     for c in range(4):
         ecu.handle(feed.velocity(c, 0.0, 0.0, t, status=3), t)  # SensorStatus Fault, valid E2E
-    ecu.tick(t)
+    tick(ecu, feed, t)
     assert ecu.counters.rejected == {"sensor_not_ok": 4}
     t, _ = feed.drive(ecu, n - 1, t + PERIOD)
     assert ecu.state is S  # n - 1 good frames since the fault frame: not yet
@@ -183,6 +184,10 @@ def test_a_defect_in_the_cycle_sends_the_failsafe_command():
     (cmd,) = commands(M, frames)
     assert cmd.mode == F and cmd.currents_a == (ecu.config.failsafe_current_a,) * 4
     assert ecu.counters.handler_errors == 1 and ecu.internal_fault and ecu.state is F
+    assert ecu.setpoints_raw == (ecu.limits.raw_of(ecu.config.failsafe_current_a),) * 4
+    n = ecu.config.recovery_frames
+    seen, t = states_over(ecu, feed, t, n)
+    assert seen == [F] * (n - 1) + [R]
 
 
 def test_an_internal_fault_recovers_after_exactly_the_recovery_run_and_stays_latched():
@@ -244,7 +249,10 @@ def test_a_tester_frame_with_a_repeated_counter_is_dropped_a_skipped_one_is_take
 
 
 def test_tester_reset_clears_the_counters():
-    ecu, feed, t = running()
+    ecu, feed, t = running(EcuConfig(input_kinds=("velocity",) * 4))
+    ecu.handle(feed.accel(0, 0.0, 0.0, t), t)  # ignored: FL takes velocity frames only
+    ecu.handle(feed.velocity(1, 0.0, 0.0, t, status=2), t)  # saturated
+    assert ecu.corners[0].ignored == 1 and ecu.counters.saturated_frames == 1
     bad = feed.velocity(0, 0.0, 0.0, t)
     bad.data[0] ^= 1
     ecu.handle(bad, t)
@@ -252,7 +260,9 @@ def test_tester_reset_clears_the_counters():
     send_tester(ecu, Cmd.RESET_COUNTERS, 0, t)
     c = ecu.counters
     assert (c.rejected_total, dict(c.rejected), c.cycle_overruns, c.max_cycle_time_s) == (0, {}, 0, 0.0)
+    assert (c.internal_faults, c.handler_errors, c.saturated_frames, dict(c.ignored)) == (0, 0, 0, {})
     assert c.last_cycle_time_s is None and ecu.corners[0].rejected == {}
+    assert all(k.ignored == 0 for k in ecu.corners)
     send_tester(ecu, Cmd.NONE, 1, t)  # no command: only counted
     assert ecu.counters.tester_requests == 2 and ecu.state is R
 
@@ -271,7 +281,7 @@ def test_startup_ends_exactly_at_its_timeout(before_us, state):
     end = t0 + cfg.startup_timeout_s - before_us * 1e-6
     for msg in feed.velocity_frames(t=end, corners=(0, 1, 2)):
         ecu.handle(msg, end)
-    ecu.tick(end)
+    tick(ecu, feed, end)
     assert ecu.state is state
 
 
@@ -370,7 +380,7 @@ def test_ecu_faults_names_each_corner_fault_and_the_bus_state():
         rl = feed.velocity(2, 0.2, 0.0, t)
         ecu.handle(rl, t)
         ecu.handle(rl, t)
-        faults += of("ECU_Faults", ecu.tick(t))
+        faults += of("ECU_Faults", tick(ecu, feed, t))
         t += PERIOD
     assert faults, "no ECU_Faults in two status periods"
     fl = faults[-1]
@@ -475,7 +485,7 @@ def feed_accel(ecu, feed, n, t, a_body, corners=range(4)):
     for _ in range(n):
         for c in corners:
             ecu.handle(feed.accel(c, a_body, 0.0, t), t)
-        ecu.tick(t)
+        tick(ecu, feed, t)
         t += PERIOD
     return t
 
@@ -506,7 +516,7 @@ def test_a_rejected_frame_does_not_restart_a_live_integrator():
     for m in msgs:
         ecu.handle(m, t)
     ecu.handle(msgs[0], t)  # FL's frame again: a repeated counter, its good run restarts
-    ecu.tick(t)
+    tick(ecu, feed, t)
     assert ecu.corners[0].rejected == {"repeated_counter": 1} and not ecu.corners[0].stale
     t = feed_accel(ecu, feed, n, t + PERIOD, 2.0)
     assert ecu.corners[0].body_velocity_mps == pytest.approx(reference(2 * n + 1, 2.0), rel=1e-6)
@@ -544,3 +554,96 @@ def test_an_auto_corner_whose_velocity_sensor_never_sent_starts_from_rest():
     feed_accel(ecu, feed, n, 0.0, 0.0)
     assert ecu.corners[0].active_kind == "accel" and ecu.corners[0].body_velocity_mps == 0.0
     assert math.isfinite(ecu.corners[0].wheel_velocity_mps)
+
+
+# --- the matrix decides: a DBC with another ECU_Status cycle time ------------------------------------
+
+
+def variant_dbc(tmp_path, old: str, new: str):
+    from pathlib import Path
+
+    import can_dbc
+    from can_dbc.codec import Matrix
+
+    text = (Path(can_dbc.__file__).parent / "mr_suspension.dbc").read_text()
+    assert old in text
+    p = tmp_path / "variant.dbc"
+    p.write_text(text.replace(old, new))
+    return Matrix(p)
+
+
+def status_times(ecu: Ecu, seconds: float) -> list[float]:
+    m = ecu.matrix
+    fid = m.frame_id("ECU_Status")
+    out = []
+    for k in range(round(seconds / PERIOD)):
+        out += [f.timestamp for f in ecu.tick(k * PERIOD) if f.arbitration_id == fid]
+    return out
+
+
+def test_the_status_period_is_the_matrix_cycle_time(tmp_path):
+    m = variant_dbc(tmp_path, 'BA_ "GenMsgCycleTime" BO_ 304 100;', 'BA_ "GenMsgCycleTime" BO_ 304 50;')
+    assert m.cycle_time_s("ECU_Status") == 0.05
+    times = status_times(Ecu(matrix=m), 0.2)
+    assert times == pytest.approx([0.0, 0.05, 0.1, 0.15], abs=1e-9)
+
+
+def test_without_a_cycle_time_in_the_matrix_the_status_goes_out_every_100_ms(tmp_path):
+    m = variant_dbc(tmp_path, 'BA_ "GenMsgCycleTime" BO_ 304 100;', "")
+    assert m.cycle_time_s("ECU_Status") is None
+    times = status_times(Ecu(matrix=m), 0.3)
+    assert times == pytest.approx([0.0, 0.1, 0.2], abs=1e-9)
+
+
+# --- a fresh ECU, before its first cycle ----------------------------------------------------------------
+
+
+def test_a_fresh_ecu_is_in_startup_at_the_failsafe_current_with_nothing_counted():
+    ecu = Ecu()
+    fs_raw = ecu.limits.raw_of(ecu.config.failsafe_current_a)
+    assert ecu.state is S and ecu.setpoints_raw == (fs_raw,) * 4
+    assert ecu.setpoints_a == pytest.approx((ecu.config.failsafe_current_a,) * 4)
+    assert ecu.internal_fault is False and ecu.tester_failsafe is False
+    assert ecu.missed_cycles == 0 and ecu.bus_state == BUS["Ok"]
+    c = ecu.counters
+    assert (c.cycles, c.rejected_total, c.tester_requests, c.handler_errors, c.internal_faults) == (0,) * 5
+
+
+def test_every_frame_kind_counts_its_alive_counter_from_zero():
+    ecu = Ecu()
+    frames = []
+    for k in range(17):
+        frames += ecu.tick(k * STATUS_PERIOD)
+    for name in ("DMP_Command", "ECU_Status", "ECU_Faults"):
+        fid = M.frame_id(name)
+        counters = [M.decode_message(f).counter for f in frames if f.arbitration_id == fid]
+        assert counters == [k % 15 for k in range(17)], name
+    assert ecu.counters.cycles == 17
+
+
+def test_ecu_faults_has_no_second_ecu_and_no_driver_fault_in_a_fault_free_run():
+    ecu, feed, t = running()
+    _, frames = feed.drive(ecu, round(STATUS_PERIOD / PERIOD), t)
+    (fl,) = of("ECU_Faults", frames)
+    assert fl.second_ecu is False and fl.driver_fault is False
+    assert fl.corner_fault == (FAULT["None"],) * 4 and fl.bus_state == BUS["Ok"]
+    assert ecu.active_faults == frozenset()
+
+
+# --- alive counters after a silence ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("silent,accepted", [(1, False), (9, False), (10, True), (11, True)])
+def test_a_repeated_counter_is_taken_only_after_a_silence_of_stale_cycles(silent, accepted):
+    """The same FL counter again after ``silent`` cycles without any FL frame (stale_cycles 10):
+    a frozen sender before that, a re-synchronised one from then on."""
+    ecu = Ecu(EcuConfig(stale_cycles=10))
+    feed = SensorFeed()
+    t, _ = feed.drive(ecu, 5)  # FL heard in cycles 0-4, not at cycle 0 only
+    last = feed.velocity(0, 0.1, 0.0, t)
+    ecu.handle(last, t)
+    for _ in range(silent):
+        ecu.tick(t)
+        t += PERIOD
+    ecu.handle(last, t)
+    assert (ecu.corners[0].rejected == {}) is accepted

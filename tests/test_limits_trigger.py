@@ -7,6 +7,7 @@ the rule under test can make the cycle due. Times are on the microsecond grid th
 from __future__ import annotations
 
 import pytest
+from limits_support import tick
 
 from can_dbc.codec import default_matrix
 from firmware_py import Ecu, EcuConfig
@@ -28,7 +29,7 @@ def started(cfg: EcuConfig = CFG, t0: float = 0.0) -> tuple[Ecu, SensorFeed]:
     feed.drive(ecu, n, t0 - n * cfg.period_s)
     for msg in feed.velocity_frames(t=t0):
         ecu.handle(msg, t0)
-    ecu.tick(t0)
+    tick(ecu, feed, t0)
     return ecu, feed
 
 
@@ -110,7 +111,7 @@ def test_a_corner_that_just_went_stale_is_not_waited_for():
     for _ in range(n):
         for msg in feed.velocity_frames(t=t, corners=(1, 2, 3)):
             ecu.handle(msg, t)
-        ecu.tick(t)
+        tick(ecu, feed, t)
         t += PERIOD
     assert ecu.corners[0].stale and ecu.corners[0].sources[0].missed_cycles == n
     for msg in feed.velocity_frames(t=t, corners=(1, 2, 3)):
@@ -125,7 +126,7 @@ def test_a_corner_one_cycle_short_of_stale_is_waited_for():
     for _ in range(n):
         for msg in feed.velocity_frames(t=t, corners=(1, 2, 3)):
             ecu.handle(msg, t)
-        ecu.tick(t)
+        tick(ecu, feed, t)
         t += PERIOD
     assert not ecu.corners[0].stale
     for msg in feed.velocity_frames(t=t, corners=(1, 2, 3)):

@@ -1,0 +1,17 @@
+"""Shared by the boundary tests (tests/test_limits_*.py): a cycle run by hand."""
+
+from __future__ import annotations
+
+
+def driver_frames(feed, ecu, t: float) -> None:
+    """Hand ``ecu`` a healthy damper driver's frames due at ``t``, where the test feed makes them
+    (an ECU that monitors its driver goes to fail-safe without them)."""
+    make = getattr(feed, "driver_frames", None)
+    for msg in make(ecu, t) if make is not None else ():
+        ecu.handle(msg, t)
+
+
+def tick(ecu, feed, t: float) -> list:
+    """One cycle at ``t`` run by hand: the driver's frames, then the tick."""
+    driver_frames(feed, ecu, t)
+    return ecu.tick(t)
