@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -92,28 +93,32 @@ def change_of(diff: str) -> str:
     return " / ".join(old) + SEP_CHANGE + " / ".join(new)
 
 
-def diffs_of(names: list[str]) -> dict[str, str]:
-    """The diff of each mutant, through mutmut's own function (in mutants/'s parent directory)."""
-    if not names:
+def diffs_of(mutants: list[Mutant]) -> dict[str, str]:
+    """The diff of each mutant, through mutmut's own function (run from the project root)."""
+    if not mutants:
         return {}
     try:
-        from mutmut.mutation.diff_apply import find_mutant, get_diff_for_mutant
+        from mutmut.mutation.diff_apply import get_diff_for_mutant
     except ImportError:  # another mutmut layout: ask its command line, one mutant at a time
-        out = {}
-        for n in names:
-            r = subprocess.run(
-                [sys.executable, "-m", "mutmut", "show", n], cwd=ROOT, capture_output=True, text=True
-            )
-            out[n] = r.stdout
-        return out
-    import os
-
+        get_diff_for_mutant = None
     here = os.getcwd()
     os.chdir(ROOT)
+    out = {}
     try:
-        return {n: get_diff_for_mutant(n, path=find_mutant(n).path) for n in names}
+        for m in mutants:
+            try:
+                if get_diff_for_mutant is not None:
+                    out[m.name] = get_diff_for_mutant(
+                        m.name, path=Path(*m.module.split(".")).with_suffix(".py")
+                    )
+                else:
+                    cmd = [sys.executable, "-m", "mutmut", "show", m.name]
+                    out[m.name] = subprocess.run(cmd, capture_output=True, text=True).stdout
+            except Exception as exc:  # e.g. a report taken while mutmut is still writing
+                out[m.name] = f"-<diff unavailable: {type(exc).__name__}>"
     finally:
         os.chdir(here)
+    return out
 
 
 def load_equivalent(path: Path) -> tuple[dict[str, str], list[str]]:
@@ -172,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
 
     equivalent, bad = load_equivalent(args.equivalent)
     survivors = [m for m in mutants if not m.killed]
-    diffs = diffs_of([m.name for m in survivors])
+    diffs = diffs_of(survivors)
     listed: dict[str, bool] = {}
     unlisted: list[tuple[Mutant, str]] = []
     for m in survivors:

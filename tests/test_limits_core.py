@@ -235,7 +235,7 @@ def test_force_and_release_failsafe_by_tester_frame():
     assert seen == [F] * 3 and "tester_failsafe" in ecu.active_faults
     send_tester(ecu, Cmd.RELEASE_FAILSAFE, 1, t)
     seen, t = states_over(ecu, feed, t, 1)
-    assert seen == [R] and not ecu.tester_failsafe and "tester_failsafe" not in ecu.active_faults
+    assert seen == [R] and ecu.tester_failsafe is False and "tester_failsafe" not in ecu.active_faults
     assert ecu.counters.tester_requests == 2
 
 
@@ -647,3 +647,21 @@ def test_a_repeated_counter_is_taken_only_after_a_silence_of_stale_cycles(silent
         t += PERIOD
     ecu.handle(last, t)
     assert (ecu.corners[0].rejected == {}) is accepted
+
+
+def test_resynchronising_one_corner_keeps_the_counter_history_of_the_others():
+    """FL silent for stale_cycles cycles, FR sending: FL's next frame re-synchronises FL only, so
+    FR's last frame sent again is still a repeat."""
+    ecu = Ecu(EcuConfig(stale_cycles=10))
+    feed = SensorFeed()
+    t, _ = feed.drive(ecu, 1)
+    fr = None
+    for _ in range(10):
+        fr = feed.velocity(1, 0.1, 0.0, t)
+        ecu.handle(fr, t)
+        tick(ecu, feed, t)
+        t += PERIOD
+    ecu.handle(feed.velocity(0, 0.1, 0.0, t), t)  # FL back: re-synchronised
+    ecu.handle(fr, t)
+    assert ecu.corners[0].rejected == {}
+    assert ecu.corners[1].rejected == {"repeated_counter": 1}
