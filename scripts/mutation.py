@@ -12,11 +12,13 @@ A mutant is *killed* when a test fails on it (or it times out); every other muta
 test reaches it, suspicious) is a *survivor*. A survivor may be listed as equivalent in
 tests/mutation/equivalent.txt, one line per mutant:
 
-    <function>: <original line(s)> ==> <mutated line(s)> -- <why it cannot change behaviour>
+    <function>:+<line>: <original line(s)> ==> <mutated line(s)> -- <why it cannot change behaviour>
 
-where <function> is ``module.Class.method`` or ``module.function`` and the lines are the ones the
-mutant changes, stripped, several joined with `` / ``. Matching is on that text, not on mutmut's
-mutant number, so the list survives edits elsewhere in the module.
+where <function> is ``module.Class.method`` or ``module.function``, <line> the changed line
+counted from the function's ``def`` line (0), and the lines are the ones the mutant changes,
+stripped, several joined with `` / ``. Matching is on that text, not on mutmut's mutant number:
+the list survives edits elsewhere in the module, and an edit of the function itself makes its
+entries stale (printed), so that they are judged again.
 
 Exit status: 0 when the kill rate (killed / all mutants) is at least ``--min-rate`` percent and
 every survivor is listed; 1 otherwise; 2 when mutmut itself failed.
@@ -87,10 +89,26 @@ def load_mutants() -> list[Mutant]:
 
 
 def change_of(diff: str) -> str:
-    """``old ==> new`` from a unified diff of one mutant (the changed lines, stripped)."""
-    old = [ln[1:].strip() for ln in diff.splitlines() if ln.startswith("-") and not ln.startswith("---")]
-    new = [ln[1:].strip() for ln in diff.splitlines() if ln.startswith("+") and not ln.startswith("+++")]
-    return " / ".join(old) + SEP_CHANGE + " / ".join(new)
+    """``+N: old ==> new`` from the unified diff of one mutant's function: N is the line of the
+    first changed line counted from the ``def`` line (0), then the changed lines, stripped."""
+    old, new, offset, line = [], [], None, 0
+    for ln in diff.splitlines():
+        if ln.startswith(("---", "+++")):
+            continue
+        if ln.startswith("@@"):
+            line = int(ln.split()[1].lstrip("-").split(",")[0])  # first old line of the hunk
+            continue
+        if ln.startswith("-"):
+            offset = line if offset is None else offset
+            old.append(ln[1:].strip())
+            line += 1
+        elif ln.startswith("+"):
+            offset = line if offset is None else offset
+            new.append(ln[1:].strip())
+        elif ln.startswith(" "):
+            line += 1
+    where = f"+{offset - 1}" if offset is not None else "+?"
+    return f"{where}: " + " / ".join(old) + SEP_CHANGE + " / ".join(new)
 
 
 def diffs_of(mutants: list[Mutant]) -> dict[str, str]:
@@ -131,8 +149,8 @@ def load_equivalent(path: Path) -> tuple[dict[str, str], list[str]]:
             continue
         head, sep, rest = line.partition(SEP_CHANGE)
         new, sep2, reason = rest.partition(SEP_REASON)
-        if not sep or not sep2 or ": " not in head or not reason.strip():
-            bad.append(f"{path.name}:{i}: expected 'function: old ==> new -- reason'")
+        if not sep or not sep2 or ":+" not in head or not reason.strip():
+            bad.append(f"{path.name}:{i}: expected 'function:+line: old ==> new -- reason'")
             continue
         entries[f"{head}{SEP_CHANGE}{new.strip()}"] = reason.strip()
     return entries, bad
@@ -181,12 +199,12 @@ def main(argv: list[str] | None = None) -> int:
     listed: dict[str, bool] = {}
     unlisted: list[tuple[Mutant, str]] = []
     for m in survivors:
-        key = f"{m.function}: {change_of(diffs[m.name])}"
+        key = f"{m.function}:{change_of(diffs[m.name])}"
         if key in equivalent:
             listed[m.name] = True
         else:
             unlisted.append((m, key))
-    used = {f"{m.function}: {change_of(diffs[m.name])}" for m in survivors}
+    used = {f"{m.function}:{change_of(diffs[m.name])}" for m in survivors}
     stale = sorted(k for k in equivalent if k not in used)
 
     by_module: dict[str, Counter] = {}

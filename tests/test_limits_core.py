@@ -665,3 +665,16 @@ def test_resynchronising_one_corner_keeps_the_counter_history_of_the_others():
     ecu.handle(fr, t)
     assert ecu.corners[0].rejected == {}
     assert ecu.corners[1].rejected == {"repeated_counter": 1}
+
+
+def test_a_single_velocity_frame_seeds_both_integrators_of_an_auto_corner():
+    ecu = Ecu(EcuConfig(input_kinds=("auto",) * 4))
+    feed = SensorFeed()
+    n = ecu.config.recovery_frames
+    ecu.handle(feed.velocity(0, 0.3, -0.2, 0.0), 0.0)  # one frame: known, but not usable
+    feed_accel(ecu, feed, n, 0.0, 0.0)
+    c = ecu.corners[0]
+    assert c.active_kind == "accel"
+    assert c.body_velocity_mps == pytest.approx(reference(n, 0.0, seed_mps=0.3), rel=1e-6)
+    assert c.wheel_velocity_mps == pytest.approx(reference(n, 0.0, seed_mps=-0.2), rel=1e-6)
+    assert c.wheel_velocity_mps < -0.15  # the seed is visible
