@@ -82,3 +82,9 @@ def test_an_accel_corner_without_any_velocity_frame_starts_both_integrators_from
     c = ecu.corners[0]
     assert c.active_kind == "accel"
     assert (c.body_velocity_mps, c.wheel_velocity_mps) == (0.0, 0.0)
+
+
+def test_the_first_status_of_a_fresh_ecu_reports_no_invalid_corner():
+    ecu = Ecu()
+    (st,) = [M.decode_message(f).value for f in ecu.tick(0.0) if f.arbitration_id == M.frame_id("ECU_Status")]
+    assert st.corner_invalid == (False,) * 4 and st.rejected_frames == 0
