@@ -7,6 +7,9 @@
 
 What is mutated and which tests run are set in pyproject.toml, [tool.mutmut]: ``only_mutate`` is
 the list of decision modules, ``python_files`` in ``pytest_add_cli_args`` the fast unit tests.
+Which of their mutants are run and counted is ``mutants`` in [tool.mutation] (mutmut's mutant
+names, fnmatch patterns): a module whole, or the one class of a module that decides (the run
+loop's ``Cadence``; the rest of the module is I/O).
 
 A mutant is *killed* when a test fails on it (or it times out); every other mutant (survived, no
 test reaches it, suspicious) is a *survivor*. A survivor may be listed as equivalent in
@@ -33,8 +36,10 @@ import shutil
 import subprocess
 import sys
 import time
+import tomllib
 from collections import Counter
 from dataclasses import dataclass
+from fnmatch import fnmatchcase
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -78,11 +83,23 @@ def function_of(name: str) -> tuple[str, str]:
     return module, f"{module}.{local[2:] if local.startswith('x_') else local}"
 
 
-def load_mutants() -> list[Mutant]:
+def scope() -> list[str]:
+    """The mutant-name patterns that are run and counted ([tool.mutation] mutants)."""
+    data = tomllib.loads((ROOT / "pyproject.toml").read_text("utf-8"))
+    return list(data.get("tool", {}).get("mutation", {}).get("mutants", []))
+
+
+def in_scope(name: str, patterns: list[str]) -> bool:
+    return not patterns or any(fnmatchcase(name, p) for p in patterns)
+
+
+def load_mutants(patterns: list[str] | None = None) -> list[Mutant]:
     out = []
     for meta in sorted((MUTANTS / "firmware_py").rglob("*.py.meta")):
         data = json.loads(meta.read_text("utf-8"))
         for name, code in data.get("exit_code_by_key", {}).items():
+            if not in_scope(name, patterns or []):
+                continue
             module, function = function_of(name)
             out.append(Mutant(name, module, function, code))
     return out
@@ -156,10 +173,11 @@ def load_equivalent(path: Path) -> tuple[dict[str, str], list[str]]:
     return entries, bad
 
 
-def run_mutmut(max_children: int | None, log: Path) -> int:
+def run_mutmut(max_children: int | None, log: Path, patterns: list[str]) -> int:
     cmd = [sys.executable, "-m", "mutmut", "run"]
     if max_children:
         cmd += ["--max-children", str(max_children)]
+    cmd += patterns
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "w", encoding="utf-8") as f:
         return subprocess.run(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT).returncode
@@ -173,7 +191,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-children", type=int, default=None, help="parallel mutant runs (default: CPUs)")
     ap.add_argument("--equivalent", type=Path, default=EQUIVALENT, help="the equivalent-mutants list")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures to this file")
+    ap.add_argument(
+        "--only",
+        action="append",
+        default=None,
+        metavar="PATTERN",
+        help="run and count only these mutants (e.g. 'firmware_py.output.*'); default: [tool.mutation]",
+    )
     args = ap.parse_args(argv)
+    patterns = args.only or scope()
 
     log = ROOT / "build" / "mutmut-run.log"
     wall_s = None
@@ -181,14 +207,14 @@ def main(argv: list[str] | None = None) -> int:
         if not args.reuse and MUTANTS.exists():
             shutil.rmtree(MUTANTS)
         t0 = time.monotonic()
-        rc = run_mutmut(args.max_children, log)
+        rc = run_mutmut(args.max_children, log, patterns)
         wall_s = time.monotonic() - t0
         if rc != 0:
             tail = log.read_text("utf-8", errors="replace").splitlines()[-20:]
             print("\n".join(tail), file=sys.stderr)
             print(f"mutation: mutmut run failed with exit {rc} (log: {log})", file=sys.stderr)
             return 2
-    mutants = load_mutants()
+    mutants = load_mutants(patterns)
     if not mutants:
         print("mutation: no mutants found; run without --report first", file=sys.stderr)
         return 2
@@ -205,7 +231,12 @@ def main(argv: list[str] | None = None) -> int:
         else:
             unlisted.append((m, key))
     used = {f"{m.function}:{change_of(diffs[m.name])}" for m in survivors}
-    stale = sorted(k for k in equivalent if k not in used)
+    modules = {m.module for m in mutants}  # entries of modules not run (--only) are not judged
+    stale = sorted(
+        k
+        for k in equivalent
+        if k not in used and any(k.partition(":+")[0].startswith(mod + ".") for mod in modules)
+    )
 
     by_module: dict[str, Counter] = {}
     for m in mutants:
