@@ -1,0 +1,116 @@
+"""The fault memory's records at their bounds: the snapshot's values clipped to what DID 0xDF00
+carries (encoded strictly, so a value beyond a field fails), one DTC cleared or all, the
+status-mask query. Time passed in."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from firmware_py.diag import definitions as D
+from firmware_py.diag.memory import CLEARED_STATUS, FaultMemory, Snapshot
+from firmware_py.intrusion import WINDOW_FRAMES, SenderMonitor
+
+FIELDS = D.SNAPSHOT_DID.fields
+
+
+def field_max(name: str) -> float:
+    f = next(f for f in FIELDS if f.name == name)
+    return f.raw_limits()[1] * f.scale
+
+
+def snap(time_s=1.0, cycle=1, body=0.1, wheel=0.2, cmd=0.3) -> Snapshot:
+    return Snapshot(time_s, cycle, 1, (body,) * 4, (wheel,) * 4, (cmd,) * 4)
+
+
+def test_snapshot_values_inside_the_fields_pass_unchanged():
+    s = snap(time_s=0.5, cycle=7, body=-0.25, wheel=0.75)
+    assert s.values() == (0.5, 7, 1, *(-0.25,) * 4, *(0.75,) * 4, *(0.3,) * 4)
+    D.decode_fields(FIELDS, D.encode_fields(FIELDS, s.values(), check_range=False))
+
+
+@pytest.mark.parametrize("body,wheel", [(10.0, 10.0), (-10.0, -10.0), (1e30, -1e30)])
+def test_snapshot_velocities_beyond_their_fields_are_clipped_to_the_largest_encodable(body, wheel):
+    s = snap(body=body, wheel=wheel)
+    v = s.values()
+    b_max, w_max = field_max("body_FL"), field_max("wheel_FL")
+    assert v[3:7] == (pytest.approx(math.copysign(b_max, body)),) * 4
+    assert v[7:11] == (pytest.approx(math.copysign(w_max, wheel)),) * 4
+    D.encode_fields(FIELDS, v, check_range=False)  # fits every field (raises if not)
+
+
+def test_snapshot_nan_velocities_are_zero():
+    v = snap(body=float("nan"), wheel=float("nan")).values()
+    assert v[3:11] == (0.0,) * 8
+
+
+@pytest.mark.parametrize(
+    "time_s,expect",
+    [(-1.0, 0.0), (0.0, 0.0), (4294967.0, 4294967.0), (4294967.5, 4294967.0), (1e12, 4294967.0)],
+)
+def test_snapshot_time_is_clipped_to_the_field(time_s, expect):
+    v = snap(time_s=time_s).values()
+    assert v[0] == expect
+    assert expect <= field_max("time_s")
+    D.encode_fields(FIELDS, v, check_range=False)
+
+
+@pytest.mark.parametrize("cycle,expect", [(0, 0), (0xFFFF, 0xFFFF), (0x10005, 5)])
+def test_snapshot_operation_cycle_wraps_to_its_16_bits(cycle, expect):
+    assert snap(cycle=cycle).values()[1] == expect
+
+
+def failed_memory(*keys: str) -> FaultMemory:
+    mem = FaultMemory()
+    mem.start_operation_cycle()
+    t = 0.0
+    while t < 1.0:
+        mem.update(set(keys), t, lambda t=t: snap(time_s=t))
+        t += 0.05
+    mem.dirty = mem.urgent = False
+    return mem
+
+
+def test_clear_of_one_dtc_leaves_the_others_and_clear_of_all_clears_every_one():
+    a, b = D.DTC_BY_KEY["sensor_lost:FL"], D.DTC_BY_KEY["bus_off"]
+    mem = failed_memory(a.key, b.key)
+    assert mem.records[a.number].status & D.CONFIRMED_DTC and mem.records[b.number].status & D.CONFIRMED_DTC
+    mem.clear(a.number)
+    assert mem.records[a.number].status == CLEARED_STATUS and mem.records[a.number].occurrences == 0
+    assert mem.records[b.number].status & D.CONFIRMED_DTC and mem.records[b.number].occurrences == 1
+    assert mem.dirty and mem.urgent
+    mem.dirty = mem.urgent = False
+    mem.clear()
+    assert all(r.status == CLEARED_STATUS and r.first is None for r in mem.records.values())
+    assert mem.dirty and mem.urgent
+
+
+def test_matching_lists_the_records_with_a_bit_of_the_mask_in_table_order():
+    a, b = D.DTC_BY_KEY["sensor_lost:FL"], D.DTC_BY_KEY["bus_off"]
+    mem = failed_memory(a.key, b.key)
+    hits = mem.matching(D.CONFIRMED_DTC)
+    assert [n for n, _ in hits] == [d.number for d in mem.dtcs if d.number in (a.number, b.number)]
+    assert all(st & D.CONFIRMED_DTC for _, st in hits)
+    assert mem.matching(0) == []
+    assert mem.matching(D.TEST_FAILED | D.WARNING_INDICATOR_REQUESTED) == hits
+    fresh = FaultMemory()
+    assert [n for n, _ in fresh.matching(D.TEST_NOT_COMPLETED_SINCE_LAST_CLEAR)] == [
+        d.number for d in fresh.dtcs
+    ]
+
+
+# --- the second-sender monitor's history -----------------------------------------------------------
+
+
+def test_forget_drops_the_history_of_one_id_or_of_all():
+    cycle_us = 2000
+    mon = SenderMonitor({1: cycle_us, 2: cycle_us})
+    for fid in (1, 2):
+        for k in range(WINDOW_FRAMES - 1):
+            assert not mon.observe(fid, k * 100, counter_ok=k != 0)
+    mon.forget(1)
+    assert not mon.observe(1, 300, counter_ok=True)  # history of ID 1 gone: no pattern yet
+    assert mon.observe(2, 300, counter_ok=True)  # ID 2 kept its failed frame
+    mon.forget()
+    assert not mon.observe(2, 400, counter_ok=False)
