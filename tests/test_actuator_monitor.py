@@ -383,3 +383,44 @@ def test_driver_frames_are_never_lost_sooner_than_the_corners_staleness_bound(ex
     d.status(0.0)
     d.faults(0.0)
     assert mon.verdict(1.0 + extra_s).failsafe is lost
+
+
+# --- reset: what the fault memory's clear keeps ------------------------------------------------------
+
+
+def test_reset_keeps_a_latched_fault_whose_bit_is_still_set_and_not_a_self_healing_one():
+    d, t = healthy()
+    d.faults(t, open_load=only(0), over_temp=only(0))
+    d.mon.reset()
+    assert d.mon.fault_keys() == {"open_load:FL", "over_temp:FL"}
+    # the over-temperature bit clears: it heals after its recovery time, open load stays latched
+    t1 = t + 0.01
+    d.faults(t1, open_load=only(0))
+    d.faults(t1 + A.OVER_TEMP_RECOVERY_S, open_load=only(0))
+    assert d.mon.fault_keys() == {"open_load:FL"}
+
+
+def test_reset_drops_a_latched_fault_whose_bit_has_cleared():
+    d, t = healthy()
+    d.faults(t, short=only(2))
+    d.faults(t + 0.01, short=NO)
+    assert d.mon.fault_keys() == {"short:RL"}
+    d.mon.reset()
+    assert d.mon.fault_keys() == set() and d.mon.counters == A.ActuatorCounters()
+
+
+def test_reset_keeps_the_driver_fault_only_while_the_driver_still_reports_it():
+    d, t = healthy()
+    d.status(t, state=FAULT)
+    d.mon.reset()
+    assert "driver_fault" in d.mon.fault_keys()  # the last DRV_Status still says Fault
+    d.status(t + 0.01)
+    assert "driver_fault" in d.mon.fault_keys()  # latched
+    d.mon.reset()
+    assert "driver_fault" not in d.mon.fault_keys()
+
+
+def test_reset_before_any_driver_frame_leaves_no_driver_fault():
+    mon = A.ActuatorMonitor(M)
+    mon.reset()
+    assert mon.fault_keys() == set() and mon.last_status is None

@@ -9,7 +9,7 @@ import math
 import pytest
 
 from firmware_py.diag import definitions as D
-from firmware_py.diag.memory import CLEARED_STATUS, FaultMemory, Snapshot
+from firmware_py.diag.memory import CLEARED_STATUS, DtcRecord, FaultMemory, Snapshot
 from firmware_py.intrusion import WINDOW_FRAMES, SenderMonitor
 
 FIELDS = D.SNAPSHOT_DID.fields
@@ -114,3 +114,58 @@ def test_forget_drops_the_history_of_one_id_or_of_all():
     assert mon.observe(2, 300, counter_ok=True)  # ID 2 kept its failed frame
     mon.forget()
     assert not mon.observe(2, 400, counter_ok=False)
+
+
+# --- the stored form: what is taken back, what is refused ------------------------------------------
+
+
+def test_a_snapshot_reads_back_field_by_field():
+    s = Snapshot(12.5, 3, 2, (0.1, 0.2, 0.3, 0.4), (-0.1, -0.2, -0.3, -0.4), (0.05, 0.1, 0.15, 0.2))
+    assert Snapshot.from_json(s.to_json()) == s
+
+
+@pytest.mark.parametrize("bad", [list(range(14)), list(range(16)), tuple(range(15)), None])
+def test_a_snapshot_of_another_shape_is_refused(bad):
+    with pytest.raises(ValueError, match="snapshot: 15 values expected"):
+        Snapshot.from_json(bad)
+
+
+def record(**changes) -> dict:
+    d = {"status": 0x2F, "occurrences": 3, "aging": 1, "first": snap(time_s=1.0).to_json(), "last": None}
+    d.update(changes)
+    return d
+
+
+@pytest.mark.parametrize("field,top", [("status", 0xFF), ("occurrences", 255), ("aging", 255)])
+def test_a_stored_record_is_taken_within_its_ranges_and_refused_beyond_them(field, top):
+    for ok in (0, top):
+        r = DtcRecord.from_json(record(**{field: ok}))
+        assert getattr(r, field) == ok
+    for bad in (-1, top + 1):
+        with pytest.raises(ValueError, match="record out of range"):
+            DtcRecord.from_json(record(**{field: bad}))
+
+
+def test_a_stored_record_keeps_its_counts_and_snapshots():
+    r = DtcRecord.from_json(record(last=snap(time_s=2.0).to_json()))
+    assert (r.status, r.occurrences, r.aging) == (0x2F, 3, 1)
+    assert r.first == snap(time_s=1.0) and r.last == snap(time_s=2.0)
+    r = DtcRecord.from_json(record(first=None))
+    assert r.first is None and r.last is None
+    assert DtcRecord.from_json(r.to_json()) == r
+
+
+def test_a_stored_memory_is_taken_back_and_a_dtc_no_longer_in_the_table_is_dropped():
+    a = D.DTC_BY_KEY["sensor_lost:FL"]
+    mem = failed_memory(a.key)
+    mem.operation_cycle = 0x1234
+    data = mem.to_json()
+    assert f"{a.number:06X}" in data["records"]
+    assert FaultMemory().to_json() == {"operation_cycle": 0, "records": {}}  # cleared records: not stored
+    data["records"]["FFFFFE"] = record()
+    data["operation_cycle"] = 0x11234  # wraps to 16 bits
+    back = FaultMemory()
+    back.load_json(data)
+    assert back.operation_cycle == 0x1234
+    assert back.records[a.number] == mem.records[a.number]
+    assert 0xFFFFFE not in back.records and len(back.records) == len(mem.records)
