@@ -119,6 +119,8 @@ def test_error_active_or_a_restart_ends_error_passive(back):
     assert m.state == "ErrorPassive" and m.usable
     m.on_error_frame(back, 0.1)
     assert m.state == "Ok"
+    m.on_error_frame(WARNING, 0.2)  # the controller is error-active again: a warning counts
+    assert m.state == "ErrorWarning"
 
 
 def test_error_passive_is_counted_per_transition_into_it():

@@ -56,7 +56,7 @@ def test_the_right_key_unlocks_and_an_unlocked_level_answers_a_zero_seed():
     assert sa.request_seed(2.0) == (0, bytes(SEED_BYTES))
     assert sa.send_key(key_of(SECRET, seed), 2.0) == REQUEST_SEQUENCE_ERROR  # no seed was issued
     sa.lock()
-    assert not sa.unlocked
+    assert sa.unlocked is False  # a flag the diagnostic server reports as a number
 
 
 def test_a_key_without_a_seed_is_a_sequence_error_and_costs_no_attempt():
