@@ -156,6 +156,8 @@ def test_data_frames_clear_a_state_never_cleared_exactly_after_the_quiet_time(fi
     assert m.state == before
     m.on_data_frame(t0 + B.ERROR_QUIET_S)
     assert m.state == "Ok" and m.counters.state_changes == 2
+    m.on_error_frame(WARNING, t0 + 2.0)  # cleared to error-active: a warning counts again
+    assert m.state == "ErrorWarning"
 
 
 def test_data_frames_never_clear_bus_off_into_ok_without_its_quiet_time_and_leave_ok_alone():
@@ -255,6 +257,15 @@ def test_the_worst_state_wins_in_its_order():
     assert m.code == m.labels["LinkDown"]
     m.on_link(True, 0.0)
     assert m.state == "BusOff"
+
+
+def test_the_dead_time_of_failing_sends_counts_from_the_first_failure():
+    m = B.BusMonitor()
+    m.on_send(False, 3.0)
+    m.on_send(False, 4.0)
+    assert m.dead_for_s(4.5) == pytest.approx(1.5)
+    m.on_send(True, 5.0)
+    assert m.dead_for_s(6.0) == 0.0
 
 
 def test_dead_time_counts_from_the_first_unusable_moment_and_resets_when_usable():
