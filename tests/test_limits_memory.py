@@ -169,3 +169,113 @@ def test_a_stored_memory_is_taken_back_and_a_dtc_no_longer_in_the_table_is_dropp
     assert back.operation_cycle == 0x1234
     assert back.records[a.number] == mem.records[a.number]
     assert 0xFFFFFE not in back.records and len(back.records) == len(mem.records)
+
+
+# --- debounce, heal, the flags of a change --------------------------------------------------------------
+
+NS = 1e-9  # the memory's tolerance on its debounce and heal times
+INVALID_FL = D.DTC_BY_KEY["sensor_invalid:FL"]  # 50 ms debounce, 100 ms heal
+assert (INVALID_FL.debounce_s, INVALID_FL.heal_s) == (0.05, 0.1)
+
+
+def started() -> FaultMemory:
+    mem = FaultMemory()
+    mem.start_operation_cycle()
+    return mem
+
+
+def status(mem: FaultMemory, d: D.Dtc = INVALID_FL) -> int:
+    return mem.records[d.number].status
+
+
+@pytest.mark.parametrize("short_s,fails", [(2 * NS, False), (NS, True), (0.0, True)])
+def test_a_fault_fails_once_present_for_its_debounce_time_within_the_tolerance(short_s, fails):
+    mem = started()
+    mem.update({INVALID_FL.key}, 0.0, snap)
+    mem.update({INVALID_FL.key}, INVALID_FL.debounce_s - short_s, snap)
+    assert bool(status(mem) & D.TEST_FAILED) is fails
+
+
+@pytest.mark.parametrize("short_s,heals", [(2 * NS, False), (NS, True), (0.0, True)])
+def test_a_failed_fault_heals_once_absent_for_its_heal_time_counted_from_its_first_absence(short_s, heals):
+    mem = started()
+    mem.update({INVALID_FL.key}, -0.2, snap)
+    mem.update({INVALID_FL.key}, -0.14, snap)
+    assert status(mem) & D.TEST_FAILED
+    mem.update(set(), 0.0, snap)  # the first update without it: absence counts from here
+    assert status(mem) & D.TEST_FAILED
+    mem.update(set(), INVALID_FL.heal_s - short_s, snap)
+    assert (not status(mem) & D.TEST_FAILED) is heals
+    assert (not status(mem) & D.WARNING_INDICATOR_REQUESTED) is heals
+
+
+def test_the_first_update_of_an_operation_cycle_counts_no_time():
+    d = INVALID_FL
+    mem = started()
+    mem.update({d.key}, 0.0, snap)
+    mem.update({d.key}, 0.06, snap)
+    assert status(mem, d) & D.TEST_FAILED
+    mem.start_operation_cycle()
+    mem.update(set(), 500.0, snap)  # the first run of the new cycle: no time has passed yet
+    assert status(mem, d) & D.TEST_FAILED
+    mem.update(set(), 500.0 + d.heal_s, snap)
+    assert not status(mem, d) & D.TEST_FAILED
+
+
+def test_a_memory_updated_before_any_operation_cycle_works():
+    mem = FaultMemory()
+    assert mem.dirty is False and mem.urgent is False
+    mem.update({INVALID_FL.key}, 0.0, snap)
+    mem.update({INVALID_FL.key}, INVALID_FL.debounce_s, snap)
+    assert status(mem) & D.TEST_FAILED
+
+
+def test_dirty_on_any_change_urgent_only_when_a_dtc_becomes_confirmed():
+    mem = started()
+    mem.dirty = mem.urgent = False
+    mem.update(set(), 0.0, snap)  # every test completed: status bits change, nothing confirmed
+    assert mem.dirty is True and mem.urgent is False
+    mem.dirty = False
+    mem.update(set(), 0.01, snap)
+    assert mem.dirty is False and mem.urgent is False  # nothing changed
+    mem.update({INVALID_FL.key}, 0.02, snap)
+    mem.update({INVALID_FL.key}, 0.08, snap)
+    assert status(mem) & D.CONFIRMED_DTC and mem.urgent is True
+    mem.dirty = mem.urgent = False
+    mem.update({INVALID_FL.key}, 0.09, snap)
+    mem.update(set(), 0.1, snap)
+    mem.update(set(), 0.3, snap)  # healed: a change, but the DTC was confirmed already
+    assert mem.dirty is True and mem.urgent is False
+
+
+def loaded(status_: int, occurrences: int = 0, aging: int = 0, d: D.Dtc = INVALID_FL) -> FaultMemory:
+    mem = FaultMemory()
+    mem.load_json(
+        {
+            "operation_cycle": 1,
+            "records": {f"{d.number:06X}": record(status=status_, occurrences=occurrences, aging=aging)},
+        }
+    )
+    mem.start_operation_cycle()
+    return mem
+
+
+def test_the_occurrence_counter_stops_at_255():
+    mem = loaded(D.CONFIRMED_DTC | D.TEST_FAILED_SINCE_LAST_CLEAR, occurrences=255)
+    mem.update({INVALID_FL.key}, 0.0, snap)
+    mem.update({INVALID_FL.key}, 0.06, snap)
+    r = mem.records[INVALID_FL.number]
+    assert r.status & D.TEST_FAILED and r.occurrences == 255
+
+
+def test_the_aging_counter_stops_at_255_and_counts_only_confirmed_dtcs():
+    mem = loaded(D.CONFIRMED_DTC | D.TEST_FAILED_SINCE_LAST_CLEAR, aging=255)
+    mem.update(set(), 0.0, snap)
+    mem.start_operation_cycle()
+    assert mem.records[INVALID_FL.number].aging == 255
+    other = D.DTC_BY_KEY["bus_off"]
+    mem = loaded(D.TEST_FAILED_SINCE_LAST_CLEAR, d=other)  # failed once, long aged out
+    for _ in range(3):
+        mem.update(set(), 0.0, snap)
+        mem.start_operation_cycle()
+    assert mem.records[other.number].aging == 0

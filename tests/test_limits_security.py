@@ -108,6 +108,11 @@ def test_the_delay_refuses_seeds_and_keys_until_exactly_its_end(after_s, refused
         assert sa.send_key(key_of(SECRET, seed), now) == 0
 
 
+def test_a_fresh_level_is_locked_with_no_attempt_counted():
+    sa = SecurityAccess(SECRET)
+    assert sa.attempts == 0 and sa.unlocked is False
+
+
 @pytest.mark.parametrize(
     "given,kept", [(-5, 0), (0, 0), (MAX_ATTEMPTS - 1, MAX_ATTEMPTS - 1), (99, MAX_ATTEMPTS)]
 )
