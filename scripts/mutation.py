@@ -2,7 +2,8 @@
 """Mutation testing of the ECU's decision logic: run mutmut, print the kill rate, check it.
 
     .venv/bin/python scripts/mutation.py            # a fresh run (what `make mutation` does)
-    .venv/bin/python scripts/mutation.py --reuse    # keep mutants/ and re-test only what changed
+    .venv/bin/python scripts/mutation.py --reuse    # keep mutants/: re-test the unlisted survivors
+                                                    # and what mutmut resets for changed tests
     .venv/bin/python scripts/mutation.py --report   # no run: the figures of the last run
 
 What is mutated and which tests run are set in pyproject.toml, [tool.mutmut]: ``only_mutate`` is
@@ -183,9 +184,38 @@ def run_mutmut(max_children: int | None, log: Path, patterns: list[str]) -> int:
         return subprocess.run(cmd, cwd=ROOT, stdout=f, stderr=subprocess.STDOUT).returncode
 
 
+def unlisted_survivors(patterns: list[str], equivalent_path: Path) -> list[str]:
+    survivors = [m for m in load_mutants(patterns) if m.exit_code is not None and not m.killed]
+    diffs = diffs_of(survivors)
+    equivalent, _ = load_equivalent(equivalent_path)
+    return [m.name for m in survivors if f"{m.function}:{change_of(diffs[m.name])}" not in equivalent]
+
+
+def rerun(max_children: int | None, log: Path, patterns: list[str], equivalent_path: Path) -> int:
+    """An incremental run on the kept mutants/: mutmut re-tests the mutants named on its command
+    line, and itself resets the verdicts that changed or new tests may change (all of a function
+    an edited test reached; the survivors of one a new test reaches). So: first the unlisted
+    survivors of the last run and the mutants never run, then whatever that run has reset."""
+    first = unlisted_survivors(patterns, equivalent_path)
+    first += [m.name for m in load_mutants(patterns) if m.exit_code is None]
+    for names in (first, None):
+        if names is None:
+            names = [m.name for m in load_mutants(patterns) if m.exit_code is None]
+        if not names:
+            continue
+        rc = run_mutmut(max_children, log, names)
+        if rc != 0:
+            return rc
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reuse", action="store_true", help="keep mutants/ from the last run (incremental)")
+    ap.add_argument(
+        "--reuse",
+        action="store_true",
+        help="keep mutants/ from the last run: re-test its unlisted survivors and what changed tests reset",
+    )
     ap.add_argument("--report", action="store_true", help="do not run mutmut; report the last run")
     ap.add_argument("--min-rate", type=float, default=95.0, help="least kill rate in percent (95)")
     ap.add_argument("--max-children", type=int, default=None, help="parallel mutant runs (default: CPUs)")
@@ -207,7 +237,10 @@ def main(argv: list[str] | None = None) -> int:
         if not args.reuse and MUTANTS.exists():
             shutil.rmtree(MUTANTS)
         t0 = time.monotonic()
-        rc = run_mutmut(args.max_children, log, patterns)
+        if args.reuse and MUTANTS.exists():
+            rc = rerun(args.max_children, log, patterns, args.equivalent)
+        else:
+            rc = run_mutmut(args.max_children, log, patterns)
         wall_s = time.monotonic() - t0
         if rc != 0:
             tail = log.read_text("utf-8", errors="replace").splitlines()[-20:]
