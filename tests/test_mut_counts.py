@@ -1,0 +1,45 @@
+"""Counters that count each event, not only the first: fault onsets of the actuator monitor,
+cycle overruns; the fault memory marked for saving by every new operation cycle."""
+
+from __future__ import annotations
+
+from test_actuator_monitor import NO, Driver, healthy, only
+
+from firmware_py import Ecu
+from firmware_py import actuator as A
+from firmware_py.diag.memory import FaultMemory
+
+
+def test_each_onset_of_a_driver_fault_is_counted():
+    d, t = healthy()
+    d.faults(t + 0.1, open_load=only(0))
+    d.faults(t + 0.2, open_load=(True, True, False, False))  # a second channel: a second onset
+    d.faults(t + 0.3, over_temp=only(3))
+    d.faults(t + 0.4, over_temp=NO)
+    d.faults(t + 0.4 + A.OVER_TEMP_RECOVERY_S, over_temp=NO)  # healed
+    d.faults(t + 1.5, over_temp=only(3))  # and back: another onset
+    c = d.mon.counters
+    assert (c.open_load, c.over_temp) == (2, 2)
+
+
+def test_each_overrun_is_counted():
+    ecu = Ecu()
+    for _ in range(3):
+        ecu.record_cycle_time(2 * ecu.config.period_s)
+    assert ecu.counters.cycle_overruns == 3
+
+
+def test_a_new_operation_cycle_marks_the_memory_for_saving():
+    mem = FaultMemory()
+    assert mem.dirty is False
+    mem.start_operation_cycle()
+    assert mem.dirty is True and mem.operation_cycle == 1
+
+
+def test_driver_frames_counted_by_kind():
+    d = Driver()
+    d.status(0.0)
+    d.status(0.01)
+    d.faults(0.0)
+    c = d.mon.counters
+    assert (c.status_frames, c.faults_frames) == (2, 1)
