@@ -1,0 +1,48 @@
+"""Which commands a measured coil current may follow, at the edges of the lag window: the command
+at the frame's own time, commands newer than the frame, the window's start exactly, the lowest
+and the highest command of the window; a lasting mismatch is one onset."""
+
+from __future__ import annotations
+
+from test_actuator_monitor import M, _mismatch_run
+
+from firmware_py import actuator as A
+
+MS = 1e-3
+
+
+def monitor(commands) -> A.ActuatorMonitor:
+    mon = A.ActuatorMonitor(M)
+    for t, cur in commands:
+        mon.note_command((cur,) * 4, t)
+    return mon
+
+
+def test_the_command_at_the_frames_own_time_counts():
+    mon = monitor([(1.000, 0.0), (1.010, 0.07), (1.020, 0.14)])
+    assert mon._follows(0, 0.14, A.us(1.020))
+
+
+def test_commands_newer_than_the_frame_are_skipped_and_the_older_ones_judge_it():
+    mon = monitor([(1.000 + k * 2 * MS, 0.25) for k in range(11)] + [(1.022, 0.45), (1.024, 0.45)])
+    t = A.us(1.021)
+    assert mon._follows(0, 0.25, t) and not mon._follows(0, 0.45, t)
+
+
+def test_the_lowest_command_of_the_window_bounds_it_from_below():
+    mon = monitor([(1.000, 0.45), (1.010, 0.30), (1.020, 0.15)])
+    assert mon._follows(0, 0.15, A.us(1.020))
+
+
+def test_the_window_ends_at_the_first_command_at_or_before_its_start_once_two_are_counted():
+    T = 1.020
+    cmds = [(1.000 + k * 2 * MS, 0.0) for k in range(8)] + [(T - 4 * MS, 0.1), (T - 2 * MS, 0.2), (T, 0.3)]
+    mon = monitor(cmds)
+    t = A.us(T + A.CURRENT_LAG_S - 2 * MS)  # the window starts exactly at the command of T - 2 ms
+    assert mon._follows(0, 0.2, t) and mon._follows(0, 0.3, t)
+    assert not mon._follows(0, 0.1, t)  # the command before: outside
+
+
+def test_a_lasting_mismatch_is_one_onset():
+    d = _mismatch_run(0.2, 3 * A.CURRENT_MISMATCH_TIME_S)
+    assert "current_mismatch:FL" in d.mon.fault_keys() and d.mon.counters.current_mismatch == 1
