@@ -3,7 +3,7 @@ cycle overruns; the fault memory marked for saving by every new operation cycle.
 
 from __future__ import annotations
 
-from test_actuator_monitor import NO, Driver, healthy, only
+from test_actuator_monitor import FAULT, NO, TIMEOUT, Driver, healthy, only
 
 from firmware_py import Ecu
 from firmware_py import actuator as A
@@ -43,3 +43,33 @@ def test_driver_frames_counted_by_kind():
     d.faults(0.0)
     c = d.mon.counters
     assert (c.status_frames, c.faults_frames) == (2, 1)
+
+
+def test_every_command_timeout_the_driver_reports_is_counted_by_either_frame():
+    d = Driver()
+    d.faults(0.0, timeout=True)
+    d.faults(0.1, timeout=True)
+    d.faults(0.2)
+    assert d.mon.counters.command_timeouts == 2
+    d.status(0.0, state=TIMEOUT)
+    d.status(0.01, state=TIMEOUT)
+    d.status(0.02)  # Active: none
+    assert d.mon.counters.command_timeouts == 4
+
+
+def test_a_driver_fault_is_one_onset_however_many_frames_report_it():
+    d, t = healthy()
+    d.status(t + 0.01, state=FAULT)
+    assert d.mon.counters.driver_fault == 1
+    d.status(t + 0.02, state=FAULT)
+    assert d.mon.counters.driver_fault == 1
+
+
+def test_a_mismatch_on_a_later_channel_is_judged_when_the_earlier_ones_follow():
+    d, t = healthy(0.1)
+    t0 = t + 0.01
+    for k in range(7):
+        tt = round(t0 + k * 0.01, 6)
+        d.mon.note_command((0.25,) * 4, tt)
+        d.status(tt, (0.25, 0.25, 0.25, 0.0))
+    assert d.mon.fault_keys() == {"current_mismatch:RR"}
