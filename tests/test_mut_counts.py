@@ -73,3 +73,12 @@ def test_a_mismatch_on_a_later_channel_is_judged_when_the_earlier_ones_follow():
         d.mon.note_command((0.25,) * 4, tt)
         d.status(tt, (0.25, 0.25, 0.25, 0.0))
     assert d.mon.fault_keys() == {"current_mismatch:RR"}
+
+
+def test_the_monitor_keeps_the_last_frame_of_each_kind():
+    d = Driver()
+    d.faults(0.0, over_temp=only(1))
+    d.status(0.0, currents=(0.1, 0.2, 0.3, 0.4), volts=11.5)
+    assert d.mon.last_faults.over_temp == only(1)
+    assert d.mon.last_status.coil_currents_a == (0.1, 0.2, 0.3, 0.4)
+    assert d.mon.last_status.supply_voltage_v == 11.5
