@@ -3,7 +3,7 @@ cycle overruns; the fault memory marked for saving by every new operation cycle.
 
 from __future__ import annotations
 
-from test_actuator_monitor import FAULT, NO, TIMEOUT, Driver, healthy, only
+from test_actuator_monitor import FAULT, NO, STATUS_ID, TIMEOUT, Driver, healthy, only
 
 from firmware_py import Ecu
 from firmware_py import actuator as A
@@ -41,8 +41,14 @@ def test_driver_frames_counted_by_kind():
     d.status(0.0)
     d.status(0.01)
     d.faults(0.0)
+    d.faults(0.1)
     c = d.mon.counters
-    assert (c.status_frames, c.faults_frames) == (2, 1)
+    assert (c.status_frames, c.faults_frames) == (2, 2)
+    d.ctr[STATUS_ID] = 0  # the counter jumps back to 0, then repeats it: both dropped, both counted
+    d.status(0.02)
+    d.ctr[STATUS_ID] = 0
+    d.status(0.03)
+    assert d.mon.counters.rejected_frames == 2 and d.mon.counters.status_frames == 2
 
 
 def test_every_command_timeout_the_driver_reports_is_counted_by_either_frame():

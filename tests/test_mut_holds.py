@@ -11,6 +11,7 @@ from can_dbc import e2e
 from can_dbc.codec import CornerVelocity, default_matrix
 from firmware_py import Ecu, EcuConfig, EcuState
 from firmware_py.config import INTRUSION_HOLD_MIN_MS
+from firmware_py.intrusion import WINDOW_CYCLES, SenderMonitor
 from firmware_py.testing import SensorFeed
 
 M = default_matrix()
@@ -139,3 +140,26 @@ def test_no_missed_cycle_is_no_backlog_a_second_sender_is_still_seen():
     ecu.handle(s.frame(0, t + p // 4, mps=1.0), (t + p // 4) / 1e6)  # injected, continuing the counter
     ecu.handle(s.frame(0, t + p, counter=e2e.next_counter(k)), (t + p) / 1e6)  # genuine: a repeat
     assert ecu.counters.second_sender_events == 1 and ecu.missed_cycles == 0
+
+
+def test_an_injected_frame_that_completes_the_pattern_with_a_good_counter_is_dropped_as_second_sender():
+    cfg = EcuConfig(input_kinds=("velocity",) * 4)
+    ecu, s, t = running(cfg)
+    p = cfg.period_us
+    t_e = inject_on_fl(ecu, s, t)  # the exposing genuine frame: a repeated counter
+    k = s.counter[0]
+    injected_at = t_e + p // 4  # within 1.5 cycles of the two before: evidence, counter fine
+    ecu.handle(s.frame(0, injected_at, mps=1.0, counter=k), injected_at / 1e6)
+    assert ecu.counters.second_sender_events == 2
+    assert dict(ecu.counters.rejected) == {"repeated_counter": 1, "second_sender": 1}
+    assert dict(ecu.corners[0].rejected) == {"repeated_counter": 1, "second_sender": 1}
+    assert ecu.corners[0].sources[0].good_run == 0
+
+
+@pytest.mark.parametrize("third_us,evidence", [(2999, True), (3000, False)])
+def test_three_frames_are_evidence_only_within_one_and_a_half_cycles(third_us, evidence):
+    mon = SenderMonitor({7: 2000})  # a 2 ms frame: the window is 3 ms
+    assert mon.window_us[7] == round(2000 * WINDOW_CYCLES)
+    mon.observe(7, 0, True)
+    mon.observe(7, 1000, False)
+    assert mon.observe(7, third_us, True) is evidence
