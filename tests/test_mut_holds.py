@@ -163,3 +163,25 @@ def test_three_frames_are_evidence_only_within_one_and_a_half_cycles(third_us, e
     mon.observe(7, 0, True)
     mon.observe(7, 1000, False)
     assert mon.observe(7, third_us, True) is evidence
+
+
+def test_a_clock_that_went_back_shortens_a_second_sender_hold_to_one_hold_from_now():
+    cfg = EcuConfig(input_kinds=("velocity",) * 4)
+    ecu, s, t = running(cfg)
+    inject_on_fl(ecu, s, t)
+    back = t - 5_000_000  # the clock went back 5 s
+    s.cycle(back)
+    assert "second_sender:FL" in ecu.active_faults  # still held, from the new now
+    s.cycle(back + cfg.intrusion_hold_us - 1)
+    assert "second_sender:FL" in ecu.active_faults
+    s.cycle(back + cfg.intrusion_hold_us)
+    assert "second_sender:FL" not in ecu.active_faults
+
+
+def test_a_cycle_without_a_time_keeps_a_second_ecu_hold():
+    cfg = EcuConfig(input_kinds=("velocity",) * 4)
+    ecu, s, t = running(cfg)
+    (own,) = [f for f in Ecu().tick(0.0) if f.arbitration_id == M.frame_id("DMP_Command")]
+    ecu.handle(own, t / 1e6)
+    ecu.tick(float("nan"))
+    assert "second_ecu" in ecu.active_faults and ecu.state is EcuState.FAILSAFE
