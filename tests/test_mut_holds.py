@@ -185,3 +185,18 @@ def test_a_cycle_without_a_time_keeps_a_second_ecu_hold():
     ecu.handle(own, t / 1e6)
     ecu.tick(float("nan"))
     assert "second_ecu" in ecu.active_faults and ecu.state is EcuState.FAILSAFE
+    assert ecu.counters.handler_errors == 0
+
+
+def test_a_clock_that_went_back_shortens_a_second_ecu_hold_to_one_hold_from_now():
+    cfg = EcuConfig(input_kinds=("velocity",) * 4)
+    ecu, s, t = running(cfg)
+    (own,) = [f for f in Ecu().tick(0.0) if f.arbitration_id == M.frame_id("DMP_Command")]
+    ecu.handle(own, t / 1e6)
+    back = t - 5_000_000
+    s.cycle(back)
+    assert "second_ecu" in ecu.active_faults
+    s.cycle(back + cfg.intrusion_hold_us - 1)
+    assert "second_ecu" in ecu.active_faults
+    s.cycle(back + cfg.intrusion_hold_us)
+    assert "second_ecu" not in ecu.active_faults
