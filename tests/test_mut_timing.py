@@ -4,7 +4,7 @@ without a defect, the tester's alive counter re-synchronised after a silence."""
 
 from __future__ import annotations
 
-from can_dbc.codec import DiagnosticRequest, DriverStatus, default_matrix
+from can_dbc.codec import CornerVelocity, DiagnosticRequest, DriverFaults, DriverStatus, default_matrix
 from firmware_py import Ecu, EcuConfig
 from firmware_py import TesterCommand as Cmd
 from firmware_py.actuator import LOST_CYCLES
@@ -43,3 +43,33 @@ def test_the_tester_counter_resynchronises_after_a_silence_of_the_sensor_timeout
     assert ecu.counters.tester_requests == 1
     ecu.handle(M.message_for(DiagnosticRequest(int(Cmd.FORCE_FAILSAFE)), 3), 2.0)  # long after: taken
     assert ecu.counters.tester_requests == 2 and ecu.tester_failsafe
+
+
+def test_driver_frames_are_lost_no_sooner_than_a_long_bench_sensor_timeout():
+    cfg = EcuConfig(bench_timing=True, sensor_timeout_ms=10_000.0)
+    bound_s = cfg.sensor_timeout_us / 1e6
+    for extra_us, lost in ((0, False), (1, True)):
+        ecu, feed = Ecu(cfg), SensorFeed()
+        t, _ = feed.drive(ecu, cfg.recovery_frames)
+        last = t - cfg.period_s
+        ecu.handle(feed.message(DriverStatus(tuple(ecu.setpoints_a), 12.0, 1), last), last)
+        ecu.handle(feed.message(DriverFaults((False,) * 4, (False,) * 4, (False,) * 4, False), last), last)
+        ecu.tick(last + bound_s + extra_us * 1e-6)
+        assert ("driver_lost" in ecu.active_faults) is lost, extra_us
+
+
+def test_a_driver_never_heard_is_lost_after_the_configured_startup_timeout():
+    cfg = EcuConfig(startup_timeout_s=1.0)
+    for at_s, lost in ((1.0, False), (1.0 + 1e-6, True)):
+        ecu = Ecu(cfg)
+        ecu.tick(0.0)
+        ecu.tick(at_s)
+        assert ("driver_lost" in ecu.active_faults) is lost, at_s
+
+
+def test_a_fresh_ecu_reports_no_second_ecu_and_watches_its_first_frames():
+    ecu = Ecu(EcuConfig(input_kinds=("velocity",) * 4))
+    assert "second_ecu" not in ecu.active_faults
+    for counter, t in ((0, 1.0), (1, 1.0005), (1, 1.002)):  # an injection before the first cycle
+        ecu.handle(M.message_for(CornerVelocity(0, 0.1, 0.0), counter, t), t)
+    assert ecu.counters.second_sender_events == 1
