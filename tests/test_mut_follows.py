@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from test_actuator_monitor import M, _mismatch_run
 
+from can_dbc.codec import DriverStatus
 from firmware_py import actuator as A
 
 MS = 1e-3
@@ -46,3 +47,20 @@ def test_the_window_ends_at_the_first_command_at_or_before_its_start_once_two_ar
 def test_a_lasting_mismatch_is_one_onset():
     d = _mismatch_run(0.2, 3 * A.CURRENT_MISMATCH_TIME_S)
     assert "current_mismatch:FL" in d.mon.fault_keys() and d.mon.counters.current_mismatch == 1
+
+
+def test_commands_older_than_the_window_and_its_first_command_are_dropped_at_the_window_start():
+    """Noted at 30 ms, the window starts at 10 ms: the command of 10 ms stays (in force at the
+    window's start), the one of 8 ms goes, even for a frame judged later at an earlier time."""
+    cmds = [(k * 2 * MS, 0.45 if k == 4 else 0.1) for k in range(16)]  # 0 .. 30 ms, 8 ms: 0.45
+    mon = monitor(cmds)
+    assert not mon._follows(0, 0.45, 28_500)
+
+
+def test_a_lost_status_frame_is_not_hidden_by_a_faults_frame_still_in_its_grace():
+    mon = A.ActuatorMonitor(M, grace_s=2.0)
+    mon.verdict(0.0)
+    mon.on_frame(M.frame_id("DRV_Status"), DriverStatus((0.0,) * 4, 12.0, 1), 0, 0.0)
+    assert not mon.verdict(0.03).failsafe  # 3 cycles of 10 ms: not yet
+    v = mon.verdict(0.0301)
+    assert v.failsafe and "driver_lost" in mon.fault_keys()  # DRV_Faults never heard, still in grace
