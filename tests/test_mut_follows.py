@@ -64,3 +64,11 @@ def test_a_lost_status_frame_is_not_hidden_by_a_faults_frame_still_in_its_grace(
     assert not mon.verdict(0.03).failsafe  # 3 cycles of 10 ms: not yet
     v = mon.verdict(0.0301)
     assert v.failsafe and "driver_lost" in mon.fault_keys()  # DRV_Faults never heard, still in grace
+
+
+def test_a_current_exactly_at_the_tolerance_follows_on_both_sides():
+    mon = monitor([(1.000, 0.25), (1.010, 0.25)])
+    t = A.us(1.010)
+    tol = A.CURRENT_TOLERANCE_A
+    assert mon._follows(0, 0.25 + tol, t) and mon._follows(0, 0.25 - tol, t)
+    assert not mon._follows(0, 0.25 + tol + 0.001, t) and not mon._follows(0, 0.25 - tol - 0.001, t)

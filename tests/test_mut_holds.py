@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from can_dbc import e2e
-from can_dbc.codec import CornerVelocity, default_matrix
+from can_dbc.codec import CornerAccel, CornerVelocity, default_matrix
 from firmware_py import Ecu, EcuConfig, EcuState
 from firmware_py.config import INTRUSION_HOLD_MIN_MS
 from firmware_py.intrusion import WINDOW_CYCLES, SenderMonitor
@@ -200,3 +200,15 @@ def test_a_clock_that_went_back_shortens_a_second_ecu_hold_to_one_hold_from_now(
     assert "second_ecu" in ecu.active_faults
     s.cycle(back + cfg.intrusion_hold_us)
     assert "second_ecu" not in ecu.active_faults
+
+
+def test_evidence_on_one_sensor_id_restarts_the_run_of_every_source_of_the_corner():
+    cfg = EcuConfig()  # auto corners: velocity preferred, accelerometer beside it
+    ecu, s, t = running(cfg)
+    for k in range(3):  # FL's accelerometer sends too
+        ta = t + k * cfg.period_us
+        ecu.handle(M.message_for(CornerAccel(0, 0.0, 0.0), k, ta / 1e6), ta / 1e6)
+    assert ecu.corners[0].sources[1].kind == "accel" and ecu.corners[0].sources[1].good_run == 3
+    inject_on_fl(ecu, s, t + 3 * cfg.period_us)
+    assert [src.good_run for src in ecu.corners[0].sources] == [0, 0]
+    assert [src.usable for src in ecu.corners[0].sources] == [False, False]
