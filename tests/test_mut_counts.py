@@ -49,6 +49,9 @@ def test_driver_frames_counted_by_kind():
     d.ctr[STATUS_ID] = 0
     d.status(0.03)
     assert d.mon.counters.rejected_frames == 2 and d.mon.counters.status_frames == 2
+    d.ctr[STATUS_ID] = 7  # a jump after the repeat: a third drop, counted on top
+    assert d.status(0.04) == A.SKIPPED_COUNTER
+    assert d.mon.counters.rejected_frames == 3
 
 
 def test_every_command_timeout_the_driver_reports_is_counted_by_either_frame():
