@@ -5,14 +5,20 @@
 Measures, in this order and in the same process:
 
 - the unit: one cantools ``decode_message`` of an 8-byte frame (DMP_Command), p50;
-- the ECU cycle (``Ecu.handle`` of the cycle's four sensor frames + ``Ecu.tick``: law, output
-  stage, DMP_Command encoded, ECU_Status when due) with velocity and with accelerometer corners:
-  p50, p99, p99.9 and max, also in units of the cantools decode; bytes allocated per cycle
+- the codec's own steps: a sensor frame's decode and the command's encode into a ``can.Message``;
+- the ECU cycle (``Ecu.handle`` of the cycle's four sensor frames, and of a healthy damper
+  driver's DRV_Status / DRV_Faults when due, + ``Ecu.tick``: law, output stage, DMP_Command
+  encoded, ECU_Status when due) with velocity and with accelerometer corners:
+  p50, p99, p99.9 and max, also in units of the cantools decode, by the wall clock and by the
+  thread's CPU time (which leaves out the time the process waited for a core); bytes allocated per cycle
   (tracemalloc: the net growth over a run, and the peak of one cycle's allocations);
-- the closed loop, lockstep on the virtual bus with the ECU embedded: simulated s per wall s;
+- the closed loop, lockstep on the virtual bus with the ECU embedded: simulated s per wall s,
+  and per CPU s of this process (on a shared machine the wall clock also counts the time the
+  process waited for a core);
 - the floor of that loop per control period: the ECU cycle, the plant's step over one period
   (``PlantNode.advance``, sensor frames encoded included), and the bus's share (the command
-  decoded by the driver model, five frames through python-can's virtual bus).
+  decoded by the driver model, five frames through the closed loop's in-process bus: python-can's
+  virtual bus, or ``sim_plant.closedloop.vbus.LocalBus`` where the tree has it).
 
 ``benchmarks/compare_commits.py`` runs this script against two commits side by side. Figures
 from an emulator (qemu-user) are not speed figures.
@@ -52,6 +58,28 @@ def cantools_decode_us(n: int = 20_000) -> float:
     return _pct(out, 0.5)
 
 
+def codec_us(n: int = 20_000) -> dict:
+    """The codec's own steps, p50: a sensor frame's decode (``Matrix.decode_message``) and the
+    command's ``Matrix.message_for`` (encode, E2E, the ``can.Message``)."""
+    from can_dbc.codec import CornerVelocity, DamperCommand, default_matrix
+
+    m = default_matrix()
+    frame = m.message_for(CornerVelocity(2, 0.1, -0.2, 0), 3)
+    cmd = DamperCommand((0.1, 0.2, 0.3, 0.4), 1, 3)
+    perf = time.perf_counter_ns
+    dec, enc = [], []
+    for _ in range(n):
+        t0 = perf()
+        m.decode_message(frame)
+        t1 = perf()
+        m.message_for(cmd, 3)
+        enc.append(perf() - t1)
+        dec.append(t1 - t0)
+    dec.sort()
+    enc.sort()
+    return {"sensor_decode_us": _pct(dec, 0.5), "command_encode_us": _pct(enc, 0.5)}
+
+
 def _rows(cycles: int, kind: str) -> list[list]:
     from firmware_py.testing import SensorFeed
 
@@ -71,34 +99,52 @@ def _rows(cycles: int, kind: str) -> list[list]:
     return rows
 
 
+def _with_driver(rows: list[list], make) -> list[list]:
+    """The rows with a healthy damper driver's frames (DRV_Status, DRV_Faults at their cycle
+    times), so that the ECU runs its law rather than sitting in fail-safe for want of a driver;
+    a tree without an actuator monitor gets the rows as they are."""
+    try:
+        from firmware_py.testing import with_driver
+    except ImportError:
+        return rows
+    return with_driver(rows, make(), 0.002)
+
+
 def ecu_cycles(cycles: int, kind: str) -> dict:
     from firmware_py import Ecu, EcuConfig
 
     def make():
         return Ecu(EcuConfig(input_kinds=(kind,) * 4))
 
-    warm = _rows(2000, kind)
+    warm = _with_driver(_rows(2000, kind), make)
     ecu = make()
     for k, row in enumerate(warm):
         for msg in row:
             ecu.handle(msg, k * 0.002)
         ecu.tick(k * 0.002)
-    rows = _rows(cycles, kind)
+    rows = _with_driver(_rows(cycles, kind), make)
     ecu = make()
     gc.collect()
     gc.freeze()  # as `mr-ecu run` does after start-up
-    handle, tick, perf = ecu.handle, ecu.tick, time.perf_counter_ns
-    ns = []
+    handle, tick, perf, cpu = ecu.handle, ecu.tick, time.perf_counter_ns, time.thread_time_ns
+    ns, cpu_ns = [], []
+    by_shape: dict[str, list[int]] = {}  # frames in / out of the cycle -> CPU times
     for k, row in enumerate(rows):
         now = k * 0.002
+        c0 = cpu()
         t0 = perf()
         for msg in row:
             handle(msg, now)
-        tick(now)
-        ns.append(perf() - t0)
+        out = tick(now)
+        t1 = perf()
+        d = cpu() - c0
+        cpu_ns.append(d)
+        ns.append(t1 - t0)
+        by_shape.setdefault(f"{len(row)} in, {len(out)} out", []).append(d)
     gc.unfreeze()
     state = getattr(ecu.state, "name", str(ecu.state))
     ns.sort()
+    cpu_ns.sort()
     # allocations: net growth over a second run, and one cycle's peak (tracemalloc slows the run)
     ecu2 = make()
     for k, row in enumerate(warm):
@@ -128,6 +174,16 @@ def ecu_cycles(cycles: int, kind: str) -> dict:
         "p999_us": _pct(ns, 0.999),
         "max_us": ns[-1] / 1000.0,
         "mean_us": statistics.fmean(ns) / 1000.0,
+        # the thread's CPU time per cycle (no time spent waiting for a core on a shared machine;
+        # the clock's own cost, about a microsecond, included)
+        "cpu_p50_us": _pct(cpu_ns, 0.5),
+        "cpu_p99_us": _pct(cpu_ns, 0.99),
+        "cpu_p999_us": _pct(cpu_ns, 0.999),
+        "cpu_max_us": cpu_ns[-1] / 1000.0,
+        # per kind of cycle (4 sensor frames in and the command out; with DRV_Status; with
+        # DRV_Faults too and ECU_Status, ECU_Faults out): how many, and the CPU time's median
+        "cpu_p50_us_by_cycle": {k: _pct(sorted(v), 0.5) for k, v in sorted(by_shape.items())},
+        "cycles_by_kind": {k: len(v) for k, v in sorted(by_shape.items())},
         "alloc_peak_bytes_per_cycle_p50": statistics.median(peaks),
         "alloc_net_bytes_per_cycle": (end - base) / n_alloc,
     }
@@ -161,10 +217,15 @@ def closed_loop(duration_s: float) -> dict:
     run_sil, ControllerSpec = _sil_api()
     road, spec = Harmonic(0.02, 0.02, 1.5, 0.17), ControllerSpec("skyhook", LawGains())
     run_sil(road, spec, 0.2, 500.0)  # warm-up: imports, numba cache
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = run_sil(road, spec, duration_s, 500.0, bus="virtual")
-    wall = time.perf_counter() - t0
-    return {"sim_per_wall": duration_s / wall, "cycles": res.stats.cycles, "wall_s": wall}
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {
+        "sim_per_wall": duration_s / wall,
+        "sim_per_cpu": duration_s / cpu if cpu > 0 else math.inf,
+        "cycles": res.stats.cycles,
+        "wall_s": wall,
+    }
 
 
 def floor_parts(n: int = 2000) -> dict:
@@ -194,8 +255,17 @@ def floor_parts(n: int = 2000) -> dict:
         t0 = perf()
         node.handle(cmd)
         dec.append(perf() - t0)
-    a = can.Bus(interface="virtual", channel="probe", receive_own_messages=False)
-    b = can.Bus(interface="virtual", channel="probe", receive_own_messages=False)
+    try:  # the bus the closed loop runs on, where the tree has its own
+        from sim_plant.closedloop.vbus import LocalBus
+
+        def open_bus() -> can.BusABC:
+            return LocalBus(channel="probe", receive_own_messages=False)
+    except ImportError:
+
+        def open_bus() -> can.BusABC:
+            return can.Bus(interface="virtual", channel="probe", receive_own_messages=False)
+
+    a, b = open_bus(), open_bus()
     frames = node.sensor_frames() + [cmd]
     bus_ns = []
     for _ in range(n // 4):
@@ -230,6 +300,7 @@ def main(argv: list[str] | None = None) -> int:
         "cantools_decode_us": unit,
         "ecu": {k: ecu_cycles(args.cycles, k) for k in ("velocity", "accel")},
     }
+    out["codec"] = codec_us()
     out["cantools_decode_us_after"] = cantools_decode_us()
     if not args.no_sil:
         out["sil"] = closed_loop(args.sil_duration)
@@ -238,19 +309,32 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(out))
         return 0
     print(f"python {out['python']} on {out['machine']}; one cantools decode (8 bytes) p50 {unit:.2f} us")
+    cod = out["codec"]
+    print(
+        f"codec: a sensor frame's decode {cod['sensor_decode_us'] / unit:.2f} decodes, "
+        f"the command's message_for {cod['command_encode_us'] / unit:.2f} decodes"
+    )
     for kind, r in out["ecu"].items():
         print(
             f"ECU cycle, {kind}: p50 {r['p50_us']:.1f} us = {r['p50_us'] / unit:.1f} decodes, "
             f"p99 {r['p99_us']:.1f} us = {r['p99_us'] / unit:.1f}, p99.9 {r['p999_us']:.1f} us, "
-            f"max {r['max_us']:.0f} us; allocated per cycle: peak {r['alloc_peak_bytes_per_cycle_p50']:.0f} B, "
+            f"max {r['max_us']:.0f} us; CPU time p50 {r['cpu_p50_us'] / unit:.1f} decodes, "
+            f"p99 {r['cpu_p99_us'] / unit:.1f}, p99.9 {r['cpu_p999_us'] / unit:.1f}, max {r['cpu_max_us'] / unit:.1f}; "
+            f"allocated per cycle: peak {r['alloc_peak_bytes_per_cycle_p50']:.0f} B, "
             f"net {r['alloc_net_bytes_per_cycle']:.1f} B ({r['state']})"
         )
+        kinds = ", ".join(
+            f"{shape}: {r['cycles_by_kind'][shape]} at {us / unit:.1f}"
+            for shape, us in r["cpu_p50_us_by_cycle"].items()
+        )
+        print(f"  CPU time p50 per kind of cycle (frames in, out: cycles at decodes): {kinds}")
     if "sil" in out:
         s, f = out["sil"], out["floor"]
         ecu_us = out["ecu"]["velocity"]["p50_us"]
         floor_us = ecu_us + f["plant_advance_us"] + f["driver_decode_us"] + f["virtual_bus_5_frames_us"]
         print(
-            f"closed loop, lockstep, virtual bus, ECU embedded: {s['sim_per_wall']:.2f} sim s per wall s; "
+            f"closed loop, lockstep, virtual bus, ECU embedded: {s['sim_per_wall']:.2f} sim s per wall s "
+            f"({s['sim_per_cpu']:.2f} per CPU s); "
             f"floor per 2 ms period {floor_us:.0f} us (ECU {ecu_us:.0f} + plant {f['plant_advance_us']:.0f} + "
             f"driver decode {f['driver_decode_us']:.0f} + virtual bus {f['virtual_bus_5_frames_us']:.0f}) "
             f"= at most {2000 / floor_us:.1f} sim s per wall s"

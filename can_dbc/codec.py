@@ -18,10 +18,14 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from dataclasses import fields as dataclass_fields
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
 from . import e2e, load_database
-from .layout import Layout, compile_message
+from .layout import FrameCodec, Layout, Signals, compile_frame_codec, compile_message
+
+if TYPE_CHECKING:
+    import can
+    from cantools.database.can import Message, Signal
 
 CORNERS = ("FL", "FR", "RL", "RR")  # corner index 0..3 = paper's corners 1..4
 
@@ -37,6 +41,7 @@ class FrameStatus(enum.IntEnum):
 
 
 Quad = tuple[float, float, float, float]
+Bools4 = tuple[bool, bool, bool, bool]
 
 
 @dataclass(frozen=True)
@@ -72,17 +77,17 @@ class DriverStatus:
 
 @dataclass(frozen=True)
 class DriverFaults:
-    open_load: tuple[bool, bool, bool, bool]
-    short: tuple[bool, bool, bool, bool]
-    over_temp: tuple[bool, bool, bool, bool]
+    open_load: Bools4
+    short: Bools4
+    over_temp: Bools4
     command_timeout: bool
 
 
 @dataclass(frozen=True)
 class EcuStatus:
     state: int
-    corner_stale: tuple[bool, bool, bool, bool]
-    corner_invalid: tuple[bool, bool, bool, bool]
+    corner_stale: Bools4
+    corner_invalid: Bools4
     control_law: int
     internal_fault: bool
     tester_failsafe: bool
@@ -132,7 +137,7 @@ def _maker(cls: type) -> Callable[..., Any]:
     new = object.__new__
 
     def make(*args: Any) -> Any:
-        obj = new(cls)
+        obj: Any = new(cls)
         obj.__dict__.update(zip(names, args, strict=True))
         return obj
 
@@ -145,11 +150,11 @@ _CORNER_OF = {f"SNS_{c}_{kind}": i for i, c in enumerate(CORNERS) for kind in ("
 _make_vel = _maker(CornerVelocity)
 
 
-def _vel_from(name, s):
+def _vel_from(name: str, s: Signals) -> Any:
     return _make_vel(_CORNER_OF[name], s["BodyVelocity_mps"], s["WheelVelocity_mps"], s["SensorStatus"])
 
 
-def _vel_to(v: CornerVelocity):
+def _vel_to(v: CornerVelocity) -> tuple[str, Signals]:
     return f"SNS_{CORNERS[v.corner]}_Velocity", {
         "SensorStatus": v.sensor_status,
         "BodyVelocity_mps": v.body_velocity_mps,
@@ -160,11 +165,11 @@ def _vel_to(v: CornerVelocity):
 _make_acc = _maker(CornerAccel)
 
 
-def _acc_from(name, s):
+def _acc_from(name: str, s: Signals) -> Any:
     return _make_acc(_CORNER_OF[name], s["BodyAccel_mps2"], s["WheelAccel_mps2"], s["SensorStatus"])
 
 
-def _acc_to(v: CornerAccel):
+def _acc_to(v: CornerAccel) -> tuple[str, Signals]:
     return f"SNS_{CORNERS[v.corner]}_Accel", {
         "SensorStatus": v.sensor_status,
         "BodyAccel_mps2": v.body_accel_mps2,
@@ -176,12 +181,12 @@ _SETPOINTS = tuple(f"CurrentSetpoint{c}_A" for c in CORNERS)
 _make_cmd = _maker(DamperCommand)
 
 
-def _cmd_from(name, s):
+def _cmd_from(name: str, s: Signals) -> Any:
     fl, fr, rl, rr = _SETPOINTS
     return _make_cmd((s[fl], s[fr], s[rl], s[rr]), s["EcuMode"], s["InputCounterEcho"])
 
 
-def _cmd_to(v: DamperCommand):
+def _cmd_to(v: DamperCommand) -> tuple[str, Signals]:
     d: dict[str, Any] = dict(zip(_SETPOINTS, v.currents_a, strict=True))
     d["EcuMode"] = v.mode
     d["InputCounterEcho"] = v.input_counter  # None: filled in by Matrix.encode (NoInput)
@@ -192,12 +197,12 @@ _COILS = tuple(f"CoilCurrent{c}_A" for c in CORNERS)
 _make_drv = _maker(DriverStatus)
 
 
-def _drv_from(name, s):
+def _drv_from(name: str, s: Signals) -> Any:
     fl, fr, rl, rr = _COILS
     return _make_drv((s[fl], s[fr], s[rl], s[rr]), s["SupplyVoltage_V"], s["DriverState"])
 
 
-def _drv_to(v: DriverStatus):
+def _drv_to(v: DriverStatus) -> tuple[str, Signals]:
     d = {f"CoilCurrent{c}_A": v.coil_currents_a[k] for k, c in enumerate(CORNERS)}
     d.update(SupplyVoltage_V=v.supply_voltage_v, DriverState=v.state)
     return "DRV_Status", d
@@ -206,22 +211,28 @@ def _drv_to(v: DriverStatus):
 _FAULTS = (("open_load", "OpenLoad"), ("short", "Short"), ("over_temp", "OverTemp"))
 
 
-def _flt_from(name, s):
-    kw = {f: tuple(bool(s[f"{p}{c}"]) for c in CORNERS) for f, p in _FAULTS}
-    return DriverFaults(command_timeout=bool(s["CommandTimeout"]), **kw)
+def _flags(s: Signals, prefix: str) -> Bools4:
+    fl, fr, rl, rr = (bool(s[prefix + c]) for c in CORNERS)
+    return (fl, fr, rl, rr)
 
 
-def _flt_to(v: DriverFaults):
+def _flt_from(name: str, s: Signals) -> Any:
+    return DriverFaults(
+        _flags(s, "OpenLoad"), _flags(s, "Short"), _flags(s, "OverTemp"), bool(s["CommandTimeout"])
+    )
+
+
+def _flt_to(v: DriverFaults) -> tuple[str, Signals]:
     d = {f"{p}{c}": int(getattr(v, f)[k]) for f, p in _FAULTS for k, c in enumerate(CORNERS)}
     d["CommandTimeout"] = int(v.command_timeout)
     return "DRV_Faults", d
 
 
-def _ecu_from(name, s):
+def _ecu_from(name: str, s: Signals) -> Any:
     return EcuStatus(
         s["EcuState"],
-        tuple(bool(s[f"CornerStale{c}"]) for c in CORNERS),
-        tuple(bool(s[f"CornerInvalid{c}"]) for c in CORNERS),
+        _flags(s, "CornerStale"),
+        _flags(s, "CornerInvalid"),
         s["ControlLaw"],
         bool(s["InternalFault"]),
         bool(s["TesterFailSafe"]),
@@ -230,7 +241,7 @@ def _ecu_from(name, s):
     )
 
 
-def _ecu_to(v: EcuStatus):
+def _ecu_to(v: EcuStatus) -> tuple[str, Signals]:
     d = {f"CornerStale{c}": int(v.corner_stale[k]) for k, c in enumerate(CORNERS)}
     d.update({f"CornerInvalid{c}": int(v.corner_invalid[k]) for k, c in enumerate(CORNERS)})
     d.update(
@@ -244,7 +255,7 @@ def _ecu_to(v: EcuStatus):
     return "ECU_Status", d
 
 
-def _efl_from(name, s):
+def _efl_from(name: str, s: Signals) -> Any:
     return EcuFaults(
         s["BusState"],
         tuple(s[f"CornerFault{c}"] for c in CORNERS),
@@ -254,7 +265,7 @@ def _efl_from(name, s):
     )
 
 
-def _efl_to(v: EcuFaults):
+def _efl_to(v: EcuFaults) -> tuple[str, Signals]:
     d = {f"CornerFault{c}": v.corner_fault[k] for k, c in enumerate(CORNERS)}
     d.update(
         BusState=v.bus_state,
@@ -265,15 +276,15 @@ def _efl_to(v: EcuFaults):
     return "ECU_Faults", d
 
 
-def _tst_from(name, s):
+def _tst_from(name: str, s: Signals) -> Any:
     return DiagnosticRequest(s["TesterCommand"])
 
 
-def _tst_to(v: DiagnosticRequest):
+def _tst_to(v: DiagnosticRequest) -> tuple[str, Signals]:
     return "TST_Command", {"TesterCommand": v.command}
 
 
-_FROM: dict[str, Callable] = {
+_FROM: dict[str, Callable[[str, Signals], Any]] = {
     "DMP_Command": _cmd_from,
     "DRV_Status": _drv_from,
     "DRV_Faults": _flt_from,
@@ -284,7 +295,7 @@ _FROM: dict[str, Callable] = {
 for _c in CORNERS:
     _FROM[f"SNS_{_c}_Velocity"] = _vel_from
     _FROM[f"SNS_{_c}_Accel"] = _acc_from
-_TO: dict[type, Callable] = {
+_TO: dict[type, Callable[[Any], tuple[str, Signals]]] = {
     CornerVelocity: _vel_to,
     CornerAccel: _acc_to,
     DamperCommand: _cmd_to,
@@ -294,6 +305,143 @@ _TO: dict[type, Callable] = {
     EcuFaults: _efl_to,
     DiagnosticRequest: _tst_to,
 }
+
+
+def _value_fields(name: str) -> tuple[type, dict[str, str]] | None:
+    """The typed value of a frame as its class and field -> expression over the message's
+    signals (``{Signal}``), for the decode generated per message
+    (:func:`can_dbc.layout.compile_frame_codec`): the same values as the ``_FROM`` functions give
+    (``tests/test_codec_layout.py``). None: the value is built by its ``_FROM`` function."""
+    if name in _CORNER_OF:
+        corner = repr(_CORNER_OF[name])
+        if name.endswith("_Velocity"):
+            return CornerVelocity, {
+                "corner": corner,
+                "body_velocity_mps": "{BodyVelocity_mps}",
+                "wheel_velocity_mps": "{WheelVelocity_mps}",
+                "sensor_status": "{SensorStatus}",
+            }
+        return CornerAccel, {
+            "corner": corner,
+            "body_accel_mps2": "{BodyAccel_mps2}",
+            "wheel_accel_mps2": "{WheelAccel_mps2}",
+            "sensor_status": "{SensorStatus}",
+        }
+    if name == "DMP_Command":
+        return DamperCommand, {
+            "currents_a": "(" + ", ".join("{" + s + "}" for s in _SETPOINTS) + ")",
+            "mode": "{EcuMode}",
+            "input_counter": "{InputCounterEcho}",
+        }
+    if name == "DRV_Status":
+        return DriverStatus, {
+            "coil_currents_a": "(" + ", ".join("{" + s + "}" for s in _COILS) + ")",
+            "supply_voltage_v": "{SupplyVoltage_V}",
+            "state": "{DriverState}",
+        }
+    if name == "DRV_Faults":
+        d = {f: "(" + ", ".join("bool({" + p + c + "})" for c in CORNERS) + ")" for f, p in _FAULTS}
+        d["command_timeout"] = "bool({CommandTimeout})"
+        return DriverFaults, d
+    if name == "ECU_Status":
+        return EcuStatus, {
+            "state": "{EcuState}",
+            "corner_stale": "(" + ", ".join("bool({CornerStale" + c + "})" for c in CORNERS) + ")",
+            "corner_invalid": "(" + ", ".join("bool({CornerInvalid" + c + "})" for c in CORNERS) + ")",
+            "control_law": "{ControlLaw}",
+            "internal_fault": "bool({InternalFault})",
+            "tester_failsafe": "bool({TesterFailSafe})",
+            "rejected_frames": "{RejectedFrames}",
+            "cycle_overruns": "{CycleOverruns}",
+        }
+    if name == "ECU_Faults":
+        return EcuFaults, {
+            "bus_state": "{BusState}",
+            "corner_fault": "(" + ", ".join("{CornerFault" + c + "}" for c in CORNERS) + ")",
+            "second_ecu": "bool({SecondEcu})",
+            "driver_fault": "bool({DriverFault})",
+            "missed_cycles": "{MissedCycles}",
+        }
+    if name == "TST_Command":
+        return DiagnosticRequest, {"command": "{TesterCommand}"}
+    return None
+
+
+def _value_signals(name: str, no_input: int) -> tuple[tuple[str, ...], dict[str, str]] | None:
+    """The signals of a frame as expressions over its typed value ``v`` (the same signals as
+    the ``_TO`` functions give), with lines that send a value of an unusual shape (a quad that
+    is not a tuple of four) to the general path: for the encode generated per message. ``no_input``: the DBC's InputCounterEcho for a command before any input."""
+    if name in _CORNER_OF:
+        if name.endswith("_Velocity"):
+            return (), {
+                "SensorStatus": "v.sensor_status",
+                "BodyVelocity_mps": "v.body_velocity_mps",
+                "WheelVelocity_mps": "v.wheel_velocity_mps",
+            }
+        return (), {
+            "SensorStatus": "v.sensor_status",
+            "BodyAccel_mps2": "v.body_accel_mps2",
+            "WheelAccel_mps2": "v.wheel_accel_mps2",
+        }
+
+    def quads(*fields: str) -> tuple[str, ...]:
+        lines: list[str] = []
+        for k, f in enumerate(fields):
+            lines += [
+                f"    q{k} = v.{f}",
+                f"    if type(q{k}) is not tuple or len(q{k}) != 4:",
+                "        return None",
+            ]
+        return tuple(lines)
+
+    if name == "DMP_Command":
+        d = {sig: f"q0[{k}]" for k, sig in enumerate(_SETPOINTS)}
+        d["EcuMode"] = "v.mode"
+        d["InputCounterEcho"] = f"({no_input!r} if v.input_counter is None else v.input_counter)"
+        return quads("currents_a"), d
+    if name == "DRV_Status":
+        d = {sig: f"q0[{k}]" for k, sig in enumerate(_COILS)}
+        d.update(SupplyVoltage_V="v.supply_voltage_v", DriverState="v.state")
+        return quads("coil_currents_a"), d
+    if name == "DRV_Faults":
+        d = {f"{p}{c}": f"int(q{j}[{k}])" for j, (_, p) in enumerate(_FAULTS) for k, c in enumerate(CORNERS)}
+        d["CommandTimeout"] = "int(v.command_timeout)"
+        return quads(*(f for f, _ in _FAULTS)), d
+    if name == "ECU_Status":
+        d = {f"CornerStale{c}": f"int(q0[{k}])" for k, c in enumerate(CORNERS)}
+        d.update({f"CornerInvalid{c}": f"int(q1[{k}])" for k, c in enumerate(CORNERS)})
+        d.update(
+            EcuState="v.state",
+            ControlLaw="v.control_law",
+            InternalFault="int(v.internal_fault)",
+            TesterFailSafe="int(v.tester_failsafe)",
+            RejectedFrames="v.rejected_frames % 65536",
+            CycleOverruns="v.cycle_overruns % 65536",
+        )
+        return quads("corner_stale", "corner_invalid"), d
+    if name == "ECU_Faults":
+        d = {f"CornerFault{c}": f"q0[{k}]" for k, c in enumerate(CORNERS)}
+        d.update(
+            BusState="v.bus_state",
+            SecondEcu="int(v.second_ecu)",
+            DriverFault="int(v.driver_fault)",
+            MissedCycles="v.missed_cycles % 65536",
+        )
+        return quads("corner_fault"), d
+    if name == "TST_Command":
+        return (), {"TesterCommand": "v.command"}
+    return None
+
+
+_E2E_FIELDS = (
+    "Crc",
+    "AliveCounter",
+    e2e.CRC_BYTE,
+    e2e.COUNTER_BYTE,
+    e2e.COUNTER_MASK,
+    e2e.COUNTER_INVALID,
+    e2e.COUNTER_MODULO,
+)
 
 
 _F4 = (False, False, False, False)
@@ -313,21 +461,22 @@ _SAMPLES = tuple(
 
 
 class _Entry(NamedTuple):
-    message: Any  # cantools Message
+    message: Message
     data_id: int
     id_crc: int  # CRC over the data ID alone, the start of every frame's CRC
     limits: tuple[tuple[str, float, float], ...]  # (signal, min, max) checked on encode
     rx_limits: tuple[tuple[str, float, float], ...]  # those a raw value can exceed: checked on decode
-    from_signals: Callable
+    from_signals: Callable[[str, Signals], Any]
     layout: Layout | None  # compiled unpack/pack (None: cantools' general codec)
     name: str
     length: int
+    frame: FrameCodec | None  # the whole frame path generated from the layout (None: step by step)
 
 
 _E2E_SIGNALS = ("Crc", "AliveCounter")  # filled in by encode, checked by CRC and counter rules
 
 
-def _raw_range(s) -> tuple[float, float]:
+def _raw_range(s: Any) -> tuple[float, float]:
     """Physical values the signal's raw bits can carry."""
     lo, hi = (-(1 << (s.length - 1)), (1 << (s.length - 1)) - 1) if s.is_signed else (0, (1 << s.length) - 1)
     a, b = lo * s.scale + s.offset, hi * s.scale + s.offset
@@ -353,9 +502,11 @@ class Matrix:
         self._by_name: dict[str, _Entry] = {}
         self._raw_by_id: dict[int, Any] = {}
         self._diag: dict[str, int] = {}  # MrDiag role -> frame ID
+        no_input = _no_input_of(self.db)
+        value_encoders: dict[str, tuple[int, Callable[[Any, int], bytes | None]]] = {}
         for msg in self.db.messages:
             attrs = msg.dbc.attributes if msg.dbc else {}
-            role = attrs["MrDiag"].value if "MrDiag" in attrs else ""
+            role = str(attrs["MrDiag"].value) if "MrDiag" in attrs else ""
             if role:  # an ISO-TP carrier: passed through raw, no E2E
                 if role in self._diag:
                     raise ValueError(f"{where}: two messages have MrDiag {role!r}")
@@ -380,19 +531,32 @@ class Matrix:
                 )
             )
             data_id = int(attrs["E2EDataId"].value)
+            id_crc = e2e.data_id_crc(data_id)
+            layout = compile_message(msg)
+            frame = None
+            if layout is not None and 2 <= msg.length <= 64:
+                frame = compile_frame_codec(
+                    msg.name,
+                    layout,
+                    id_crc=id_crc,
+                    crc=_frame_crc(msg.length),
+                    e2e_fields=_E2E_FIELDS,
+                    rx_limits=rx_limits,
+                    limits=limits,
+                    decoded=Decoded,
+                    status=FrameStatus,
+                    value=_value_fields(msg.name),
+                    from_signals=_FROM[msg.name],
+                    value_in=None if no_input is None else _value_signals(msg.name, no_input),
+                )
+                if frame is not None and frame.encode_value is not None:
+                    value_encoders[msg.name] = (msg.frame_id, frame.encode_value)
             entry = _Entry(
-                msg,
-                data_id,
-                e2e.data_id_crc(data_id),
-                limits,
-                rx_limits,
-                _FROM[msg.name],
-                compile_message(msg),
-                msg.name,
-                msg.length,
+                msg, data_id, id_crc, limits, rx_limits, _FROM[msg.name], layout, msg.name, msg.length, frame
             )
             self._by_id[msg.frame_id] = entry
             self._by_name[msg.name] = entry
+        self._value_encoders = _value_dispatch(value_encoders)
         self._self_test(where)
 
     def _self_test(self, where: str) -> None:
@@ -423,7 +587,7 @@ class Matrix:
                 )
 
     # -- queries ---------------------------------------------------------------------------
-    def message(self, name: str):
+    def message(self, name: str) -> Message:
         return self._by_name[name].message
 
     def data_id(self, name: str) -> int:
@@ -434,9 +598,9 @@ class Matrix:
         if entry is None:
             for m in self._raw_by_id.values():
                 if m.name == name:
-                    return m.frame_id
+                    return int(m.frame_id)
             raise KeyError(name)
-        return entry.message.frame_id
+        return int(entry.message.frame_id)
 
     def diag_id(self, role: str) -> int:
         """Frame ID of the diagnostic message with ``MrDiag`` = ``role`` (PhysicalRequest,
@@ -451,12 +615,12 @@ class Matrix:
                 return a.value / 1000.0 if a is not None and a.value else None
         raise KeyError(name)
 
-    def signal(self, message_name: str, signal_name: str):
+    def signal(self, message_name: str, signal_name: str) -> Signal:
         return self._by_name[message_name].message.get_signal_by_name(signal_name)
 
     def value_of(self, message_name: str, signal_name: str, label: str) -> int:
         """The raw value that the signal's value table gives ``label`` (KeyError when absent)."""
-        choices = self.signal(message_name, signal_name).choices or {}
+        choices: dict[int, Any] = dict(self.signal(message_name, signal_name).choices or {})
         for raw, text in choices.items():
             if str(text) == label:
                 return int(raw)
@@ -464,10 +628,10 @@ class Matrix:
 
     def value_table(self, message_name: str, signal_name: str) -> dict[str, int]:
         """The signal's value table as label -> raw value."""
-        choices = self.signal(message_name, signal_name).choices or {}
+        choices: dict[int, Any] = dict(self.signal(message_name, signal_name).choices or {})
         return {str(text): int(raw) for raw, text in choices.items()}
 
-    def attribute(self, name: str, attribute: str):
+    def attribute(self, name: str, attribute: str) -> Any:
         """The value of a message attribute of the DBC (its BA_DEF_DEF_ default when the
         message does not set it), None when the DBC does not define the attribute."""
         msg = self._by_name[name].message
@@ -499,6 +663,15 @@ class Matrix:
         Raises ``ValueError`` for a value outside the DBC range of its signal: the sender
         must limit its outputs before encoding (a wrapped raw value would be worse). An
         :class:`IsoTpFrame` goes out as it is (``counter`` unused)."""
+        fast = self._value_encoders.get(type(value))
+        if fast is not None:
+            out = fast(value, counter)
+            if out is not None:
+                return out
+        return self._encode_general(value, counter)
+
+    def _encode_general(self, value: Any, counter: int) -> tuple[int, bytes]:
+        """:meth:`encode` step by step: the value's signals as a dict, limits, pack, E2E."""
         if type(value) is IsoTpFrame:
             fid = self.frame_id(value.name)
             if not 1 <= len(value.data) <= self._raw_by_id[fid].length:
@@ -516,6 +689,9 @@ class Matrix:
             x = signals[sig]
             if not lo <= x <= hi:  # also rejects NaN
                 raise ValueError(f"{name}.{sig} = {x!r} is outside [{lo}, {hi}]")
+        frame = entry.frame
+        if frame is not None:
+            return entry.message.frame_id, frame.encode(signals, counter)
         layout = entry.layout
         if layout is not None:
             payload = bytearray(layout.pack(signals))
@@ -524,18 +700,19 @@ class Matrix:
         e2e.protect(payload, entry.data_id, counter, entry.id_crc)
         return entry.message.frame_id, bytes(payload)
 
-    def message_for(self, value: Any, counter: int, timestamp: float = 0.0):
+    def message_for(self, value: Any, counter: int, timestamp: float = 0.0) -> can.Message:
         """A ``can.Message`` carrying ``value``."""
-        import can
-
         frame_id, data = self.encode(value, counter)
-        return can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp)
+        msg: can.Message = _can_message()(
+            arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp
+        )
+        return msg
 
     # -- decode ----------------------------------------------------------------------------
     def decode(
         self,
         frame_id: int,
-        data,
+        data: Any,
         *,
         is_extended_id: bool = False,
         is_remote_frame: bool = False,
@@ -565,28 +742,37 @@ class Matrix:
 
     def _decode(self, entry: _Entry, data: Any) -> Decoded:
         name = entry.name
-        try:
-            payload = bytes(data)
-        except (TypeError, ValueError):
-            return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
+        if type(data) is bytearray or type(data) is bytes:
+            payload = data  # read, never kept: the value holds numbers only
+        else:
+            try:
+                payload = bytes(data)
+            except (TypeError, ValueError):
+                return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
         if len(payload) != entry.length:
             return Decoded(FrameStatus.BAD_LENGTH, None, -1, name)
+        frame = entry.frame
+        if frame is not None:
+            decoded: Decoded = frame.decode(payload)
+            return decoded
         counter = e2e.counter_of(payload)
         if payload[0] != e2e.frame_crc(entry.data_id, payload, entry.id_crc):
             return Decoded(FrameStatus.BAD_CRC, None, counter, name)
         if counter == e2e.COUNTER_INVALID:
             return Decoded(FrameStatus.BAD_COUNTER, None, counter, name)
         layout = entry.layout
+        signals: Signals
         if layout is not None:
             signals = layout.unpack(payload)
         else:
-            signals = entry.message.decode(payload, decode_choices=False, scaling=True)
+            # a message without multiplexed containers decodes to a signal dict
+            signals = cast(Signals, entry.message.decode(bytes(payload), decode_choices=False, scaling=True))
         for sig, lo, hi in entry.rx_limits:  # values from integers: finite; only these can stray
             if not lo - 1e-9 <= signals[sig] <= hi + 1e-9:
                 return Decoded(FrameStatus.OUT_OF_RANGE, None, counter, name)
         return Decoded(FrameStatus.OK, entry.from_signals(name, signals), counter, name)
 
-    def decode_message(self, msg) -> Decoded:
+    def decode_message(self, msg: Any) -> Decoded:
         """Check and decode a ``can.Message`` (or anything with its attributes). Never raises."""
         try:
             if msg.is_error_frame or msg.is_remote_frame or getattr(msg, "is_fd", False):
@@ -595,9 +781,94 @@ class Matrix:
             entry = None if ext else self._by_id.get(msg.arbitration_id)
             if entry is None:
                 return self._decode_raw(msg.arbitration_id, msg.data, ext)
-            return self._decode(entry, msg.data)
+            data = msg.data
+            frame = entry.frame
+            if frame is not None and type(data) is bytearray and len(data) == entry.length:
+                decoded: Decoded = frame.decode(data)  # the usual frame: _decode's first steps, inlined
+                return decoded
+            return self._decode(entry, data)
         except Exception:  # a foreign object with odd attributes: still a dropped frame, not a crash
             return Decoded(FrameStatus.NOT_DATA, None, -1, "")
+
+
+def _no_input_of(db: Any) -> int | None:
+    """The DBC's InputCounterEcho value NoInput, None when it has none (the self-test says so)."""
+    for m in db.messages:
+        if m.name == "DMP_Command":
+            for s in m.signals:
+                if s.name == "InputCounterEcho":
+                    for raw, text in (s.choices or {}).items():
+                        if str(text) == "NoInput":
+                            return int(raw)
+    return None
+
+
+_ValueEncoder = Callable[[Any, int], "tuple[int, bytes] | None"]
+
+
+def _value_dispatch(
+    by_name: dict[str, tuple[int, Callable[[Any, int], bytes | None]]],
+) -> dict[type, _ValueEncoder]:
+    """Per value type, the generated encode of its message (sensor values by their corner):
+    (frame ID, payload), or None for a value the general path must take (an unusual shape, a
+    corner that is not 0..3)."""
+    out: dict[type, _ValueEncoder] = {}
+    corners: tuple[tuple[type, str], ...] = ((CornerVelocity, "Velocity"), (CornerAccel, "Accel"))
+    for cls, kind in corners:
+        table = {k: by_name[f"SNS_{c}_{kind}"] for k, c in enumerate(CORNERS) if f"SNS_{c}_{kind}" in by_name}
+        if len(table) == len(CORNERS):
+
+            def by_corner(v: Any, counter: int, table: dict[int, Any] = table) -> tuple[int, bytes] | None:
+                corner = v.corner
+                hit = table.get(corner) if type(corner) is int else None
+                if hit is None:
+                    return None
+                payload = hit[1](v, counter)
+                return None if payload is None else (hit[0], payload)
+
+            out[cls] = by_corner
+    singles: tuple[tuple[type, str], ...] = (
+        (DamperCommand, "DMP_Command"),
+        (DriverStatus, "DRV_Status"),
+        (DriverFaults, "DRV_Faults"),
+        (EcuStatus, "ECU_Status"),
+        (EcuFaults, "ECU_Faults"),
+        (DiagnosticRequest, "TST_Command"),
+    )
+    for value_type, name in singles:
+        if name in by_name:
+            fid, fn = by_name[name]
+
+            def one(v: Any, counter: int, fid: int = fid, fn: Any = fn) -> tuple[int, bytes] | None:
+                payload = fn(v, counter)
+                return None if payload is None else (fid, payload)
+
+            out[value_type] = one
+    return out
+
+
+_FRAME_CRC: dict[int, Callable[[Any, int], int]] = {}
+
+
+def _frame_crc(length: int) -> Callable[[Any, int], int]:
+    """The unrolled frame CRC for one payload length (shared by the messages of that length)."""
+    fn = _FRAME_CRC.get(length)
+    if fn is None:
+        fn = _FRAME_CRC[length] = e2e.compile_frame_crc(length)
+    return fn
+
+
+_MESSAGE: Any = None
+
+
+def _can_message() -> Any:
+    """``can.Message``, imported on first use (the codec itself needs no python-can)."""
+    global _MESSAGE
+    if _MESSAGE is None:
+        from can import Message
+
+        _MESSAGE = Message
+    return _MESSAGE
 
 
 _DEFAULT: Matrix | None = None

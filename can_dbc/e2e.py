@@ -17,6 +17,11 @@ more than it (``benchmarks/bench_crc.py``; docs/performance.md).
 from __future__ import annotations
 
 import enum
+from collections.abc import Callable
+from typing import Any
+
+#: What the CRC functions take: any buffer of bytes.
+BytesLike = bytes | bytearray | memoryview
 
 COUNTER_MODULO = 15  # counter values 0..14
 COUNTER_INVALID = 15
@@ -40,7 +45,7 @@ def _crc8_table(poly: int) -> bytes:
 CRC8_J1850_TABLE = _crc8_table(CRC8_J1850_POLY)
 
 
-def crc8_j1850(data, start_value: int = CRC8_J1850_INIT, first_call: bool = True) -> int:
+def crc8_j1850(data: BytesLike, start_value: int = CRC8_J1850_INIT, first_call: bool = True) -> int:
     """CRC8 SAE J1850 (0x1D, init 0xFF, xorout 0xFF) of a bytes-like ``data``.
 
     Same contract as AUTOSAR's ``Crc_CalculateCRC8`` (and ``e2e.crc.calculate_crc8``): with
@@ -59,7 +64,28 @@ def data_id_crc(data_id: int) -> int:
     return crc8_j1850(bytes((data_id & 0xFF, (data_id >> 8) & 0xFF)))
 
 
-def frame_crc(data_id: int, payload, id_crc: int | None = None) -> int:
+#: Where the E2E fields sit in a frame: the CRC is byte 0, the alive counter the low nibble of byte 1.
+CRC_BYTE = 0
+COUNTER_BYTE = 1
+COUNTER_MASK = 0x0F
+
+
+def compile_frame_crc(length: int) -> Callable[[Any, int], int]:
+    """:func:`frame_crc` for payloads of exactly ``length`` bytes, as a function
+    ``crc(payload, id_crc)`` with the loop unrolled (one table lookup per byte, no iterator),
+    generated once per length; the same CRC (``tests/test_e2e_crc.py``)."""
+    if not 2 <= length <= 64:
+        raise ValueError(f"an E2E frame has 2..64 bytes, got {length}")
+    lines = ["def crc(payload, id_crc):", f"    reg = id_crc ^ {CRC8_J1850_XOROUT}"]
+    lines += [f"    reg = _T[reg ^ payload[{k}]]" for k in range(1, length)]
+    lines.append(f"    return reg ^ {CRC8_J1850_XOROUT}")
+    env: dict[str, Any] = {"_T": CRC8_J1850_TABLE}
+    exec(compile("\n".join(lines) + "\n", f"<frame CRC of {length} bytes>", "exec"), env)
+    crc: Callable[[Any, int], int] = env["crc"]
+    return crc
+
+
+def frame_crc(data_id: int, payload: BytesLike, id_crc: int | None = None) -> int:
     """CRC of a frame: over the data ID (low byte, high byte) and payload bytes 1..n-1.
     ``id_crc`` (from :func:`data_id_crc`) saves recomputing the data ID part."""
     start = data_id_crc(data_id) if id_crc is None else id_crc
@@ -72,16 +98,16 @@ def frame_crc(data_id: int, payload, id_crc: int | None = None) -> int:
 
 def protect(payload: bytearray, data_id: int, counter: int, id_crc: int | None = None) -> None:
     """Write ``counter`` into the low nibble of byte 1 and the CRC into byte 0, in place."""
-    payload[1] = (payload[1] & 0xF0) | (counter % COUNTER_MODULO)
-    payload[0] = frame_crc(data_id, payload, id_crc)
+    payload[COUNTER_BYTE] = (payload[COUNTER_BYTE] & ~COUNTER_MASK & 0xFF) | (counter % COUNTER_MODULO)
+    payload[CRC_BYTE] = frame_crc(data_id, payload, id_crc)
 
 
-def crc_ok(payload, data_id: int) -> bool:
+def crc_ok(payload: BytesLike, data_id: int) -> bool:
     return len(payload) >= 2 and payload[0] == frame_crc(data_id, payload)
 
 
-def counter_of(payload) -> int:
-    return payload[1] & 0x0F
+def counter_of(payload: BytesLike) -> int:
+    return int(payload[COUNTER_BYTE]) & COUNTER_MASK
 
 
 def next_counter(counter: int) -> int:
@@ -94,6 +120,15 @@ class CounterStatus(enum.IntEnum):
     REPEATED = 2  # same counter again: a stale or replayed frame
     SKIPPED = 3  # a jump of more than max_delta: frames were lost
     INVALID = 4  # counter value 15
+
+
+_OK, _INITIAL, _REPEATED, _SKIPPED, _INVALID = (
+    CounterStatus.OK,
+    CounterStatus.INITIAL,
+    CounterStatus.REPEATED,
+    CounterStatus.SKIPPED,
+    CounterStatus.INVALID,
+)
 
 
 def check_counter(last: int | None, new: int, max_delta: int = 1) -> CounterStatus:
@@ -145,13 +180,27 @@ class CounterTracker:
         return seen is not None and now_us - seen >= self.resync_after_us
 
     def update(self, frame_id: int, counter: int, now_us: int | None = None) -> CounterStatus:
-        if self.silent(frame_id, now_us):
-            self._last.pop(frame_id, None)
+        """The counter's status against the last accepted one (:func:`check_counter`, after a
+        silence a new start); an OK, INITIAL or SKIPPED counter becomes the last accepted."""
+        last = self._last.get(frame_id)
         if now_us is not None:
+            resync = self.resync_after_us
+            if resync is not None and last is not None:  # silent(), inlined: once per frame
+                seen = self._seen_us.get(frame_id)
+                if seen is not None and now_us - seen >= resync:
+                    del self._last[frame_id]
+                    last = None
             self._seen_us[frame_id] = now_us
-        status = check_counter(self._last.get(frame_id), counter, self.max_delta)
-        if status in (CounterStatus.OK, CounterStatus.INITIAL, CounterStatus.SKIPPED):
-            self._last[frame_id] = counter
+        if counter >= COUNTER_MODULO:
+            return _INVALID
+        if last is None:
+            status = _INITIAL
+        else:
+            delta = (counter - last) % COUNTER_MODULO
+            if delta == 0:
+                return _REPEATED
+            status = _SKIPPED if delta > self.max_delta else _OK
+        self._last[frame_id] = counter
         return status
 
     def forget(self, frame_id: int | None = None) -> None:

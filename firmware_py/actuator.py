@@ -39,6 +39,7 @@ out of range, the driver in Fault or its frames lost, every corner gets the fail
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 from can_dbc import e2e
@@ -176,6 +177,7 @@ class ActuatorMonitor:
         self._start_us: int | None = None
         self._last_valid_us: dict[int, int] = {}
         self._channels = tuple(_Channel() for _ in CORNERS)
+        self._verdict: Verdict | None = None  # the last verdict given (immutable: given again while it holds)
         self._commands: deque[tuple[int, tuple[float, ...]]] = deque()
         self._supply_out_since: int | None = None
         self._supply_in_since: int | None = None
@@ -187,12 +189,14 @@ class ActuatorMonitor:
         self._counts = {f.name: 0 for f in fields(ActuatorCounters)}
 
     # --- input -------------------------------------------------------------------------------
-    def on_frame(self, frame_id: int, value, counter: int, now_s: float) -> str | None:
+    def on_frame(
+        self, frame_id: int, value: DriverStatus | DriverFaults, counter: int, now_s: float
+    ) -> str | None:
         """One DRV frame that the codec found valid; returns the reason when it is dropped."""
-        t = us(now_s)
-        timed = isinstance(t, int)
+        u = us(now_s)
+        t = u if isinstance(u, int) else None  # None: no usable time, frames still counted
         last = self._last_valid_us.get(frame_id)
-        if timed and last is not None and t - last > self._timeout_us[frame_id]:
+        if t is not None and last is not None and t - last > self._timeout_us[frame_id]:
             self._tracker.forget(frame_id)  # after a loss the counter may have wrapped: re-synchronise
         st = self._tracker.update(frame_id, counter)
         if st is e2e.CounterStatus.REPEATED or st is e2e.CounterStatus.INVALID:
@@ -201,19 +205,19 @@ class ActuatorMonitor:
         if st is e2e.CounterStatus.SKIPPED:
             self._counts["rejected_frames"] += 1
             return SKIPPED_COUNTER
-        if timed:
+        if t is not None:
             self._last_valid_us[frame_id] = t
-        if frame_id == self._status_id:
+        if isinstance(value, DriverStatus):  # the codec gives DRV_Status frames this type
             self._counts["status_frames"] += 1
             self.last_status = value
-            if timed:
+            if t is not None:
                 self._on_status(value, t)
         else:
             self._counts["faults_frames"] += 1
             self.last_faults = value
             if value.command_timeout:
                 self._counts["command_timeouts"] += 1
-            if timed:
+            if t is not None:
                 self._on_faults(value, t)
         return None
 
@@ -222,6 +226,9 @@ class ActuatorMonitor:
 
     def _on_faults(self, v: DriverFaults, t: int) -> None:
         for k, ch in enumerate(self._channels):
+            if not (v.open_load[k] or v.short[k] or v.over_temp[k] or ch.over_temp):
+                ch.flags_now = set()  # a healthy channel: no bit, nothing to latch or recover
+                continue
             bits = {name for name, on in (("open_load", v.open_load[k]), ("short", v.short[k])) if on}
             for key in bits - ch.latched:
                 self._onset(key)
@@ -280,7 +287,8 @@ class ActuatorMonitor:
         """The measured current lies within the tolerance of the commands of the last lag window
         (the command in force at the window's start included, and at least the last LAG_COMMANDS).
         No command yet: nothing to judge."""
-        lo = hi = None
+        lo: float | None = None
+        hi: float | None = None
         start = t - self._lag_us
         n = 0
         for tc, cur in reversed(self._commands):
@@ -292,11 +300,11 @@ class ActuatorMonitor:
             n += 1
             if tc <= start and n >= LAG_COMMANDS:
                 break
-        if lo is None:
+        if lo is None or hi is None:
             return True
         return lo - self._tol_a - _EPS_A <= measured_a <= hi + self._tol_a + _EPS_A
 
-    def note_command(self, currents_a, now_s: float) -> None:
+    def note_command(self, currents_a: Sequence[float], now_s: float) -> None:
         """The currents the ECU commanded at ``now_s`` (the DMP_Command just built)."""
         t = us(now_s)
         if not isinstance(t, int):
@@ -324,16 +332,22 @@ class ActuatorMonitor:
             if lost and not self._lost:
                 self._onset("driver_lost")
             self._lost = lost
-        off = tuple(bool(ch.latched) or ch.over_temp for ch in self._channels)
-        return Verdict(off, self._lost or self._supply_fault or self._driver_fault)  # type: ignore[arg-type]
+        off = tuple([bool(ch.latched) or ch.over_temp for ch in self._channels])
+        failsafe = self._lost or self._supply_fault or self._driver_fault
+        v = self._verdict
+        if v is None or v.failsafe != failsafe or v.channel_off != off:  # a new verdict only on a change
+            v = self._verdict = Verdict(off, failsafe)  # type: ignore[arg-type]
+        return v
 
     # --- what the ECU reports ----------------------------------------------------------------
     def corner_fault(self, index: int) -> str | None:
         """CornerFault label (DBC value table) of the actuator fault holding a corner, or None."""
-        keys = self._channels[index].keys()
-        for key, label in CHANNEL_FAULTS:
-            if key in keys:
-                return label
+        ch = self._channels[index]
+        if ch.latched or ch.over_temp:  # the channel's keys() without building the set
+            latched, over_temp = ch.latched, ch.over_temp
+            for key, label in CHANNEL_FAULTS:
+                if key in latched or (over_temp and key == "over_temp"):
+                    return label
         if self._lost:
             return "DriverLost"
         if self._supply_fault:

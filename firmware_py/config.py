@@ -31,13 +31,17 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+from collections.abc import Iterator
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from can_dbc.codec import CORNERS
 
 from .laws import I_MAX_A, LAW_NAMES, LawGains
+
+if TYPE_CHECKING:
+    from can_dbc.codec import Matrix
 
 #: Input kinds of a corner sensor.
 INPUT_KINDS = ("velocity", "accel", "auto")
@@ -60,7 +64,7 @@ RECOVERY_FRAMES = 10
 #: Longest time spent in Startup waiting for every corner.
 STARTUP_TIMEOUT_S = 2.0
 #: Default corner frequency of the accelerometer integrator's high-pass filters.
-ACCEL_HIGHPASS_HZ = 0.1
+ACCEL_HIGHPASS_HZ = 0.02
 #: Dead bus (unusable without a break) after which `mr-ecu run` stops feeding the systemd
 #: watchdog, so that the service is restarted; and its bounds.
 DEAD_BUS_RESTART_S = 3.0
@@ -68,6 +72,21 @@ DEAD_BUS_RESTART_MIN_S, DEAD_BUS_RESTART_MAX_S = 0.1, 600.0
 #: Bounds that keep a configuration physically sensible.
 RATE_MIN_HZ, RATE_MAX_HZ = 1.0, 2000.0
 GAIN_EXPONENT_MAX = 10.0
+#: Bounds of the accelerometer bias time constant, s (shorter would eat the 1 Hz body motion).
+BIAS_TAU_MIN_S, BIAS_TAU_MAX_S = 0.5, 600.0
+#: Largest switching band of the laws (firmware_py.laws), m/s.
+SWITCH_BAND_MAX_MPS = 0.1
+
+
+#: Switch band of the laws in the deployed configuration (deploy/ecu.toml), m/s: chosen by
+#: benchmarks/sensors.py (docs/sensors.md). A bare EcuConfig() keeps LawGains' 0, the paper's Eq. 5
+#: exactly, as `mr-sim sil` and the report do unless told otherwise (--switch-band).
+ECU_SWITCH_BAND_MPS = 0.005
+
+
+def ecu_default_gains() -> LawGains:
+    """The gains of a bare EcuConfig(): LawGains() (Eq. 5 exactly)."""
+    return LawGains()
 
 
 #: Largest configuration file read (a TOML file of this project is a few hundred bytes).
@@ -88,7 +107,10 @@ def dbc_control_rate_hz() -> float:
     :meth:`EcuConfig.validate_for` checks the rate against the ECU's own matrix)."""
     from can_dbc.codec import default_matrix
 
-    return 1.0 / default_matrix().cycle_time_s("DMP_Command")
+    cycle_s = default_matrix().cycle_time_s("DMP_Command")
+    if not cycle_s:
+        raise ValueError("the CAN matrix gives DMP_Command no cycle time")
+    return 1.0 / cycle_s
 
 
 @dataclass(frozen=True)
@@ -125,7 +147,7 @@ class DiagConfig:
 @dataclass(frozen=True)
 class EcuConfig:
     law: str = "skyhook"
-    gains: LawGains = field(default_factory=LawGains)
+    gains: LawGains = field(default_factory=ecu_default_gains)
     control_rate_hz: float = field(default_factory=dbc_control_rate_hz)
     backup_margin_s: float = 0.0005  # timer back-up fires at period + margin after the last cycle
     #: a cycle's sensor frames must all be this recent to trigger it (None: half a period; 0: any age)
@@ -144,6 +166,13 @@ class EcuConfig:
     #: largest alive-counter step accepted (AUTOSAR's MaxDeltaCounter): 1 = every lost frame also
     #: costs the next one; 2 lets a frame after one lost frame through, and so on
     max_counter_jump: int = 1
+    # --- real sensors (docs/sensors.md) ---
+    #: time constant of the accelerometer bias estimate, s (None: 1/(2*pi*accel_highpass_hz))
+    accel_bias_tau_s: float | None = None
+    #: plausibility checks of the sensor values (range, rate, rigid-body residual; firmware_py.plausibility).
+    #: Off in the bare core (its tests feed synthetic, non-rigid corner values); on in the deployed
+    #: configuration (deploy/ecu.toml) and in the closed loop (mr-sim sil)
+    plausibility: bool = False
     bus: BusConfig = field(default_factory=BusConfig)
     #: allow a control rate other than the DBC's command cycle (a warning, see :meth:`validate_for`)
     rate_override: bool = False
@@ -195,7 +224,7 @@ class EcuConfig:
         the timeout, then at most one back-up timer cycle (period + margin) until the next cycle."""
         return self.sensor_timeout_ms + (self.period_us + self.backup_margin_us) / 1e3
 
-    def validate_for(self, matrix) -> tuple[str, ...]:
+    def validate_for(self, matrix: Matrix) -> tuple[str, ...]:
         """The checks that need the CAN matrix (``matrix``: the ``Matrix`` the ECU runs with).
         Raises :class:`ConfigError` naming the field; returns the warnings of allowed overrides."""
         errors, warnings = _check_matrix(self, matrix)
@@ -250,7 +279,10 @@ class EcuConfig:
             f"prefer = {q(self.auto_prefer)}",
             f"accel_highpass_hz = {self.accel_highpass_hz!r}",
             f"max_counter_jump = {self.max_counter_jump}",
+            f"plausibility = {'true' if self.plausibility else 'false'}",
         ]
+        if self.accel_bias_tau_s is not None:
+            lines.append(f"accel_bias_tau_s = {self.accel_bias_tau_s!r}")
         bus = [f"{k} = {q(v) if isinstance(v, str) else v}" for k, v in self.bus.kwargs().items()]
         bus.append(f"dead_restart_s = {self.bus.dead_restart_s!r}")
         lines += ["[bus]", *bus]
@@ -283,7 +315,15 @@ _SECTIONS = {
         "recovery_frames",
         "startup_timeout_s",
     },
-    "inputs": {"kind", "prefer", "accel_highpass_hz", "max_counter_jump", "corners"},
+    "inputs": {
+        "kind",
+        "prefer",
+        "accel_highpass_hz",
+        "max_counter_jump",
+        "corners",
+        "accel_bias_tau_s",
+        "plausibility",
+    },
     "bus": {"interface", "channel", "bitrate", "dead_restart_s"},
     "diag": {"state_dir", "secret_file", "serial_number"},
 }
@@ -380,7 +420,7 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
         out["bench_timing"] = _bool(saf["bench_timing"], "safety.bench_timing")
     gains = {g: _num(ctl[g], f"control.{g}") for g in _GAIN_NAMES if g in ctl}
     if gains:
-        out["gains"] = LawGains().replace(**gains)
+        out["gains"] = ecu_default_gains().replace(**gains)
     for key in ("failsafe_current_a", "startup_timeout_s", "sensor_timeout_ms", "intrusion_hold_ms"):
         if key in saf:
             out[key] = _num(saf[key], f"safety.{key}")
@@ -398,6 +438,10 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
         out["accel_highpass_hz"] = _num(inp["accel_highpass_hz"], "inputs.accel_highpass_hz")
     if "max_counter_jump" in inp:
         out["max_counter_jump"] = _int(inp["max_counter_jump"], "inputs.max_counter_jump")
+    if "accel_bias_tau_s" in inp:
+        out["accel_bias_tau_s"] = _num(inp["accel_bias_tau_s"], "inputs.accel_bias_tau_s")
+    if "plausibility" in inp:
+        out["plausibility"] = _bool(inp["plausibility"], "inputs.plausibility")
     out["bus"] = BusConfig(
         interface=_str(bus["interface"], "bus.interface") if "interface" in bus else None,
         channel=_channel(bus["channel"]) if "channel" in bus else None,
@@ -419,7 +463,9 @@ def _parse(data: dict[str, Any]) -> dict[str, Any]:
 # --- validation ------------------------------------------------------------------------------
 
 
-def _range(name: str, x: float, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False):
+def _range(
+    name: str, x: float, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False
+) -> str | None:
     if not isinstance(x, (int, float)) or isinstance(x, bool) or not math.isfinite(x):
         return f"{name}: must be a finite number, got {x!r}"
     if lo is not None and (x <= lo if lo_open else x < lo):
@@ -429,11 +475,11 @@ def _range(name: str, x: float, lo: float | None = None, hi: float | None = None
     return None
 
 
-def _flag(name: str, v: Any):
+def _flag(name: str, v: Any) -> str | None:
     return None if isinstance(v, bool) else f"{name}: must be true or false, got {v!r}"
 
 
-def _check(c: EcuConfig):
+def _check(c: EcuConfig) -> Iterator[str]:
     """Yield one message per invalid field (TOML names); the checks that need no CAN matrix."""
     if c.law not in LAW_NAMES:
         yield f"control.law: must be one of {', '.join(LAW_NAMES)}, got {c.law!r}"
@@ -496,6 +542,16 @@ def _check(c: EcuConfig):
     for corner, kind in zip(CORNERS, c.input_kinds):
         if kind not in INPUT_KINDS:
             yield f"inputs.corners.{corner}: must be one of {', '.join(INPUT_KINDS)}, got {kind!r}"
+    # --- real sensors ---
+    if c.accel_bias_tau_s is not None:
+        e = _range("inputs.accel_bias_tau_s", c.accel_bias_tau_s, BIAS_TAU_MIN_S, BIAS_TAU_MAX_S)
+        if e:
+            yield e
+    if not isinstance(c.plausibility, bool):
+        yield f"inputs.plausibility: must be true or false, got {c.plausibility!r}"
+    e = _range("control.switch_band_mps", g.switch_band_mps, 0.0, SWITCH_BAND_MAX_MPS)
+    if e:
+        yield e
     if c.auto_prefer not in ("velocity", "accel"):
         yield f"inputs.prefer: must be velocity or accel, got {c.auto_prefer!r}"
     e = _range("bus.dead_restart_s", c.bus.dead_restart_s, DEAD_BUS_RESTART_MIN_S, DEAD_BUS_RESTART_MAX_S)
@@ -524,17 +580,18 @@ _VELOCITY_SIGNALS = (("SNS_FL_Velocity", "BodyVelocity_mps"), ("SNS_FL_Velocity"
 SENSOR_MESSAGES = tuple(f"SNS_{c}_{k}" for c in CORNERS for k in ("Velocity", "Accel"))
 
 
-def law_probe_points(matrix) -> list[tuple[float, float]]:
+def law_probe_points(matrix: Matrix) -> list[tuple[float, float]]:
     """(v_body, v_wheel) pairs the law is evaluated at: every combination of each velocity
     signal's DBC minimum, maximum, zero and one LSB either side of zero."""
-    axes = []
+    axes: list[list[float]] = []
     for msg, sig in _VELOCITY_SIGNALS:
         s = matrix.signal(msg, sig)
-        axes.append(sorted({s.minimum, s.maximum, 0.0, s.scale, -s.scale}))
+        ends = {float(v) for v in (s.minimum, s.maximum) if v is not None}
+        axes.append(sorted(ends | {0.0, float(s.scale), -float(s.scale)}))
     return [(b, w) for b in axes[0] for w in axes[1]]
 
 
-def _law_output_error(c: EcuConfig, matrix) -> str | None:
+def _law_output_error(c: EcuConfig, matrix: Matrix) -> str | None:
     from .laws import law_function
 
     law = law_function(c.law)
@@ -554,7 +611,7 @@ def _law_output_error(c: EcuConfig, matrix) -> str | None:
     return None
 
 
-def _check_matrix(c: EcuConfig, matrix) -> tuple[list[str], list[str]]:
+def _check_matrix(c: EcuConfig, matrix: Matrix) -> tuple[list[str], list[str]]:
     """(errors, warnings) of the checks against the CAN matrix the ECU runs with."""
     errors: list[str] = []
     warnings: list[str] = []
@@ -580,7 +637,7 @@ def _check_matrix(c: EcuConfig, matrix) -> tuple[list[str], list[str]]:
             f"per cycle), got {c.slew_rate_a_per_s:g}"
         )
     i_max = matrix.signal("DMP_Command", "CurrentSetpointFL_A").maximum
-    if c.failsafe_current_a > i_max:
+    if i_max is not None and c.failsafe_current_a > i_max:
         errors.append(f"safety.failsafe_current_a: must be <= {i_max:g} (the DBC's setpoint maximum)")
     drv_s = matrix.rx_timeout_s("DMP_Command")
     sensor_cycles = [matrix.cycle_time_s(n) for n in SENSOR_MESSAGES]

@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
 from can_dbc import e2e
 from can_dbc.codec import (
@@ -39,10 +40,12 @@ from can_dbc.codec import (
     CornerAccel,
     CornerVelocity,
     DamperCommand,
+    DiagnosticRequest,
     EcuFaults,
     EcuStatus,
     FrameStatus,
     Matrix,
+    Quad,
     default_matrix,
 )
 
@@ -50,14 +53,24 @@ from . import trigger
 from . import validity as V
 from .actuator import ActuatorCounters, ActuatorMonitor, apply_verdict
 from .config import EcuConfig, to_us
+from .estimator import MAX_GAP_PERIODS, periods_between
 from .intrusion import SenderMonitor
 from .laws import law_function
 from .output import OutputLimits, setpoint_raw
+from .plausibility import IMPLAUSIBLE, PlausibilityMonitor
 from .states import LAW_CODES, EcuCounters, EcuState, TesterCommand, usable_sensor_status
+
+if TYPE_CHECKING:
+    import can
+
+    from .laws import Law, LawGains, Value
 
 __all__ = ["Ecu", "EcuCounters", "EcuState", "LAW_CODES", "TesterCommand"]
 
 #: Tester commands TST_Command may carry out: only towards safety (the others are refused).
+#: The counter outcomes that take a frame in (looked up once, not per frame).
+_COUNTER_OK = e2e.CounterStatus.OK
+_COUNTER_INITIAL = e2e.CounterStatus.INITIAL
 _TST_ALLOWED = frozenset((TesterCommand.NONE, TesterCommand.FORCE_FAILSAFE))
 
 
@@ -70,10 +83,20 @@ _BUS_FAULT_KEYS = {
 }
 
 
-def _bind(raw_law, gains):
+#: Rejection reason of a frame whose value fails the range or rate check (firmware_py.plausibility).
+IMPLAUSIBLE_VALUE = "implausible_value"
+
+
+def _body_wheel(value: CornerVelocity | CornerAccel) -> tuple[float, float]:
+    if isinstance(value, CornerVelocity):
+        return value.body_velocity_mps, value.wheel_velocity_mps
+    return value.body_accel_mps2, value.wheel_accel_mps2
+
+
+def _bind(raw_law: Law, gains: LawGains) -> Callable[[float, float], float]:
     """The raw (unclamped) law with its gains: the output stage clamps, exactly, in LSBs."""
 
-    def law(v_body_mps: float, v_wheel_mps: float) -> float:
+    def law(v_body_mps: float, v_wheel_mps: float) -> Value:
         return raw_law(v_body_mps, v_wheel_mps, gains)
 
     return law
@@ -118,6 +141,14 @@ class Ecu:
                 name = f"SNS_{CORNERS[c.index]}_{suffix}"
                 self._source_of_id[m.frame_id(name)] = (c, kind)
                 sensor_cycle_us[m.frame_id(name)] = to_us(m.cycle_time_s(name) or 0.0)
+        # sample period of each sensor frame, the accelerometer integrator's step per counter
+        # step: its DBC cycle time (the control period if the DBC gives none)
+        self._sample_us = {i: cyc or self._period_us for i, cyc in sensor_cycle_us.items()}
+        # sensors faster than the control rate: one cycle per control period, not one per burst
+        fastest_us = min(self._sample_us.values())
+        self._min_spacing_us = self._period_us - fastest_us // 2 if fastest_us < self._period_us else 0
+        self._plaus = PlausibilityMonitor(self._period_us) if cfg.plausibility else None
+        self._verdicts: tuple[str | None, ...] = (None,) * 4
         # after a silence as long as the sensor timeout the sender's counter may have wrapped
         self._tracker = e2e.CounterTracker(cfg.max_counter_jump, resync_after_us=self._timeout_us)
         # on a lockstep bench the plant, not the DBC cycle, paces the frames: no density evidence
@@ -181,7 +212,7 @@ class Ecu:
         self._ignored[reason] = self._ignored.get(reason, 0) + 1
 
     # --- input --------------------------------------------------------------------------------
-    def handle(self, msg, now: float) -> None:
+    def handle(self, msg: can.Message, now: float) -> None:
         """Check one received frame and take it in (or count why not). Never raises."""
         try:
             self._handle(msg, trigger.time_us(now))
@@ -190,12 +221,12 @@ class Ecu:
             self._fault_active = self._fault_latched = True
             self._fault_free_run = 0
 
-    def _handle(self, msg, now_us: int | None) -> None:
+    def _handle(self, msg: can.Message, now_us: int | None) -> None:
         dec = self.matrix.decode_message(msg)
         status = dec.status
         if status is not FrameStatus.OK:
             hit = (
-                self._source_of_id.get(getattr(msg, "arbitration_id", None))
+                self._source_of_id.get(getattr(msg, "arbitration_id", -1))
                 if status not in (FrameStatus.UNKNOWN_ID, FrameStatus.NOT_DATA)
                 else None
             )
@@ -216,20 +247,26 @@ class Ecu:
                 self._ignore(V.IGNORED_OTHER_KIND)
                 return
             st = self._tracker.update(frame_id, dec.counter, now_us)
-            counter_ok = st is e2e.CounterStatus.OK or st is e2e.CounterStatus.INITIAL
+            counter_ok = st is _COUNTER_OK or st is _COUNTER_INITIAL
             if not self._backlog and self._senders.observe(frame_id, now_us, counter_ok):  # before use
                 self._second_sender(corner, now_us)
                 if counter_ok:  # else counted under its counter's reason just below
                     self._reject(V.SECOND_SENDER, corner, src)
                     return
-            if not self._counter_ok(st, corner, src):
+            if not counter_ok and not self._counter_ok(st, corner, src):  # OK, INITIAL: nothing to count
                 return
             if value.sensor_status not in self._status_usable:
                 self._reject(V.SENSOR_NOT_OK, corner, src)
                 return
-            if value.sensor_status == self._status_saturated:
+            sat = value.sensor_status == self._status_saturated
+            if sat:
                 self._saturated += 1
-            self._accept(corner, src, value, now_us)
+            if self._plaus is not None and not self._plaus.check_sample(
+                corner.index, kind, *_body_wheel(value), now_us, sat
+            ):
+                self._reject(IMPLAUSIBLE_VALUE, corner, src)
+                return
+            self._accept(corner, src, value, now_us, dec.counter, self._sample_us[frame_id])
             self._input_counter = dec.counter
         elif frame_id in self._drv_ids:
             now_s = now_us / 1e6 if now_us is not None else math.nan  # the monitor's own clock rule
@@ -245,7 +282,9 @@ class Ecu:
         else:
             self._ignore(V.IGNORED_NOT_INPUT)
 
-    def _counter_ok(self, st: e2e.CounterStatus, corner, src, allow_skip: bool = False) -> bool:
+    def _counter_ok(
+        self, st: e2e.CounterStatus, corner: V.Corner | None, src: V.Source | None, allow_skip: bool = False
+    ) -> bool:
         if st is e2e.CounterStatus.REPEATED:
             self._reject(V.REPEATED_COUNTER, corner, src)
             return False
@@ -284,26 +323,52 @@ class Ecu:
             return True
         return now_us < until_us
 
-    def _accept(self, corner: V.Corner, src: V.Source, value, now_us: int | None) -> None:
+    def _accept(
+        self,
+        corner: V.Corner,
+        src: V.Source,
+        value: CornerVelocity | CornerAccel,
+        now_us: int | None,
+        counter: int,
+        sample_us: int,
+    ) -> None:
         if type(value) is CornerVelocity:
             src.body_mps = value.body_velocity_mps
             src.wheel_mps = value.wheel_velocity_mps
         elif type(value) is CornerAccel:
+            # integrate over the true interval: counter step x the frame's DBC cycle time
             eb, ew = src.est_body, src.est_wheel
-            if src.stale and src.good_run == 0:
+            assert eb is not None and ew is not None  # an accelerometer source has its estimators
+            dt_s = None
+            if src.stale and src.good_run == 0 or src.last_counter is None:
                 # cold start of the integrator: from the last velocity frame if there is one
                 vel = corner.sources.get("velocity")
-                known = vel is not None and vel.frames > 0
-                eb.seed(vel.body_mps if known else 0.0)
-                ew.seed(vel.wheel_mps if known else 0.0)
-            src.body_mps = eb.step(value.body_accel_mps2)
-            src.wheel_mps = ew.step(value.wheel_accel_mps2)
+                if vel is not None and vel.frames > 0:
+                    eb.seed(vel.body_mps)
+                    ew.seed(vel.wheel_mps)
+                else:
+                    eb.seed(0.0)
+                    ew.seed(0.0)
+            else:
+                last_us = src.last_sample_us
+                elapsed_us = None if last_us is None or now_us is None else now_us - last_us
+                n = periods_between(counter - src.last_counter, elapsed_us, sample_us)
+                if n > MAX_GAP_PERIODS:
+                    eb.seed(0.0)
+                    ew.seed(0.0)
+                else:
+                    dt_s = n * sample_us / 1e6
+            sat = value.sensor_status == self._status_saturated
+            src.body_mps = eb.step(value.body_accel_mps2, dt_s, saturated=sat)
+            src.wheel_mps = ew.step(value.wheel_accel_mps2, dt_s, saturated=sat)
+            src.last_counter = counter
+            src.last_sample_us = now_us
         src.fresh = True
         src.good_run += 1
         src.frames += 1
         src.last_valid_us = now_us  # None (no time): the next cycle's time
 
-    def _tester(self, req) -> None:
+    def _tester(self, req: DiagnosticRequest) -> None:
         """TST_Command is not authenticated (E2E P01 protects against faults, not against a
         sender): it may only move the ECU towards safety. ReleaseFailSafe and ResetCounters are
         refused and counted; the diagnostic interface calls :meth:`release_failsafe` and
@@ -352,6 +417,8 @@ class Ecu:
 
     def _take_config(self) -> None:
         cfg, self._next_config = self._next_config, None
+        if cfg is None:
+            return
         self.config = cfg
         self._law = _bind(law_function(cfg.law), cfg.gains)
         self.limits = OutputLimits.from_signal(
@@ -380,6 +447,7 @@ class Ecu:
             period_us=self._period_us,
             margin_us=self._margin_us,
             gather_window_us=self.config.gather_window_us,
+            min_spacing_us=self._min_spacing_us,
         )
 
     def timer_due(self, now: float) -> bool:
@@ -404,7 +472,7 @@ class Ecu:
             if duration_s > self.config.period_s:
                 self._overruns += 1
 
-    def tick(self, now: float) -> list:
+    def tick(self, now: float) -> list[can.Message]:
         """One control cycle at time ``now``: [DMP_Command] or [DMP_Command, ECU_Status]."""
         self._backlog = False  # frames read after this cycle are live again
         try:
@@ -417,7 +485,7 @@ class Ecu:
             self._raw = [self._fs_raw] * 4
             return [self._command_message(now)]
 
-    def _tick(self, now: float) -> list:
+    def _tick(self, now: float) -> list[can.Message]:
         if self._next_config is not None:
             self._take_config()
         cfg = self.config
@@ -448,6 +516,8 @@ class Ecu:
         self._second_ecu = self._held(until, now_us)
         if not self._second_ecu:
             self._second_ecu_until_us = None
+        if self._plaus is not None:
+            healthy -= self._plausibility(self._plaus)
         # state without the internal fault
         if self._forced or self._second_ecu:
             base = EcuState.FAILSAFE
@@ -471,11 +541,11 @@ class Ecu:
             fault = False
             law, lim, prev = self._law, self.limits, self._raw
             for c in self._corners:
-                s = c.active
-                if s is None:
+                a = c.active
+                if a is None:
                     continue
                 try:
-                    r = setpoint_raw(law(s.body_mps, s.wheel_mps), prev[c.index], lim)
+                    r = setpoint_raw(law(a.body_mps, a.wheel_mps), prev[c.index], lim)
                 except Exception:  # e.g. OverflowError from a power: an internal fault
                     r = None
                 if r is None:
@@ -498,30 +568,71 @@ class Ecu:
             raw[self._override[0]] = self._override[1]
         self._state = base
         self._raw = raw
-        self._actuator.note_command(self.setpoints_a, now)
-        out = [self._command_message(now)]
+        lsb = self.limits.lsb_a
+        currents = (raw[0] * lsb, raw[1] * lsb, raw[2] * lsb, raw[3] * lsb)  # setpoints_a, once for both uses
+        self._actuator.note_command(currents, now)
+        out = [self._command_message(now, currents)]
         if now_us is not None and self._status_due(now_us):
             out.append(self._status_message(now))
             out.append(self._faults_message(now))
         return out
+
+    def _plausibility(self, plaus: PlausibilityMonitor) -> int:
+        """This cycle's plausibility verdicts (firmware_py.plausibility); a flagged corner loses its
+        active source (fail-safe current). Returns how many healthy corners that took."""
+        values: list[tuple[str, float] | None] = []
+        for c in self._corners:
+            s = next((c.sources[k] for k in c.order if c.sources[k].usable), None)
+            values.append(None if s is None else (s.kind, s.body_mps))
+        self._verdicts = plaus.update(values)
+        for i in plaus.resumed:  # an accelerometer corner after saturation: from the other three
+            c = self._corners[i]
+            s = c.sources.get("accel")
+            v = plaus.rigid_value(i, values)
+            if (
+                s is not None
+                and s.est_body is not None
+                and v is not None
+                and values[i] == ("accel", s.body_mps)
+            ):
+                s.est_body.seed(v)
+                s.body_mps = v
+        removed = 0
+        for c, verdict in zip(self._corners, self._verdicts):
+            if verdict is not None:
+                c.invalid_since_status = True
+                if c.active is not None:
+                    c.active = None
+                    removed += 1
+        return removed
 
     def _status_due(self, now_us: int) -> bool:
         due, self._next_status_us = trigger.periodic_due(self._next_status_us, self._status_period_us, now_us)
         return due
 
     # --- output -------------------------------------------------------------------------------
-    def _command_message(self, now: float):
-        lsb = self.limits.lsb_a
-        cmd = DamperCommand(tuple(r * lsb for r in self._raw), int(self._state), self._input_counter)
+    def _command_message(self, now: float, currents: Quad | None = None) -> can.Message:
+        """DMP_Command of the current setpoints (``currents``: :attr:`setpoints_a`, when known)."""
+        if currents is None:
+            lsb = self.limits.lsb_a
+            raw = self._raw
+            currents = (raw[0] * lsb, raw[1] * lsb, raw[2] * lsb, raw[3] * lsb)
+        cmd = DamperCommand(currents, int(self._state), self._input_counter)
         msg = self.matrix.message_for(cmd, self._cmd_counter, now if now == now else 0.0)
         self._cmd_counter = e2e.next_counter(self._cmd_counter)
         return msg
 
-    def _status_message(self, now: float):
+    def _status_message(self, now: float) -> can.Message:
+        fl, fr, rl, rr = self._corners
         st = EcuStatus(
             int(self._state),
-            tuple(self._stale(c) for c in self._corners),
-            tuple(c.invalid_since_status for c in self._corners),
+            (self._stale(fl), self._stale(fr), self._stale(rl), self._stale(rr)),
+            (
+                fl.invalid_since_status,
+                fr.invalid_since_status,
+                rl.invalid_since_status,
+                rr.invalid_since_status,
+            ),
             LAW_CODES.get(self.config.law, 0),
             self._fault_active or self._fault_latched,
             self._forced,
@@ -543,14 +654,18 @@ class Ecu:
             return self._fault_code["SecondSender"]
         if self._stale(c):
             return self._fault_code["SensorLost"]
+        v = self._verdicts[c.index]
+        if v is not None:
+            return self._fault_code["SensorImplausible" if v == IMPLAUSIBLE else "SensorSaturated"]
         if c.active is None:
             return self._fault_code["SensorInvalid"]
         return self._fault_code["None"]
 
-    def _faults_message(self, now: float):
+    def _faults_message(self, now: float) -> can.Message:
+        a, b, c, d = (self._corner_fault(x) for x in self._corners)
         fl = EcuFaults(
             self._bus_state,
-            tuple(self._corner_fault(c) for c in self._corners),  # type: ignore[arg-type]
+            (a, b, c, d),
             self._second_ecu,
             self._actuator.any_fault,
             self._missed_cycles,
@@ -559,7 +674,7 @@ class Ecu:
         self._faults_counter = e2e.next_counter(self._faults_counter)
         return msg
 
-    def sends_id(self, frame_id) -> bool:
+    def sends_id(self, frame_id: int) -> bool:
         """``frame_id`` is one of the IDs this ECU sends (DMP_Command, ECU_Status, ECU_Faults). On
         a live bus a frame with one of them is another sender's (:meth:`handle` takes it as the
         fault ``second_ecu``); in a recorded log it is the recorded ECU's output, which a replay
@@ -589,10 +704,13 @@ class Ecu:
         out: set[str] = set()
         for c in self._corners:
             name = CORNERS[c.index]
+            v = self._verdicts[c.index]
             if c.intrusion_until_us is not None:
                 out.add(f"second_sender:{name}")
             elif self._stale(c):
                 out.add(f"sensor_lost:{name}")
+            elif v is not None:
+                out.add(f"sensor_{'implausible' if v == IMPLAUSIBLE else 'saturated'}:{name}")
             elif c.active is None and self._left_startup:
                 out.add(f"sensor_invalid:{name}")
         if self._fault_active:
@@ -620,6 +738,12 @@ class Ecu:
         return self._actuator.counters
 
     @property
+    def plausibility(self) -> PlausibilityMonitor | None:
+        """The plausibility monitor (firmware_py.plausibility; its ``counters`` and
+        ``residual_mps``), None when ``inputs.plausibility`` is off."""
+        return self._plaus
+
+    @property
     def missed_cycles(self) -> int:
         return self._missed_cycles
 
@@ -627,7 +751,7 @@ class Ecu:
     def bus_state(self) -> int:
         return self._bus_state
 
-    def shutdown(self, now: float) -> list:
+    def shutdown(self, now: float) -> list[can.Message]:
         """The last frame before stopping: DMP_Command at the fail-safe current, FailSafe mode."""
         self._state = EcuState.FAILSAFE
         self._raw = [self._fs_raw] * 4
@@ -644,7 +768,8 @@ class Ecu:
     @property
     def setpoints_a(self) -> tuple[float, float, float, float]:
         lsb = self.limits.lsb_a
-        return tuple(r * lsb for r in self._raw)  # type: ignore[return-value]
+        raw = self._raw
+        return (raw[0] * lsb, raw[1] * lsb, raw[2] * lsb, raw[3] * lsb)
 
     @property
     def setpoints_raw(self) -> tuple[int, int, int, int]:

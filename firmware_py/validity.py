@@ -19,10 +19,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
 from can_dbc.codec import FrameStatus
 
 from .estimator import VelocityEstimator
+
+if TYPE_CHECKING:
+    from .config import EcuConfig
 
 # Reasons a frame is dropped (keys of the rejected-frame counters).
 UNKNOWN_ID = "unknown_id"  # not a frame of the matrix, or an extended ID
@@ -82,9 +86,11 @@ class Source:
         "est_body",
         "est_wheel",
         "frames",
+        "last_counter",
+        "last_sample_us",
     )
 
-    def __init__(self, kind: str, estimator_args: tuple[float, float] | None) -> None:
+    def __init__(self, kind: str, estimator_args: tuple[float, float, float | None] | None) -> None:
         self.kind = kind
         self.fresh = False
         self.stale = True  # starts stale
@@ -95,6 +101,8 @@ class Source:
         self.body_mps = 0.0
         self.wheel_mps = 0.0
         self.frames = 0  # valid frames accepted
+        self.last_counter: int | None = None  # alive counter of the last sample integrated
+        self.last_sample_us: int | None = None  # arrival time of that sample (None: unknown)
         if estimator_args is not None:
             self.est_body: VelocityEstimator | None = VelocityEstimator(*estimator_args)
             self.est_wheel: VelocityEstimator | None = VelocityEstimator(*estimator_args)
@@ -187,14 +195,15 @@ class Corner:
         "intrusion_until_us",
     )
 
-    def __init__(self, index: int, input_kind: str, prefer: str, cfg) -> None:
+    def __init__(self, index: int, input_kind: str, prefer: str, cfg: EcuConfig) -> None:
         self.index = index
         self.input_kind = input_kind
+        self.order: tuple[str, ...]
         if input_kind == "auto":
             self.order = (prefer, "accel" if prefer == "velocity" else "velocity")
         else:
             self.order = (input_kind,)
-        est = (cfg.accel_highpass_hz, cfg.period_s)
+        est = (cfg.accel_highpass_hz, cfg.period_s, cfg.accel_bias_tau_s)
         self.sources = {k: Source(k, est if k == "accel" else None) for k in self.order}
         self.active: Source | None = None
         self.rejected: dict[str, int] = {}

@@ -82,6 +82,15 @@ METRIC_FACTS = (
         "closed-loop cycles and missed commands of the whole report",
     ),
     Fact(
+        "docs/performance.md",
+        r"runs (\d+) s of closed loop \(([\d,]+) lockstep cycles\)",
+        lambda m: (
+            f"{sum(c['cycles'] for c in m['cases'].values()) / m['setup']['rate_hz']:.0f}",
+            f"{sum(c['cycles'] for c in m['cases'].values()):,}",
+        ),
+        "the report's closed loop: simulated seconds and lockstep cycles",
+    ),
+    Fact(
         "docs/report.md",
         r"beyond 5 % of its peak until ([\d.]+) s, ([\d.]+) s after the onset against ([\d.]+) s passive",
         _pulse_f_t1,
@@ -125,6 +134,27 @@ def _cycle_budget() -> tuple[str, ...]:
 def _fast_loop() -> tuple[str, ...]:
     return f"{_load(500_000, 1000.0).load * 100:.0f}", f"{_load(1_000_000, 1000.0).load * 100:.0f}"
 
+
+def _arm64_selection() -> tuple[str, ...]:
+    """What scripts/arm64_tests.py selects for `make test-arm64` (files, deselected, left out)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("arm64_tests", ROOT / "scripts" / "arm64_tests.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    files, deselect, left_out = module.selection(ROOT / "tests")
+    return str(len(files)), str(len(deselect)), str(len(left_out))
+
+
+#: The arm64 test selection quoted in docs/deploy.md, from the test sources.
+SELECTION_FACTS = (
+    Fact(
+        "docs/deploy.md",
+        r"selection: (\d+) test files, (\d+) tests deselected, (\d+) modules left out",
+        lambda m: _arm64_selection(),
+        "the arm64 test selection (scripts/arm64_tests.py)",
+    ),
+)
 
 #: Figures quoted in prose, derived from the DBC.
 DBC_FACTS = (
@@ -352,6 +382,19 @@ def check_test_counts() -> list[str]:
     return problems
 
 
+# --- the speed figures' commands ------------------------------------------------------------
+
+
+def check_performance_commands() -> list[str]:
+    """Every benchmark and script that docs/performance.md quotes a figure from exists (the figures
+    themselves are the machine's: the doc gives the command, the date and the load)."""
+    text = (ROOT / "docs" / "performance.md").read_text()
+    named = sorted(set(re.findall(r"\b((?:benchmarks|scripts)/[\w.-]+)", text)))
+    missing = [p for p in named if not (ROOT / p).exists()]
+    print(f"  docs/performance.md: {len(named)} benchmarks and scripts named, {len(missing)} missing")
+    return [f"docs/performance.md names {p}, which does not exist" for p in missing]
+
+
 # --- main -------------------------------------------------------------------------------------
 
 
@@ -360,13 +403,13 @@ def fast_checks(metrics: dict[str, Any]) -> list[str]:
     print(
         f"  docs/report.md summary table against {METRICS.relative_to(ROOT)}: {'ok' if not problems else 'differs'}"
     )
-    for fact in (*METRIC_FACTS, *DBC_FACTS):
+    for fact in (*METRIC_FACTS, *DBC_FACTS, *SELECTION_FACTS):
         got = check_fact(fact, metrics)
         print(f"  {fact.doc}: {fact.what}: {'ok' if not got else 'differs'}")
         problems += got
     got = check_command_lines()
     print(f"  options on the docs' mr-sim/mr-ecu command lines exist: {'ok' if not got else 'differs'}")
-    return problems + got
+    return problems + got + check_performance_commands()
 
 
 def main(argv: list[str] | None = None) -> int:

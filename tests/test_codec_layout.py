@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
+import math
 import random
 
 import cantools
 import pytest
 
-from can_dbc import dbc_path
-from can_dbc.codec import default_matrix
+from can_dbc import dbc_path, e2e
+from can_dbc.codec import (
+    CornerAccel,
+    CornerVelocity,
+    DamperCommand,
+    DiagnosticRequest,
+    DriverFaults,
+    DriverStatus,
+    EcuFaults,
+    EcuStatus,
+    FrameStatus,
+    default_matrix,
+)
 from can_dbc.layout import compile_message
 
 DB = cantools.database.load_file(str(dbc_path()))
@@ -93,3 +105,191 @@ def test_decoded_values_are_ordinary_frozen_dataclasses_equal_to_the_constructed
         first = dataclasses.fields(got)[0].name
         with pytest.raises(dataclasses.FrozenInstanceError):
             setattr(got, first, None)
+
+
+# --- the generated frame path (E2E, ranges, typed value) against the codec's step-by-step path ---
+
+MATRIX = default_matrix()
+ENTRIES = sorted(MATRIX._by_name.values(), key=lambda e: e.name)
+
+
+def _general(entry):
+    """The same entry without its generated frame path: the codec's step-by-step decode/encode."""
+    return entry._replace(frame=None)
+
+
+def _random_frame(rng: random.Random, entry, crc_ok: bool) -> bytes:
+    payload = bytearray(rng.getrandbits(8) for _ in range(entry.length))
+    if crc_ok:
+        payload[1] = (payload[1] & 0xF0) | rng.randrange(16)  # counter 15 included
+        payload[0] = e2e.frame_crc(entry.data_id, payload, entry.id_crc)
+    return bytes(payload)
+
+
+def test_every_message_of_the_matrix_has_its_generated_frame_path():
+    assert [e.name for e in ENTRIES if e.frame is None] == []
+    # every value built in the generated decode, none through a signal dict
+    assert [e.name for e in ENTRIES if "_from_signals" in e.frame.decode.__code__.co_names] == []
+    assert [e.name for e in ENTRIES if e.frame.encode_value is None] == []
+
+
+@pytest.mark.parametrize("entry", ENTRIES, ids=lambda e: e.name)
+def test_the_generated_decode_gives_what_the_step_by_step_decode_gives(entry):
+    rng = random.Random(entry.data_id)
+    statuses = set()
+    for k in range(N_FRAMES):
+        payload = _random_frame(rng, entry, crc_ok=k % 4 != 0)
+        for data in (payload, bytearray(payload)):
+            got = MATRIX._decode(entry, data)
+            want = MATRIX._decode(_general(entry), data)
+            assert got == want
+            assert type(got.value) is type(want.value)
+            if want.value is not None:
+                assert repr(got.value) == repr(want.value)
+                assert hash(got.value) == hash(want.value)
+        statuses.add(want.status)
+    assert FrameStatus.OK in statuses and FrameStatus.BAD_CRC in statuses
+
+
+@pytest.mark.parametrize("entry", ENTRIES, ids=lambda e: e.name)
+def test_the_generated_encode_gives_the_step_by_step_payload_and_errors(entry):
+    msg = entry.message
+    rng = random.Random(entry.data_id + 7)
+    for _ in range(N_FRAMES):
+        values = {}
+        for s in msg.signals:
+            x = rng.uniform(s.minimum, s.maximum)
+            values[s.name] = (
+                rng.randint(int(s.minimum), int(s.maximum))
+                if s.conversion.scale == 1 and s.conversion.offset == 0
+                else x
+            )
+        counter = rng.randrange(40)
+        want = bytearray(entry.layout.pack(dict(values, Crc=0, AliveCounter=counter % e2e.COUNTER_MODULO)))
+        e2e.protect(want, entry.data_id, counter, entry.id_crc)
+        assert entry.frame.encode(dict(values), counter) == bytes(want)
+    for sig, lo, hi in entry.limits:  # each limit, on both sides, and NaN: the codec's own message
+        for bad in (lo - abs(lo) * 1e-6 - 1e-3, hi + abs(hi) * 1e-6 + 1e-3, math.nan):
+            values = {s.name: max(s.minimum, min(0, s.maximum)) for s in msg.signals}
+            values[sig] = bad
+            with pytest.raises(ValueError) as fast:
+                entry.frame.encode(dict(values), 0)
+            with pytest.raises(ValueError) as slow:
+                _step_by_step_encode(entry, dict(values), 0)
+            assert str(fast.value) == str(slow.value)
+            assert f"{entry.name}.{sig}" in str(fast.value)
+
+
+def _step_by_step_encode(entry, signals, counter):
+    """Matrix.encode's general path on a signal dict: limits, pack, E2E."""
+    signals["Crc"] = 0
+    signals["AliveCounter"] = counter % e2e.COUNTER_MODULO
+    for sig, lo, hi in entry.limits:
+        x = signals[sig]
+        if not lo <= x <= hi:
+            raise ValueError(f"{entry.name}.{sig} = {x!r} is outside [{lo}, {hi}]")
+    payload = bytearray(entry.layout.pack(signals))
+    e2e.protect(payload, entry.data_id, counter, entry.id_crc)
+    return bytes(payload)
+
+
+@pytest.mark.parametrize("length", [2, 3, 8, 12, 64])
+def test_the_unrolled_frame_crc_is_the_frame_crc(length):
+    crc = e2e.compile_frame_crc(length)
+    rng = random.Random(length)
+    for _ in range(200):
+        payload = bytes(rng.getrandbits(8) for _ in range(length))
+        id_crc = rng.getrandbits(8)
+        assert crc(payload, id_crc) == e2e.frame_crc(0, payload, id_crc)
+
+
+@pytest.mark.parametrize("length", [0, 1, 65])
+def test_an_unrolled_frame_crc_outside_2_to_64_bytes_is_refused(length):
+    with pytest.raises(ValueError, match="2..64 bytes"):
+        e2e.compile_frame_crc(length)
+
+
+def test_a_frame_of_another_type_than_bytes_decodes_as_its_bytes_or_is_a_bad_length():
+    entry = MATRIX._by_name["SNS_FL_Velocity"]
+    payload = _random_frame(random.Random(3), entry, crc_ok=True)
+    for data in (list(payload), memoryview(payload), tuple(payload)):
+        assert MATRIX._decode(entry, data) == MATRIX._decode(entry, payload)
+    for bad in (None, 3.5, [300] * 8, "abcdefgh"):
+        assert MATRIX._decode(entry, bad).status is FrameStatus.BAD_LENGTH
+
+
+def _hot_values(rng: random.Random):
+    """Typed values of the hot-path messages, inside and outside their ranges, odd shapes too."""
+    for _ in range(300):
+        c = rng.randrange(4)
+        yield CornerVelocity(c, rng.uniform(-3, 3), rng.uniform(-3, 3), rng.randrange(4))
+        yield CornerAccel(c, rng.uniform(-120, 120), rng.uniform(-400, 400), rng.randrange(4))
+        cur = tuple(rng.uniform(-0.1, 0.6) for _ in range(4))
+        yield DamperCommand(cur, rng.randrange(5), rng.choice((None, rng.randrange(15))))
+        yield DriverStatus(cur, rng.uniform(0, 30), rng.randrange(4))
+        b4 = tuple(rng.random() < 0.5 for _ in range(4))
+        yield DriverFaults(b4, b4[::-1], (b4[0],) * 4, rng.random() < 0.5)
+        yield EcuStatus(
+            rng.randrange(5),
+            b4,
+            b4[::-1],
+            rng.randrange(7),
+            b4[0],
+            b4[1],
+            rng.randrange(200_000),
+            rng.randrange(200_000),
+        )
+        yield EcuFaults(
+            rng.randrange(4), tuple(rng.randrange(12) for _ in range(4)), b4[2], b4[3], rng.randrange(200_000)
+        )
+        yield DiagnosticRequest(rng.randrange(-2, 300))
+    odd = [
+        CornerVelocity(-1, 0.1, 0.2),  # the general path reads CORNERS[-1]
+        CornerVelocity(True, 0.1, 0.2),
+        CornerVelocity(7, 0.1, 0.2),
+        CornerAccel(2, math.nan, 0.0),
+        CornerVelocity(0, math.inf, 0.0),
+        DamperCommand([0.1, 0.2, 0.3, 0.4], 1, 2),  # a list, not a tuple
+        DamperCommand((0.1, 0.2, 0.3), 1, 2),
+        DamperCommand((0.1, 0.2, 0.3, 0.4, 0.5), 1, 2),
+        DamperCommand((0.1, 0.2, 0.3, None), 1, 2),
+        DriverStatus((0.1, 0.2), 12.0, 1),
+        DriverStatus((0.1, 0.2, 0.3, 0.4), "12", 1),
+        DriverFaults((True,) * 3, (False,) * 4, (False,) * 4, False),
+        DriverFaults([True] * 4, (False,) * 4, (False,) * 4, 1),
+        EcuStatus(1, (False,) * 5, (False,) * 4, 0, False, False, 0, 0),
+        EcuStatus(1, (False,) * 4, (False,) * 4, 0, 2, False, -1, 70_000),
+        EcuFaults(3, (0, 1, 5, 99), True, False, 9),
+        EcuFaults(3, [0, 1, 5, 4], True, False, -3),
+        DiagnosticRequest(None),
+    ]
+    yield from odd
+
+
+def _outcome(fn, *args):
+    try:
+        return ("ok", fn(*args))
+    except Exception as exc:  # the error a caller sees: its type and text
+        return (type(exc).__name__, str(exc))
+
+
+def test_the_generated_encode_of_a_typed_value_gives_the_general_path_result_or_error():
+    assert set(MATRIX._value_encoders) == {
+        CornerVelocity,
+        CornerAccel,
+        DamperCommand,
+        DriverStatus,
+        DriverFaults,
+        EcuStatus,
+        EcuFaults,
+        DiagnosticRequest,
+    }
+    rng = random.Random(11)
+    seen = set()
+    for value in _hot_values(rng):
+        counter = rng.randrange(30)
+        got = _outcome(MATRIX.encode, value, counter)
+        want = _outcome(MATRIX._encode_general, value, counter)
+        assert got == want, value
+        seen.add(got[0])
+    assert seen >= {"ok", "ValueError"}

@@ -61,6 +61,19 @@ def test_the_bus_load_quoted_is_the_dbc_s(fact):
     assert problems and "is gone" not in problems[0], f"{fact.what}: a changed figure went unnoticed"
 
 
+def test_the_arm64_selection_quoted_is_what_the_selector_gives():
+    (fact,) = check_docs.SELECTION_FACTS
+    text = " ".join((ROOT / fact.doc).read_text().split())
+    assert check_docs.check_fact(fact, METRICS, text) == []
+    files, deselected, left_out = fact.values(METRICS)
+    quoted = f"{files} test files, {deselected} tests deselected, {left_out} modules left out"
+    stale = text.replace(
+        quoted, f"{files} test files, {int(deselected) + 1} tests deselected, {left_out} modules left out"
+    )
+    problems = check_docs.check_fact(fact, METRICS, stale)
+    assert problems and "is gone" not in problems[0], "a changed selection went unnoticed"
+
+
 def test_an_edited_summary_table_is_found():
     text = (ROOT / "docs" / "report.md").read_text()
     assert check_docs.check_summary(METRICS, text) == []
@@ -82,3 +95,16 @@ def test_an_option_the_command_line_does_not_have_is_found():
     assert problem == "bad.md: `mr-sim run` has no option --noise"
     (problem,) = check_docs.check_command_lines({"bad.md": "mr-ecu busload --rat 1000   # --comment"})
     assert "`mr-ecu busload` has no option --rat" in problem
+
+
+def test_a_benchmark_the_performance_doc_names_must_exist(tmp_path, monkeypatch):
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "benchmarks").mkdir()
+    (tmp_path / "benchmarks" / "here.py").write_text("")
+    (tmp_path / "docs" / "performance.md").write_text(
+        "    python benchmarks/here.py\n    python benchmarks/gone.py --base 07c7f5c\n"
+    )
+    monkeypatch.setattr(check_docs, "ROOT", tmp_path)
+    assert check_docs.check_performance_commands() == [
+        "docs/performance.md names benchmarks/gone.py, which does not exist"
+    ]

@@ -26,6 +26,7 @@ from can_dbc.codec import default_matrix
 from firmware_py import Ecu, EcuConfig
 from sim_plant.closedloop import sil
 from sim_plant.closedloop.node import COMMAND_TIMEOUT_S, DamperDriver, PlantNode, SensorModel
+from sim_plant.closedloop.vbus import LocalBus
 from sim_plant.offline.runner import step_grid
 from sim_plant.offline.spec import ControllerSpec
 from sim_plant.physics.params import ParamSet, default_params
@@ -53,7 +54,7 @@ def ecu_config_for(spec: ControllerSpec, rate_hz: float, base: EcuConfig | None 
 
     if spec.name == "passive":
         raise ValueError("--control passive needs no ECU: use `mr-sim run --control passive`")
-    cfg = base or EcuConfig()
+    cfg = base or EcuConfig(plausibility=True)  # as deployed (firmware_py/deploy/ecu.toml)
     # a simulated rate other than the DBC's command cycle is a bench setting: allowed explicitly
     other_rate = round(1e6 / float(rate_hz)) != round(1e6 / dbc_control_rate_hz())
     return cfg.replace(
@@ -200,10 +201,10 @@ def run_sil(
     if bus == "virtual":
         chan = channel or f"mr-sil-{uuid.uuid4().hex}"
         with (
-            can.Bus(interface="virtual", channel=chan) as plant_bus,
-            can.Bus(interface="virtual", channel=chan) as ecu_bus,
+            LocalBus(channel=chan) as plant_bus,
+            LocalBus(channel=chan) as ecu_bus,
         ):
-            ecu = Ecu(cfg)
+            ecu = Ecu(cfg, matrix=node.sensors.matrix)  # the sensors' cycle times (sensor_matrix)
             stats = sil.run(
                 node,
                 plant_bus,

@@ -69,6 +69,45 @@ class EmbeddedEcu:
             self.bus.send(frame)
 
 
+def _run_free(node, bus, ecu: EmbeddedEcu, n_cycles: int, period: float, on_cycle, send, take, stats) -> None:
+    """Free-running sensors: each corner samples and sends on its own schedule (rate and phase of
+    its :class:`SensorModel`); the plant is integrated from one sample time to the next, the ECU
+    is served after each sample and its command applies from then on (the driver holds it).
+    Control cycles of ``period`` still pace ``on_cycle`` and the missed-command count."""
+    dt = node.plant.dt_s
+    steps_per_cycle = int(round(period / dt))
+    sched = node.sensors.sample_steps(dt, n_cycles * steps_per_cycle)
+    i = 0
+    for k in range(n_cycles):
+        if on_cycle is not None:
+            on_cycle(k)
+        end = (k + 1) * steps_per_cycle
+        got = False
+        while i < len(sched) and sched[i][0] < end:
+            step, corners = sched[i]
+            i += 1
+            here = node.step_index()
+            if step > here:
+                send(node.advance((step - here) * dt), node.t_s)
+            t_s = node.t_s
+            while (msg := bus.recv(0)) is not None:  # nothing left over: the ECU is served below
+                take(msg, t_s)
+            send(node.sensor_frames(corners), t_s)
+            ecu.serve(t_s)
+            while (msg := bus.recv(0)) is not None:
+                got = take(msg, t_s) or got
+        here = node.step_index()
+        if end > here:
+            t_s = node.t_s
+            ecu.serve(t_s)
+            while (msg := bus.recv(0)) is not None:
+                got = take(msg, t_s) or got
+            send(node.advance((end - here) * dt), t_s)
+        if not got:
+            stats.missed_commands += 1
+        stats.cycles += 1
+
+
 class _Recorder:
     """Every frame the plant side sends or receives, to a python-can Logger (lossless)."""
 
@@ -120,20 +159,28 @@ def run(
         raise ValueError(f"pace must be one of {', '.join(PACINGS)}, got {pace!r}")
     if pace == "realtime" and ecu is not None:
         raise ValueError("realtime pacing needs an ECU on the bus (external), not an embedded one")
+    free = getattr(node.sensors.model, "free_running", False)
+    if free and ecu is None:
+        raise ValueError("free-running sensors (own rate or phase) need the embedded ECU")
     period = 1.0 / rate_hz
     n_cycles = int(round(duration_s * rate_hz))
     stats = SilStats()
     rec = _Recorder(log_path)
-    keep = bus_filter or (lambda msgs, t, rx: msgs)
+    keep = bus_filter
+    logged = rec.logger is not None
+    handle, send_frame = node.handle, bus.send
     t_wall0 = clock()
 
     def take(msg: can.Message, t_s: float) -> bool:
         """One frame received by the plant side; True when it was a valid command."""
         stats.frames_received += 1
-        rec(msg, t_s, True)
+        if logged:
+            rec(msg, t_s, True)
+        if keep is None:
+            return handle(msg)
         ok = False
         for m in keep([msg], t_s, True):
-            ok = node.handle(m) or ok
+            ok = handle(m) or ok
         return ok
 
     def answered(echo_ok=(NO_ECHO,)) -> bool:
@@ -142,12 +189,16 @@ def run(
         return echo == node.sensors.last_counter or echo in echo_ok
 
     def send(msgs, t_s: float) -> None:
-        for m in keep(msgs, t_s, False):
-            bus.send(m)
+        for m in msgs if keep is None else keep(msgs, t_s, False):
+            send_frame(m)
             stats.frames_sent += 1
-            rec(m, t_s, False)
+            if logged:
+                rec(m, t_s, False)
 
     try:
+        if free:
+            _run_free(node, bus, ecu, n_cycles, period, on_cycle, send, take, stats)
+            return stats
         for k in range(n_cycles):
             if on_cycle is not None:
                 on_cycle(k)
