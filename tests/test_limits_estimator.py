@@ -1,5 +1,6 @@
-"""The accelerometer integrator: its stated frequency response is the filter's own, exactly;
-bad construction arguments name themselves; a seed that is not finite starts from rest."""
+"""The accelerometer integrator: its stated frequency response is the filter's own, exactly (once
+past the bias's running-mean start); bad construction arguments name themselves; a seed that is
+not finite starts from rest; a seed keeps the bias estimate."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ def impulse_response(fc: float, period_s: float, n: int) -> list[float]:
     """Output of the filter for one unit sample (after a zero sample, so that the first sample
     is averaged like every other one)."""
     est = VelocityEstimator(fc, period_s)
+    est.bias_samples, est.bias_time_s = 1, est.bias_tau_s  # past the running-mean start: stationary
     est.step(0.0)
     return [est.step(1.0)] + [est.step(0.0) for _ in range(n)]
 
@@ -39,11 +41,11 @@ def test_error_against_the_ideal_integrator_is_gain_and_phase_of_the_ratio():
     assert lead_deg > 0  # the high-passes lead
 
 
-def test_velocity_is_the_difference_of_the_two_states():
+def test_velocity_is_the_integrator_state():
     est = VelocityEstimator(FC, T)
     for a in (1.0, 2.0, -0.5):
         v = est.step(a)
-        assert v == est.velocity_mps == est.x1 - est.x2
+        assert v == est.velocity_mps == est.v
 
 
 def test_the_first_sample_is_held_then_samples_are_averaged():
@@ -63,17 +65,23 @@ def test_the_first_sample_is_held_then_samples_are_averaged():
 def test_a_seed_that_is_not_finite_starts_from_rest(bad):
     est = VelocityEstimator(FC, T)
     est.step(3.0)
+    bias = est.bias_mps2
+    assert bias != 0.0
     est.seed(bad)
-    assert (est.x1, est.x2, est.velocity_mps, est.last_accel_mps2) == (0.0, 0.0, 0.0, None)
+    assert (est.v, est.velocity_mps, est.last_accel_mps2) == (0.0, 0.0, None)
+    assert est.bias_mps2 == bias  # the bias estimate is kept
 
 
 @pytest.mark.parametrize("v", [-0.4, 0.0, 0.25])
 def test_a_seed_sets_the_estimate_and_forgets_the_last_sample(v):
     est = VelocityEstimator(FC, T)
     est.step(3.0)
+    est.step(3.5)
+    bias = est.bias_mps2
+    assert bias != 0.0
     est.seed(v)
     assert est.velocity_mps == pytest.approx(v) and est.last_accel_mps2 is None
-    assert (est.x1, est.x2) == (pytest.approx(-v), pytest.approx(-2 * v))
+    assert est.bias_mps2 == bias and est.last_saturated is False
 
 
 @pytest.mark.parametrize(
