@@ -1,6 +1,7 @@
 # Two entry points for a fresh machine with Python 3.11:
 #   make demo   - set up .venv and run the closed-loop demo and the MR-versus-passive report
 #   make test   - set up .venv and run the whole test suite (vcan tests inside a vcan-capable kernel)
+#   make mutation - mutation testing of the ECU's decision logic (kill rate, at least 95 %)
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
@@ -9,7 +10,7 @@ STAMP  := $(VENV)/.installed
 # strict, sim_plant with the settings of pyproject.toml.
 TYPECHECK ?= can_dbc firmware_py sim_plant
 
-.PHONY: demo test test-fast lint typecheck bench docs-check clean
+.PHONY: demo test test-fast lint typecheck bench docs-check mutation clean
 
 $(STAMP): pyproject.toml
 	@echo "Setting up $(VENV): pip install -e '.[sim,dev]' (numpy, scipy, numba, matplotlib, test tools);"
@@ -49,8 +50,14 @@ test-fast: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
+# Mutation testing of the ECU's decision modules (list: [tool.mutmut] in pyproject.toml): prints the
+# kill rate per module and its wall time; fails under 95 % or on a survivor not in
+# tests/mutation/equivalent.txt.
+mutation: $(STAMP)
+	$(BIN)/python scripts/mutation.py
+
 clean:
-	rm -rf $(VENV) report build dist *.egg-info run.csv sil.csv bus.log .mypy_cache .ruff_cache
+	rm -rf $(VENV) report build dist *.egg-info run.csv sil.csv bus.log .mypy_cache .ruff_cache mutants
 
 # The gateway install: wheels for an offline install on WHEEL_ARCH (the gateway's `uname -m`:
 # aarch64, armv7l or x86_64) in wheelhouse/WHEEL_ARCH/; the offline install, the gateway check and
