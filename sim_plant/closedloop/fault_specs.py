@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Any
 
 from can_dbc import e2e
 
@@ -249,6 +250,14 @@ class _ChannelFault(DriverFault):
     def _validate_driver(self):
         _check(self.corner is not None, f"{type(self).__name__} needs a corner (0..3)")
 
+    @property
+    def channel(self) -> int:
+        """The corner whose output stage fails (always given: checked at construction)."""
+        corner = self.corner
+        if corner is None:  # not reached: _validate_driver refuses it
+            raise ValueError(f"{type(self).__name__} needs a corner (0..3)")
+        return corner
+
 
 @dataclass(frozen=True)
 class OpenLoad(_ChannelFault):
@@ -348,7 +357,7 @@ def parse_fault(text: str) -> FaultSpec:
     kind = kind.strip().lower()
     _check(kind in _KINDS, f"fault {text!r}: unknown kind {kind!r} (one of {', '.join(_KINDS)})")
     cls, keys = _KINDS[kind]
-    kw = {}
+    kw: dict[str, Any] = {}  # field -> parsed value; the spec's own checks judge it
     for item in (a.strip() for a in args.split(",")):
         if not item:
             continue
@@ -356,10 +365,10 @@ def parse_fault(text: str) -> FaultSpec:
         key = key.strip().lower()
         _check(bool(eq) and val.strip() != "", f"fault {text!r}: {item!r} is not key=value")
         field = keys.get(key) or _COMMON.get(key)
-        _check(
-            field is not None,
-            f"fault {text!r}: unknown key {key!r} for {kind} (keys: {', '.join(list(keys) + list(_COMMON))})",
-        )
+        if field is None:
+            raise ValueError(
+                f"fault {text!r}: unknown key {key!r} for {kind} (keys: {', '.join(list(keys) + list(_COMMON))})"
+            )
         _check(field not in kw, f"fault {text!r}: key {key!r} given twice")
         kw[field] = _value(field, val.strip(), f"fault {text!r}, {key}")
     try:
