@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import can
 
@@ -104,7 +105,8 @@ class _Stage:
     __slots__ = ("spec", "rng", "state", "names")
 
     def __init__(self, spec: FaultSpec, rng: random.Random, names: frozenset[str] | None):
-        self.spec, self.rng, self.state, self.names = spec, rng, {}, names
+        self.spec, self.rng, self.names = spec, rng, names
+        self.state: dict[str, Any] = {}  # per kind: what the fault keeps between frames
 
 
 class FaultInjector:
@@ -199,23 +201,25 @@ class FaultInjector:
             st = self._stages[i]
             if not st.spec.active(t_s):
                 continue
-            kind = type(st.spec)
-            if kind in (Babbler, ErrorFrames):
+            spec = st.spec
+            kind = type(spec)
+            # no kind below has subclasses: isinstance is the exact-type test
+            if isinstance(spec, (Babbler, ErrorFrames)):
                 if direction == "tx" and new_cycle:
-                    msgs = self._inject(st, t_s) + msgs
+                    msgs = self._inject(st, spec, t_s) + msgs
                 continue
-            if kind is Reorder:
-                msgs = self._reorder(st, msgs, direction)
+            if isinstance(spec, Reorder):
+                msgs = self._reorder(st, spec, msgs, direction)
                 continue
             out = []
             for m in msgs:
                 if not self._targets(st, m, direction):
                     out.append(m)
-                elif kind is Delay:
-                    if st.spec.delay_s <= _EPS_S:
+                elif isinstance(spec, Delay):
+                    if spec.delay_s <= _EPS_S:
                         out.append(m)
                     else:
-                        self._queue.append((t_s + st.spec.delay_s, self._order, direction, i, m))
+                        self._queue.append((t_s + spec.delay_s, self._order, direction, i, m))
                         self._order += 1
                         self.counters.delayed += 1
                 else:
@@ -225,11 +229,11 @@ class FaultInjector:
             msgs = out
         return msgs
 
-    def _inject(self, st: _Stage, t_s: float) -> list[can.Message]:
-        acc = st.state.get("acc", 0.0) + st.spec.rate_per_cycle
+    def _inject(self, st: _Stage, spec: Babbler | ErrorFrames, t_s: float) -> list[can.Message]:
+        acc = st.state.get("acc", 0.0) + spec.rate_per_cycle
         n = int(acc + 1e-9)
         st.state["acc"] = acc - n
-        if isinstance(st.spec, ErrorFrames):
+        if isinstance(spec, ErrorFrames):
             self.counters.error_frames += n
             return [
                 can.Message(timestamp=t_s, is_error_frame=True, arbitration_id=0, dlc=0, data=b"")
@@ -239,14 +243,14 @@ class FaultInjector:
         return [
             can.Message(
                 timestamp=t_s,
-                arbitration_id=st.spec.frame_id,
+                arbitration_id=spec.frame_id,
                 is_extended_id=False,
-                data=st.rng.randbytes(st.spec.dlc),
+                data=st.rng.randbytes(spec.dlc),
             )
             for _ in range(n)
         ]
 
-    def _reorder(self, st: _Stage, msgs, direction) -> list[can.Message]:
+    def _reorder(self, st: _Stage, spec: Reorder, msgs, direction) -> list[can.Message]:
         out = []
         for m in msgs:
             held = st.state.get(direction)
@@ -254,7 +258,7 @@ class FaultInjector:
                 out += [m, held]
                 st.state[direction] = None
                 self.counters.reordered += 1
-            elif self._targets(st, m, direction) and st.rng.random() < st.spec.probability:
+            elif self._targets(st, m, direction) and st.rng.random() < spec.probability:
                 st.state[direction] = m
             else:
                 out.append(m)
