@@ -196,7 +196,7 @@ def run(
                 rec(m, t_s, False)
 
     try:
-        if free:
+        if free and ecu is not None:  # free-running without an ECU was refused above
             _run_free(node, bus, ecu, n_cycles, period, on_cycle, send, take, stats)
             return stats
         for k in range(n_cycles):
