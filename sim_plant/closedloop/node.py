@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import random
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import can
@@ -39,6 +40,7 @@ from sim_plant.closedloop.fault_specs import (
 
 #: Channel faults that switch the coil current off, and the DRV_Faults bit each sets.
 _CHANNEL_OFF = {OpenLoad: "open_load", ShortCircuit: "short", OverTemp: "over_temp"}
+_CHANNEL_OFF_KINDS = tuple(_CHANNEL_OFF)  # none of them has subclasses: isinstance is the exact test
 
 _M = default_matrix()
 #: SensorStatus and DriverState values, from the DBC's value tables.
@@ -52,6 +54,32 @@ DRIVER_FAULT = _M.value_of("DRV_Status", "DriverState", "Fault")
 
 #: InputCounterEcho of an ECU that has accepted no sensor frame yet (the DBC's NoInput value).
 NO_ECHO = _M.no_input_counter
+
+
+def _limit(matrix: Matrix, message: str, signal: str, which: str) -> float:
+    """The signal's ``minimum`` or ``maximum`` in the DBC; a one-line error when the DBC gives none."""
+    x = getattr(matrix.signal(message, signal), which)
+    if x is None:
+        raise ValueError(f"the DBC gives {message}.{signal} no {which}: the plant needs its range")
+    return x
+
+
+def _cycle_time(matrix: Matrix, message: str) -> float:
+    """The message's cycle time in the DBC (s); a one-line error when the DBC gives none."""
+    t_s = matrix.cycle_time_s(message)
+    if t_s is None:
+        raise ValueError(
+            f"the DBC gives {message} no cycle time (GenMsgCycleTime): the driver sends it cyclically"
+        )
+    return t_s
+
+
+def _clamp4(values: Iterable[float], hi: float) -> tuple[float, float, float, float]:
+    """Four values limited to [0, ``hi``] (a ValueError when there are not four)."""
+    fl, fr, rl, rr = (min(max(i, 0.0), hi) for i in values)
+    return (fl, fr, rl, rr)
+
+
 #: Command timeout of the driver: the DBC's MrRxTimeoutTime of DMP_Command.
 _rx_timeout_s = _M.rx_timeout_s("DMP_Command")
 if _rx_timeout_s is None:  # pragma: no cover - the project's DBC has it (tests/test_dbc_facts.py)
@@ -162,13 +190,13 @@ class SensorNode:
         self._counter = [0, 0, 0, 0]
         self.last_counter: int | None = None  # alive counter of the last frame sent
         self.frames_sent = [0, 0, 0, 0]
-        self._limits = {}
+        self._limits: dict[str, tuple[tuple[float, float], ...]] = {}
         for kind, msg, sigs in (
             ("velocity", "SNS_FL_Velocity", ("BodyVelocity_mps", "WheelVelocity_mps")),
             ("accel", "SNS_FL_Accel", ("BodyAccel_mps2", "WheelAccel_mps2")),
         ):
             self._limits[kind] = tuple(
-                (self.matrix.signal(msg, s).minimum, self.matrix.signal(msg, s).maximum) for s in sigs
+                (_limit(self.matrix, msg, s, "minimum"), _limit(self.matrix, msg, s, "maximum")) for s in sigs
             )
         self._ok = self.matrix.value_of("SNS_FL_Accel", "SensorStatus", "Ok")
         self._sat = self.matrix.value_of("SNS_FL_Accel", "SensorStatus", "Saturated")
@@ -181,7 +209,8 @@ class SensorNode:
             b = m.velocity_bias_mps
         else:
             b = m.accel_bias_mps2 + m.accel_bias_drift_mps2_per_s * t_s
-        return tuple(b * s for s in self._sign[corner])  # type: ignore[return-value]
+        s_body, s_wheel = self._sign[corner]
+        return (b * s_body, b * s_wheel)
 
     def _measure(self, kind: str, corner: int, body: float, wheel: float, t_s: float):
         m = self.model
@@ -278,13 +307,16 @@ class DamperDriver:
         self._cmd_id = self.matrix.frame_id("DMP_Command")
         # after a silence of the command timeout, re-synchronise on the counter (it may have wrapped)
         self._counters = e2e.CounterTracker(resync_after_us=round(command_timeout_s * 1e6))
-        self._i_max_a = self.matrix.signal("DMP_Command", "CurrentSetpointFL_A").maximum
-        self._coil_max_a = self.matrix.signal("DRV_Status", "CoilCurrentFL_A").maximum
+        self._i_max_a = _limit(self.matrix, "DMP_Command", "CurrentSetpointFL_A", "maximum")
+        self._coil_max_a = _limit(self.matrix, "DRV_Status", "CoilCurrentFL_A", "maximum")
+        self._cycle_s = {name: _cycle_time(self.matrix, name) for name in ("DRV_Status", "DRV_Faults")}
         self._setpoints = (0.0, 0.0, 0.0, 0.0)
         self._last_valid_s: float | None = None
         self._timed_out = True
         self.last_mode = 0
-        self.last_echo = self.matrix.no_input_counter  # InputCounterEcho of the last valid command
+        self.last_echo: int | None = (
+            self.matrix.no_input_counter
+        )  # InputCounterEcho of the last valid command
         self.counters = DriverCounters()
         self._tx_counter = {"DRV_Status": 0, "DRV_Faults": 0}
         self._next_tx = {"DRV_Status": 0.0, "DRV_Faults": 0.0}
@@ -307,7 +339,7 @@ class DamperDriver:
         if cs is e2e.CounterStatus.SKIPPED:  # commands were lost; this one is fresh and valid
             self.counters.lost += 1
         cmd: DamperCommand = d.value
-        self._setpoints = tuple(min(max(i, 0.0), self._i_max_a) for i in cmd.currents_a)
+        self._setpoints = _clamp4(cmd.currents_a, self._i_max_a)
         self.last_mode = cmd.mode
         self.last_echo = cmd.input_counter
         self._last_valid_s = now_s
@@ -341,25 +373,26 @@ class DamperDriver:
         for k, f in self.active_faults(now_s):
             if isinstance(f, DriverStateFault):
                 cur = [0.0] * 4
-            elif type(f) in _CHANNEL_OFF:
-                cur[f.corner] = 0.0
+            elif isinstance(f, _CHANNEL_OFF_KINDS):
+                cur[f.channel] = 0.0
             elif isinstance(f, CurrentStuck):
                 live.add(k)
                 held = (
-                    f.amps if f.amps is not None else self._stuck_at.setdefault(k, self._last_coil[f.corner])
+                    f.amps if f.amps is not None else self._stuck_at.setdefault(k, self._last_coil[f.channel])
                 )
-                cur[f.corner] = held
+                cur[f.channel] = held
         for k in [k for k in self._stuck_at if k not in live]:
             del self._stuck_at[k]  # a later window of the same fault holds its own value
-        self._last_coil = tuple(cur)
-        return self._last_coil  # type: ignore[return-value]
+        fl, fr, rl, rr = cur
+        self._last_coil = (fl, fr, rl, rr)
+        return self._last_coil
 
     def _fault_bits(self, now_s: float):
         bits = {"open_load": [False] * 4, "short": [False] * 4, "over_temp": [False] * 4}
         volts, failed = self.supply_voltage_v, False
         for _, f in self.active_faults(now_s):
-            if type(f) in _CHANNEL_OFF:
-                bits[_CHANNEL_OFF[type(f)]][f.corner] = True
+            if isinstance(f, _CHANNEL_OFF_KINDS):
+                bits[_CHANNEL_OFF[type(f)]][f.channel] = True
             elif isinstance(f, SupplyVoltage):
                 volts = f.volts
             elif isinstance(f, DriverStateFault):
@@ -376,12 +409,13 @@ class DamperDriver:
             return out
         bits, volts, failed = self._fault_bits(now_s)
         for name in due:
-            self._next_tx[name] = now_s + self.matrix.cycle_time_s(name)
+            self._next_tx[name] = now_s + self._cycle_s[name]
             if name == "DRV_Status":
                 cur = coil_currents_a if coil_currents_a is not None else self.coil_currents(now_s)
-                cur = tuple(min(max(float(i), 0.0), self._coil_max_a) for i in cur)
                 state = DRIVER_FAULT if failed else DRIVER_TIMEOUT if timeout else DRIVER_ACTIVE
-                value = DriverStatus(cur, round(volts, 1), state)
+                value: DriverStatus | DriverFaults = DriverStatus(
+                    _clamp4((float(i) for i in cur), self._coil_max_a), round(volts, 1), state
+                )
             else:
                 value = DriverFaults(
                     tuple(bits["open_load"]), tuple(bits["short"]), tuple(bits["over_temp"]), timeout
