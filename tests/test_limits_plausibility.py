@@ -349,7 +349,7 @@ def test_a_saturation_renewed_within_its_hold_is_one_episode_and_after_it_a_new_
     assert mon.counters.saturated_episodes == 1
     for _ in range(hold):
         assert mon.update(quiet)[0] == P.SATURATED
-    mon.note_saturated(0)  # the hold ended in this cycle: a new episode
+    mon.note_saturated(0)  # all cycles of the renewed hold have passed: a new episode
     assert mon.counters.saturated_episodes == 2
     assert mon.update(quiet)[0] == P.SATURATED
 
