@@ -26,7 +26,8 @@ from can_dbc.codec import (
 if TYPE_CHECKING:
     from .core import Ecu
 
-Quad = Sequence[float]
+#: per-corner values, indexed by corner (any sequence; codec.Quad is the frames' exact 4-tuple)
+PerCorner = Sequence[float]
 _ZERO4 = (0.0, 0.0, 0.0, 0.0)
 
 
@@ -56,8 +57,8 @@ class SensorFeed:
 
     def velocity_frames(
         self,
-        body_mps: Quad = _ZERO4,
-        wheel_mps: Quad = _ZERO4,
+        body_mps: PerCorner = _ZERO4,
+        wheel_mps: PerCorner = _ZERO4,
         t: float = 0.0,
         corners: Iterable[int] = range(4),
     ) -> list[can.Message]:
@@ -88,8 +89,8 @@ class SensorFeed:
         ecu: Ecu,
         cycles: int,
         t0: float = 0.0,
-        body_mps: Quad = _ZERO4,
-        wheel_mps: Quad = _ZERO4,
+        body_mps: PerCorner = _ZERO4,
+        wheel_mps: PerCorner = _ZERO4,
         corners: Iterable[int] = range(4),
         driver: bool = True,
     ) -> tuple[float, list[can.Message]]:
