@@ -195,3 +195,15 @@ def test_a_bias_time_constant_that_is_not_positive_and_finite_is_refused(tau):
 
 def test_the_smallest_positive_bias_time_constant_is_accepted():
     assert VelocityEstimator(FC, T, bias_tau_s=5e-324).bias_tau_s == 5e-324
+
+
+def test_past_one_over_the_corner_the_design_leak_holds_even_before_tau():
+    dt = 0.125
+    fc = exact_corner(4 * dt)
+    est = started(1.0, fc, 5, dt)  # the mean spans 0.625 s < tau, but 0.625 * wc = 1.25 > 1
+    assert est.bias_time_s < est.bias_tau_s and est.bias_time_s * est._wc > 1.0
+    wc = est._wc
+    p = math.exp(-wc * dt)
+    a_mean = 0.5 * (est.last_accel_mps2 + 2.0)
+    expected = p * est.v + (1.0 - p) / wc * (a_mean - est.bias_mps2)
+    assert est.step(2.0, dt) == expected
