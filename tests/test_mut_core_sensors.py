@@ -299,3 +299,16 @@ def test_after_the_clock_went_back_the_minimum_spacing_counts_from_the_late_cycl
     for c in range(4):
         ecu.handle(feed.velocity(c, 0.1, 0.0, t_next), t_next)
     assert ecu.cycle_due(t_next)
+
+
+def test_without_fast_sensors_a_complete_burst_right_after_a_cycle_runs_the_next_one():
+    """No sensor faster than the control rate: no minimum spacing at all (0, not 1 us)."""
+    ecu, feed = Ecu(EcuConfig()), SensorFeed()
+    assert ecu._min_spacing_us == 0
+    for c in range(4):
+        ecu.handle(feed.velocity(c, 0.1, 0.0, 1.0), 1.0)
+    assert ecu.cycle_due(1.0)
+    ecu.tick(1.0)
+    for c in range(4):
+        ecu.handle(feed.velocity(c, 0.1, 0.0, 1.0), 1.0)
+    assert ecu.cycle_due(1.0)
