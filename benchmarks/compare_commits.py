@@ -63,6 +63,10 @@ def figures(run: dict) -> dict[str, float]:
             if f"cpu_{q}_us" in r:
                 out[f"ECU cycle {kind} CPU {q}, decodes"] = r[f"cpu_{q}_us"] / unit
         out[f"ECU cycle {kind} alloc peak, B"] = r["alloc_peak_bytes_per_cycle_p50"]
+    for kind, r in run.get("ecu_driver_offset", {}).items():  # a tree whose driver model has offsets
+        for q in ("p50", "p99", "p999"):
+            out[f"ECU {kind} CPU {q}, driver at offsets"] = r[f"cpu_{q}_us"] / unit
+        out[f"ECU {kind} CPU max, driver at offsets"] = r["cpu_max_us"] / unit
     if "sil" in run:
         out["closed loop, sim s / wall s"] = run["sil"]["sim_per_wall"]
         if "sim_per_cpu" in run["sil"]:
@@ -97,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"{'figure':<40} {'base':>10} {'head':>10} {'head/base':>10}")
     for name in runs["head"][0]:
-        b = statistics.median(r[name] for r in runs["base"] if name in r)
+        in_base = [r[name] for r in runs["base"] if name in r]
+        b = statistics.median(in_base) if in_base else float("nan")  # nan: the base has no such figure
         h = statistics.median(r[name] for r in runs["head"])
         print(f"{name:<40} {b:>10.2f} {h:>10.2f} {h / b if b else float('nan'):>10.2f}")
     return 0

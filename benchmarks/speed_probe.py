@@ -8,7 +8,9 @@ Measures, in this order and in the same process:
 - the codec's own steps: a sensor frame's decode and the command's encode into a ``can.Message``;
 - the ECU cycle (``Ecu.handle`` of the cycle's four sensor frames, and of a healthy damper
   driver's DRV_Status / DRV_Faults when due, + ``Ecu.tick``: law, output stage, DMP_Command
-  encoded, ECU_Status when due) with velocity and with accelerometer corners:
+  encoded, ECU_Status and ECU_Faults when due) with velocity and with accelerometer corners, twice:
+  with every DRV frame first due in the ECU's first cycle (so every 50th cycle takes all periodic
+  frames at once: the worst case), and with the driver on its own clock (``DRIVER_FIRST_S``):
   p50, p99, p99.9 and max, also in units of the cantools decode, by the wall clock and by the
   thread's CPU time (which leaves out the time the process waited for a core); bytes allocated per cycle
   (tracemalloc: the net growth over a run, and the peak of one cycle's allocations);
@@ -99,30 +101,47 @@ def _rows(cycles: int, kind: str) -> list[list]:
     return rows
 
 
-def _with_driver(rows: list[list], make) -> list[list]:
+#: The driver on its own clock: the first DRV_Status 2 cycles and the first DRV_Faults 31 cycles
+#: after the ECU's first cycle, each then at its DBC cycle time (10 and 100 ms). Neither then
+#: comes in the cycle of ECU_Status and ECU_Faults (every 50th from the first), nor with the other.
+DRIVER_FIRST_S = {"DRV_Status": 0.004, "DRV_Faults": 0.062}
+
+
+def _with_driver(rows: list[list], make, first_s: dict[str, float] | None = None) -> list[list] | None:
     """The rows with a healthy damper driver's frames (DRV_Status, DRV_Faults at their cycle
-    times), so that the ECU runs its law rather than sitting in fail-safe for want of a driver;
-    a tree without an actuator monitor gets the rows as they are."""
+    times, all from the first cycle, or from ``first_s``), so that the ECU runs its law rather
+    than sitting in fail-safe for want of a driver; a tree without an actuator monitor gets the
+    rows as they are, one whose driver model has no offsets None when ``first_s`` is given."""
     try:
         from firmware_py.testing import with_driver
     except ImportError:
-        return rows
-    return with_driver(rows, make(), 0.002)
+        return rows if first_s is None else None
+    if first_s is None:
+        return with_driver(rows, make(), 0.002)
+    try:
+        return with_driver(rows, make(), 0.002, first_s)
+    except TypeError:  # a tree before the driver offsets
+        return None
 
 
-def ecu_cycles(cycles: int, kind: str) -> dict:
+def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) -> dict | None:
+    """The ECU cycle's figures; ``first_s``: the driver's frames at offsets (None: every DRV
+    frame due in the first cycle, so that every 50th cycle takes all periodic frames at once).
+    None when this tree's driver model has no offsets."""
     from firmware_py import Ecu, EcuConfig
 
     def make():
         return Ecu(EcuConfig(input_kinds=(kind,) * 4))
 
-    warm = _with_driver(_rows(2000, kind), make)
+    warm = _with_driver(_rows(2000, kind), make, first_s)
+    rows = _with_driver(_rows(cycles, kind), make, first_s)
+    if warm is None or rows is None:
+        return None
     ecu = make()
     for k, row in enumerate(warm):
         for msg in row:
             ecu.handle(msg, k * 0.002)
         ecu.tick(k * 0.002)
-    rows = _with_driver(_rows(cycles, kind), make)
     ecu = make()
     gc.collect()
     gc.freeze()  # as `mr-ecu run` does after start-up
@@ -300,6 +319,9 @@ def main(argv: list[str] | None = None) -> int:
         "cantools_decode_us": unit,
         "ecu": {k: ecu_cycles(args.cycles, k) for k in ("velocity", "accel")},
     }
+    offset = {k: ecu_cycles(args.cycles, k, DRIVER_FIRST_S) for k in ("velocity", "accel")}
+    if all(offset.values()):
+        out["ecu_driver_offset"] = offset
     out["codec"] = codec_us()
     out["cantools_decode_us_after"] = cantools_decode_us()
     if not args.no_sil:
@@ -314,9 +336,11 @@ def main(argv: list[str] | None = None) -> int:
         f"codec: a sensor frame's decode {cod['sensor_decode_us'] / unit:.2f} decodes, "
         f"the command's message_for {cod['command_encode_us'] / unit:.2f} decodes"
     )
-    for kind, r in out["ecu"].items():
+    ecu_runs = [("", r) for r in out["ecu"].items()]
+    ecu_runs += [(" (driver at offsets)", r) for r in out.get("ecu_driver_offset", {}).items()]
+    for how, (kind, r) in ecu_runs:
         print(
-            f"ECU cycle, {kind}: p50 {r['p50_us']:.1f} us = {r['p50_us'] / unit:.1f} decodes, "
+            f"ECU cycle, {kind}{how}: p50 {r['p50_us']:.1f} us = {r['p50_us'] / unit:.1f} decodes, "
             f"p99 {r['p99_us']:.1f} us = {r['p99_us'] / unit:.1f}, p99.9 {r['p999_us']:.1f} us, "
             f"max {r['max_us']:.0f} us; CPU time p50 {r['cpu_p50_us'] / unit:.1f} decodes, "
             f"p99 {r['cpu_p99_us'] / unit:.1f}, p99.9 {r['cpu_p999_us'] / unit:.1f}, max {r['cpu_max_us'] / unit:.1f}; "
