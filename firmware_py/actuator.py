@@ -368,7 +368,12 @@ class ActuatorMonitor:
     @property
     def any_fault(self) -> bool:
         """The DriverFault flag of ECU_Faults: the driver reports a fault, or its frames are lost."""
-        return bool(self.fault_keys())
+        if self._supply_fault or self._driver_fault or self._lost:  # fault_keys() not empty, unbuilt
+            return True
+        for ch in self._channels:
+            if ch.latched or ch.over_temp:
+                return True
+        return False
 
     @property
     def counters(self) -> ActuatorCounters:

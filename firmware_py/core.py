@@ -684,15 +684,16 @@ class Ecu:
         return self._fault_code["None"]
 
     def _faults_message(self, now: float) -> can.Message:
-        a, b, c, d = (self._corner_fault(x) for x in self._corners)
-        fl = EcuFaults(
+        fault = self._corner_fault
+        fl, fr, rl, rr = self._corners
+        value = EcuFaults(
             self._bus_state,
-            (a, b, c, d),
+            (fault(fl), fault(fr), fault(rl), fault(rr)),
             self._second_ecu,
             self._actuator.any_fault,
             self._missed_cycles,
         )
-        msg = self.matrix.message_for(fl, self._faults_counter, now)
+        msg = self.matrix.message_for(value, self._faults_counter, now)
         self._faults_counter = e2e.next_counter(self._faults_counter)
         return msg
 
@@ -781,7 +782,10 @@ class Ecu:
 
     # --- read-only state ----------------------------------------------------------------------
     def _stale(self, c: V.Corner) -> bool:
-        return all(s.stale for s in c.sources.values())
+        for s in c.sources.values():  # all(...) without a generator: once per corner and report
+            if not s.stale:
+                return False
+        return True
 
     @property
     def state(self) -> EcuState:

@@ -31,3 +31,16 @@ def test_every_combination_of_channel_faults_gives_the_first_in_order(lost, supp
                 ch.latched, ch.over_temp = set(latched), over_temp
                 assert mon.corner_fault(2) == _expected(ch.keys(), lost, supply), (latched, over_temp)
                 assert mon.corner_fault(1) == _expected(set(), lost, supply)
+
+
+@pytest.mark.parametrize("lost,supply,driver", list(itertools.product((False, True), repeat=3)))
+def test_any_fault_is_set_exactly_when_some_fault_key_is_present(lost, supply, driver):
+    mon = ActuatorMonitor(default_matrix())
+    mon._lost, mon._supply_fault, mon._driver_fault = lost, supply, driver
+    for corner in range(4):
+        for latched, over_temp in ((set(), False), ({"short"}, False), (set(), True)):
+            ch = mon._channels[corner]
+            ch.latched, ch.over_temp = set(latched), over_temp
+            assert mon.any_fault is bool(mon.fault_keys()), (corner, latched, over_temp)
+            assert mon.any_fault is (lost or supply or driver or bool(latched) or over_temp)
+            ch.latched, ch.over_temp = set(), False
