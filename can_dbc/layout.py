@@ -190,7 +190,7 @@ def compile_frame_codec(
     range of each signal in ``rx_limits`` (with the codec's 1e-9 tolerance), then the typed value:
     built directly from ``value`` = (constructor, field -> expression over ``{SignalName}``) when
     given, else ``from_signals(name, signals)``. Returns ``decoded(status, value, counter, name)``
-    with the same status, in the same order of checks, as the codec's general path.
+    (a named tuple class, or any callable taking those four) with the same status, in the same order of checks, as the codec's general path.
     ``encode(signals, counter)``: the alive counter and a zero CRC into the signals, every signal
     of ``limits`` checked against its range (the same error text), pack, then the CRC.
     ``e2e_fields``: (CRC signal, counter signal, CRC byte, counter byte, counter mask, invalid
@@ -253,7 +253,13 @@ def compile_frame_codec(
         de.append(
             "    obj = _from_signals(_NAME, {" + ", ".join(f"{s!r}: {v}" for s, v in phys.items()) + "})"
         )
-    de.append("    return _Decoded(_OK, obj, counter, _NAME)")
+    if isinstance(decoded, type) and issubclass(decoded, tuple) and hasattr(decoded, "_fields"):
+        # a named tuple (the codec's Decoded) built the way its own __new__ builds it, one Python
+        # call less per frame
+        env["_tuple_new"] = tuple.__new__
+        de.append("    return _tuple_new(_Decoded, (_OK, obj, counter, _NAME))")
+    else:
+        de.append("    return _Decoded(_OK, obj, counter, _NAME)")
     en = [
         "def encode(values, counter):",
         f"    values[{crc_sig!r}] = 0",
