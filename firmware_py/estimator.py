@@ -133,12 +133,15 @@ class VelocityEstimator:
         dt = self.period_s if dt_s is None else dt_s
         if not (dt > 0 and math.isfinite(dt)):
             dt = self.period_s
-        p, g, kb = self._coefficients(dt)
+        coef = self._coef.get(dt)  # the cache _coefficients keeps, read without a call
+        p, g, kb = coef if coef is not None else self._coefficients(dt)
         p_int = p
-        if 0.0 < self.bias_time_s < self.bias_tau_s and self.bias_time_s * self._wc < 1.0:
+        # the state read once into locals (two signals per corner, every sample)
+        t_b, tau_b = self.bias_time_s, self.bias_tau_s
+        if 0.0 < t_b < tau_b and t_b * self._wc < 1.0:
             # start: what is integrated with the young bias estimate is forgotten at the running
             # mean's own rate, 1/(time it spans); a seeded velocity still fades at wc
-            wl = 1.0 / self.bias_time_s
+            wl = 1.0 / t_b
             p_int = math.exp(-wl * dt)
             g = (1.0 - p_int) / wl
         prev = self.last_accel_mps2
@@ -146,24 +149,30 @@ class VelocityEstimator:
         self.last_accel_mps2 = accel_mps2
         clipped = saturated or self.last_saturated
         self.last_saturated = saturated
-        if self.bias_samples == 0 and not saturated:
-            self.bias_mps2 = accel_mps2  # the first sample is the best guess there is
+        n_b = self.bias_samples
+        bias = self.bias_mps2
+        if n_b == 0 and not saturated:
+            bias = accel_mps2  # the first sample is the best guess there is
         # the interval's input with the bias known before this sample
-        v_seed = p * self._v_seed
-        self.v = v_seed + p_int * (self.v - self._v_seed) + g * (a_mean - self.bias_mps2)
+        seed_before = self._v_seed
+        v_seed = p * seed_before
+        v = v_seed + p_int * (self.v - seed_before) + g * (a_mean - bias)
+        self.v = v
         self._v_seed = v_seed
         if not clipped:
             # bias: the time average of the interval means until tau_b of samples, then an EMA
             # with time constant tau_b (weights by time, so lost frames do not skew it)
-            self.bias_samples += self.bias_samples < (1 << 30)
-            if self.bias_time_s < self.bias_tau_s:
-                self.bias_time_s += dt
-                w = dt / self.bias_time_s
+            self.bias_samples = n_b + (n_b < (1 << 30))
+            if t_b < tau_b:
+                t_b += dt
+                self.bias_time_s = t_b
+                w = dt / t_b
                 w = w if w > kb else kb
             else:
                 w = kb
-            self.bias_mps2 += w * (a_mean - self.bias_mps2)
-        return self.v
+            bias += w * (a_mean - bias)
+        self.bias_mps2 = bias
+        return v
 
     def seed(self, velocity_mps: float) -> None:
         """Restart the integrator from a known velocity (bumpless switch from a velocity sensor,
