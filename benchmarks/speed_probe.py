@@ -107,27 +107,50 @@ def _rows(cycles: int, kind: str) -> list[list]:
 DRIVER_FIRST_S = {"DRV_Status": 0.004, "DRV_Faults": 0.062}
 
 
-def _with_driver(rows: list[list], make, first_s: dict[str, float] | None = None) -> list[list] | None:
-    """The rows with a healthy damper driver's frames (DRV_Status, DRV_Faults at their cycle
-    times, all from the first cycle, or from ``first_s``), so that the ECU runs its law rather
-    than sitting in fail-safe for want of a driver; a tree without an actuator monitor gets the
-    rows as they are, one whose driver model has no offsets None when ``first_s`` is given."""
+def _with_driver(rows: list[list], make, first_s: dict[str, float] | None = None) -> list[list]:
+    """The rows with a healthy damper driver's frames, so that the ECU runs its law rather than
+    sitting in fail-safe for want of a driver: DRV_Status and DRV_Faults at their cycle times,
+    all first due in the first cycle (the tree's ``with_driver``), or each first at its time in
+    ``first_s`` (built here, so that a tree before this model is measured the same way); a tree
+    without an actuator monitor gets the rows as they are."""
     try:
-        from firmware_py.testing import with_driver
+        from firmware_py.testing import SensorFeed, with_driver
     except ImportError:
-        return rows if first_s is None else None
+        return rows
     if first_s is None:
         return with_driver(rows, make(), 0.002)
-    try:
-        return with_driver(rows, make(), 0.002, first_s)
-    except TypeError:  # a tree before the driver offsets
-        return None
+    from can_dbc.codec import DriverFaults, DriverStatus
+
+    ecu = make()
+    feed = SensorFeed(ecu.matrix)
+    cycle_s = {name: ecu.matrix.cycle_time_s(name) for name in ("DRV_Status", "DRV_Faults")}
+    due = dict(first_s)
+    ok = (False, False, False, False)
+    out = []
+    for k, row in enumerate(rows):  # as with_driver does, each DRV frame from its own first time
+        now = k * 0.002
+        for msg in row:
+            ecu.handle(msg, now)
+        drv = []
+        for name in ("DRV_Status", "DRV_Faults"):
+            if now + 1e-9 < due[name]:
+                continue
+            due[name] = now + cycle_s[name]
+            if name == "DRV_Status":
+                a, b, c, d = ecu.setpoints_a
+                drv.append(feed.message(DriverStatus((a, b, c, d), 12.0, 1), now))
+            else:
+                drv.append(feed.message(DriverFaults(ok, ok, ok, False), now))
+        for msg in drv:
+            ecu.handle(msg, now)
+        ecu.tick(now)
+        out.append(list(row) + drv)
+    return out
 
 
-def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) -> dict | None:
+def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) -> dict:
     """The ECU cycle's figures; ``first_s``: the driver's frames at offsets (None: every DRV
-    frame due in the first cycle, so that every 50th cycle takes all periodic frames at once).
-    None when this tree's driver model has no offsets."""
+    frame due in the first cycle, so that every 50th cycle takes all periodic frames at once)."""
     from firmware_py import Ecu, EcuConfig
 
     def make():
@@ -135,8 +158,6 @@ def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) 
 
     warm = _with_driver(_rows(2000, kind), make, first_s)
     rows = _with_driver(_rows(cycles, kind), make, first_s)
-    if warm is None or rows is None:
-        return None
     ecu = make()
     for k, row in enumerate(warm):
         for msg in row:
@@ -319,9 +340,7 @@ def main(argv: list[str] | None = None) -> int:
         "cantools_decode_us": unit,
         "ecu": {k: ecu_cycles(args.cycles, k) for k in ("velocity", "accel")},
     }
-    offset = {k: ecu_cycles(args.cycles, k, DRIVER_FIRST_S) for k in ("velocity", "accel")}
-    if all(offset.values()):
-        out["ecu_driver_offset"] = offset
+    out["ecu_driver_offset"] = {k: ecu_cycles(args.cycles, k, DRIVER_FIRST_S) for k in ("velocity", "accel")}
     out["codec"] = codec_us()
     out["cantools_decode_us_after"] = cantools_decode_us()
     if not args.no_sil:

@@ -7,7 +7,7 @@ feed.drive(ecu, cycles=20)   # steady frames on every corner and a healthy drive
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
 import can
@@ -64,18 +64,13 @@ class SensorFeed:
     ) -> list[can.Message]:
         return [self.velocity(c, body_mps[c], wheel_mps[c], t) for c in corners]
 
-    def driver_frames(
-        self, ecu: Ecu, t: float, first_s: Mapping[str, float] | None = None
-    ) -> list[can.Message]:
+    def driver_frames(self, ecu: Ecu, t: float) -> list[can.Message]:
         """A healthy damper driver's frames due at ``t`` (DRV_Status and DRV_Faults at their DBC
-        cycle times, from the first call, or from ``first_s[name]`` for the names it gives: a
-        driver whose frames are sent at their own offsets): the ECU's last setpoints as the
-        measured currents, 12 V, state Active, no fault bits."""
+        cycle times, from the first call): the ECU's last setpoints as the measured currents, 12 V,
+        state Active, no fault bits."""
         out = []
         for name in ("DRV_Status", "DRV_Faults"):
             due = self._driver_due.get(name)
-            if due is None and first_s is not None:
-                due = first_s.get(name)
             if due is not None and t + 1e-9 < due:
                 continue
             self._driver_due[name] = t + (self.matrix.cycle_time_s(name) or 0.0)
@@ -115,24 +110,18 @@ class SensorFeed:
         return t, out
 
 
-def with_driver(
-    rows: Iterable[Iterable[can.Message]],
-    ecu: Ecu,
-    period_s: float,
-    first_s: Mapping[str, float] | None = None,
-) -> list[list[can.Message]]:
+def with_driver(rows: Iterable[Iterable[can.Message]], ecu: Ecu, period_s: float) -> list[list[can.Message]]:
     """Per-cycle frame lists ``rows`` (cycle k at ``k * period_s``) with a healthy driver's frames
     added, their measured currents the commands ``ecu`` sends for these very rows (``ecu`` is run
     over them once). Replayed to a fresh ECU of the same configuration, the rows give the same
-    commands: a benchmark can time them without building frames in the timed loop. ``first_s``:
-    the time of each DRV frame's first sending (:meth:`SensorFeed.driver_frames`)."""
+    commands: a benchmark can time them without building frames in the timed loop."""
     feed = SensorFeed(ecu.matrix)
     out = []
     for k, row in enumerate(rows):
         now = k * period_s
         for msg in row:
             ecu.handle(msg, now)
-        drv = feed.driver_frames(ecu, now, first_s)
+        drv = feed.driver_frames(ecu, now)
         for msg in drv:
             ecu.handle(msg, now)
         ecu.tick(now)
