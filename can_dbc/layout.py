@@ -13,6 +13,7 @@ multiplexed signals) is left to cantools: :func:`compile_message` returns None f
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -114,12 +115,28 @@ def _unpack_lines(rows: tuple[SignalLayout, ...]) -> tuple[list[str], list[str]]
     return lines, exprs
 
 
+def _known_raw(r: SignalLayout, lo: float, hi: float) -> tuple[int, int] | None:
+    """The raw values a physical value within [lo, hi] can give (round, and the linear
+    conversion with a positive scale, are monotonic), None when that is not known here."""
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return None
+    if r.to_raw is round:
+        return round(lo), round(hi)
+    if r.kind == "linear" and r.scale > 0:
+        return round((lo - r.offset) / r.scale), round((hi - r.offset) / r.scale)
+    return None
+
+
 def _pack_lines(
-    rows: tuple[SignalLayout, ...], env: dict[str, Any], src: dict[str, str] | None = None
+    rows: tuple[SignalLayout, ...],
+    env: dict[str, Any],
+    src: dict[str, str] | None = None,
+    known: dict[str, tuple[int, int]] | None = None,
 ) -> list[str]:
     """Lines that build ``raw`` from the dict ``values`` (physical values), or from the
-    expressions ``src`` gives per signal, each raw value checked against its bits; the
-    conversions it needs go into ``env``."""
+    expressions ``src`` gives per signal, each raw value checked against its bits, unless
+    ``known`` gives the signal a raw range within them (a check made before the pack that
+    already bounds it: that check could never fail); the conversions it needs go into ``env``."""
     pk = ["    raw = 0"]
     for k, r in enumerate(rows):
         x = src[r.name] if src is not None else f"values[{r.name!r}]"
@@ -131,11 +148,13 @@ def _pack_lines(
             pk.append(f"    v = round(({x} - {r.offset!r}) / {r.scale!r})")
         else:
             pk.append(f"    v = _to_raw{k}({x})")
-        pk.append(f"    if not {lo} <= v <= {hi}:")
-        pk.append(
-            f"        raise ValueError({r.name!r} + ': raw value ' + str(v) + "
-            f"' does not fit in its {r.mask.bit_length()} bits')"
-        )
+        bounds = None if known is None else known.get(r.name)
+        if bounds is None or not lo <= bounds[0] <= bounds[1] <= hi:
+            pk.append(f"    if not {lo} <= v <= {hi}:")
+            pk.append(
+                f"        raise ValueError({r.name!r} + ': raw value ' + str(v) + "
+                f"' does not fit in its {r.mask.bit_length()} bits')"
+            )
         pk.append(f"    raw |= (v & {r.mask}) << {r.start}" if r.sign_bit else f"    raw |= v << {r.start}")
     return pk
 
@@ -275,7 +294,11 @@ def compile_frame_codec(
         f"    payload = raw.to_bytes({layout.length}, 'little')",
         f"    return (raw | (_crc(payload, {id_crc}) << {8 * crc_byte})).to_bytes({layout.length}, 'little')",
     ]
-    en += _pack_lines(rows, env) + tail
+    # raw ranges the checks above already bound: the range limits, the zero CRC, the counter
+    known = {sig: b for sig, lo, hi in limits if (b := _known_raw(by_name[sig], lo, hi)) is not None}
+    known[crc_sig] = (0, 0)
+    known[ctr_sig] = (0, ctr_mod)  # round(counter % ctr_mod): ctr_mod at most, for a float counter
+    en += _pack_lines(rows, env, known=known) + tail
     ev: list[str] = []
     if value_in is not None and set(value_in[1]) | {crc_sig, ctr_sig} == set(by_name):
         pre, exprs_in = value_in
@@ -289,6 +312,6 @@ def compile_frame_codec(
                 f"        raise ValueError({name + '.' + sig!r} + ' = ' + repr({local[sig]}) + "
                 f"{f' is outside [{lo}, {hi}]'!r})"
             )
-        ev += _pack_lines(rows, env, local) + tail
+        ev += _pack_lines(rows, env, local, known) + tail
     _compile(de + [""] + en + ev, f"<frame codec of {name}>", env)
     return FrameCodec(env["decode"], env["encode"], env.get("encode_value"))
