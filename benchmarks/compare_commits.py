@@ -57,16 +57,18 @@ def figures(run: dict) -> dict[str, float]:
         out["sensor frame decode, decodes"] = run["codec"]["sensor_decode_us"] / unit
         out["command message_for, decodes"] = run["codec"]["command_encode_us"] / unit
     for kind, r in run["ecu"].items():
+        u = r.get("unit_us", unit)  # the decode timed during the cycles, where the probe times it
         for q in ("p50", "p99", "p999"):
-            out[f"ECU cycle {kind} {q}, decodes"] = r[f"{q}_us"] / unit
+            out[f"ECU cycle {kind} {q}, decodes"] = r[f"{q}_us"] / u
         for q in ("p50", "p99", "p999"):
             if f"cpu_{q}_us" in r:
-                out[f"ECU cycle {kind} CPU {q}, decodes"] = r[f"cpu_{q}_us"] / unit
+                out[f"ECU cycle {kind} CPU {q}, decodes"] = r[f"cpu_{q}_us"] / u
         out[f"ECU cycle {kind} alloc peak, B"] = r["alloc_peak_bytes_per_cycle_p50"]
-    for kind, r in run.get("ecu_driver_offset", {}).items():  # a tree whose driver model has offsets
+    for kind, r in run.get("ecu_driver_offset", {}).items():
+        u = r["unit_us"]
         for q in ("p50", "p99", "p999"):
-            out[f"ECU {kind} CPU {q}, driver at offsets"] = r[f"cpu_{q}_us"] / unit
-        out[f"ECU {kind} CPU max, driver at offsets"] = r["cpu_max_us"] / unit
+            out[f"ECU {kind} CPU {q}, driver at offsets"] = r[f"cpu_{q}_us"] / u
+        out[f"ECU {kind} CPU max, driver at offsets"] = r["cpu_max_us"] / u
     if "sil" in run:
         out["closed loop, sim s / wall s"] = run["sil"]["sim_per_wall"]
         if "sim_per_cpu" in run["sil"]:

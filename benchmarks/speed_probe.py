@@ -4,7 +4,9 @@
 
 Measures, in this order and in the same process:
 
-- the unit: one cantools ``decode_message`` of an 8-byte frame (DMP_Command), p50;
+- the unit: one cantools ``decode_message`` of an 8-byte frame (DMP_Command), p50, at the start;
+  the ECU cycles' figures are in units of the same decode timed during their run (a short tight
+  loop every 50 cycles), so that a slow or fast minute of a shared machine weighs on both alike;
 - the codec's own steps: a sensor frame's decode and the command's encode into a ``can.Message``;
 - the ECU cycle (``Ecu.handle`` of the cycle's four sensor frames, and of a healthy damper
   driver's DRV_Status / DRV_Faults when due, + ``Ecu.tick``: law, output stage, DMP_Command
@@ -44,17 +46,22 @@ def _pct(sorted_ns: list[int], q: float) -> float:
     return sorted_ns[min(len(sorted_ns) - 1, int(q * len(sorted_ns)))] / 1000.0
 
 
-def cantools_decode_us(n: int = 20_000) -> float:
+def _unit_frame():
+    """cantools' ``decode_message`` and the 8-byte frame (DMP_Command) the unit decodes."""
     from can_dbc.codec import DamperCommand, default_matrix
 
     m = default_matrix()
     msg = m.message_for(DamperCommand((0.1, 0.2, 0.3, 0.4), 1, 3), 3)
-    db, fid, data = m.db, msg.arbitration_id, bytes(msg.data)
+    return m.db.decode_message, msg.arbitration_id, bytes(msg.data)
+
+
+def cantools_decode_us(n: int = 20_000) -> float:
+    decode, fid, data = _unit_frame()
     perf = time.perf_counter_ns
     out = []
     for _ in range(n):
         t0 = perf()
-        db.decode_message(fid, data)
+        decode(fid, data)
         out.append(perf() - t0)
     out.sort()
     return _pct(out, 0.5)
@@ -167,6 +174,8 @@ def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) 
     gc.collect()
     gc.freeze()  # as `mr-ecu run` does after start-up
     handle, tick, perf, cpu = ecu.handle, ecu.tick, time.perf_counter_ns, time.thread_time_ns
+    unit_decode, unit_id, unit_data = _unit_frame()
+    unit_ns: list[int] = []
     ns, cpu_ns = [], []
     by_shape: dict[str, list[int]] = {}  # frames in / out of the cycle -> CPU times
     for k, row in enumerate(rows):
@@ -181,6 +190,12 @@ def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) 
         cpu_ns.append(d)
         ns.append(t1 - t0)
         by_shape.setdefault(f"{len(row)} in, {len(out)} out", []).append(d)
+        if k % 50 == 49:  # the unit over the run: a slower or faster minute of the machine hits both
+            for j in range(20):  # a short tight loop, as the unit's own: the first ten warm it up
+                u0 = perf()
+                unit_decode(unit_id, unit_data)
+                if j >= 10:
+                    unit_ns.append(perf() - u0)
     gc.unfreeze()
     state = getattr(ecu.state, "name", str(ecu.state))
     ns.sort()
@@ -209,6 +224,9 @@ def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) 
     tracemalloc.stop()
     return {
         "state": state,
+        # the cantools decode timed during this run (p50; ten of them every 50 cycles, each after
+        # ten untimed ones): the unit of its figures
+        "unit_us": _pct(sorted(unit_ns), 0.5),
         "p50_us": _pct(ns, 0.5),
         "p99_us": _pct(ns, 0.99),
         "p999_us": _pct(ns, 0.999),
@@ -358,8 +376,9 @@ def main(argv: list[str] | None = None) -> int:
     ecu_runs = [("", r) for r in out["ecu"].items()]
     ecu_runs += [(" (driver at offsets)", r) for r in out.get("ecu_driver_offset", {}).items()]
     for how, (kind, r) in ecu_runs:
+        unit = r["unit_us"]  # the decode timed during this run
         print(
-            f"ECU cycle, {kind}{how}: p50 {r['p50_us']:.1f} us = {r['p50_us'] / unit:.1f} decodes, "
+            f"ECU cycle, {kind}{how} (one decode during it {unit:.2f} us): p50 {r['p50_us']:.1f} us = {r['p50_us'] / unit:.1f} decodes, "
             f"p99 {r['p99_us']:.1f} us = {r['p99_us'] / unit:.1f}, p99.9 {r['p999_us']:.1f} us, "
             f"max {r['max_us']:.0f} us; CPU time p50 {r['cpu_p50_us'] / unit:.1f} decodes, "
             f"p99 {r['cpu_p99_us'] / unit:.1f}, p99.9 {r['cpu_p999_us'] / unit:.1f}, max {r['cpu_max_us'] / unit:.1f}; "
@@ -372,6 +391,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(f"  CPU time p50 per kind of cycle (frames in, out: cycles at decodes): {kinds}")
     if "sil" in out:
+        unit = out["cantools_decode_us"]
         s, f = out["sil"], out["floor"]
         ecu_us = out["ecu"]["velocity"]["p50_us"]
         floor_us = ecu_us + f["plant_advance_us"] + f["driver_decode_us"] + f["virtual_bus_5_frames_us"]
