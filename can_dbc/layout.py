@@ -209,7 +209,8 @@ def compile_frame_codec(
     range of each signal in ``rx_limits`` (with the codec's 1e-9 tolerance), then the typed value:
     built directly from ``value`` = (constructor, field -> expression over ``{SignalName}``) when
     given, else ``from_signals(name, signals)``. Returns ``decoded(status, value, counter, name)``
-    (a named tuple class, or any callable taking those four) with the same status, in the same order of checks, as the codec's general path.
+    (a named tuple class, or any callable taking those four) with the same status, in the same
+    order of checks, as the codec's general path.
     ``encode(signals, counter)``: the alive counter and a zero CRC into the signals, every signal
     of ``limits`` checked against its range (the same error text), pack, then the CRC.
     ``e2e_fields``: (CRC signal, counter signal, CRC byte, counter byte, counter mask, invalid
