@@ -271,3 +271,32 @@ def test_the_console_scripts_point_at_callables():
     assert set(scripts) == {"mr-sim", "mr-ecu"}
     for ep in scripts.values():
         assert callable(ep.load()), ep.value
+
+
+@pytest.mark.parametrize("shape", [(0, 3), (1, 1), (7, 4), (20_000, 15)])
+def test_a_trace_csv_has_the_characters_numpy_savetxt_writes(shape):
+    import io
+
+    from sim_plant.physics.trace import write_rows
+
+    rng = np.random.default_rng(7)
+    data = rng.standard_normal(shape) * 10.0 ** rng.integers(-300, 300, shape)
+    specials = [np.nan, np.inf, -np.inf, -0.0, 0.0, 5e-324, 1.0, 123456789012.0]
+    data.flat[: min(data.size, len(specials))] = specials[: data.size]
+    ours, numpy_s = io.StringIO(), io.StringIO()
+    write_rows(ours, data)
+    np.savetxt(numpy_s, data, fmt="%.10g", delimiter=",")
+    assert ours.getvalue() == numpy_s.getvalue()
+    assert ours.getvalue().count("\n") == shape[0]
+
+
+def test_a_trace_csv_of_integers_and_of_no_columns_is_savetxt_s_too():
+    import io
+
+    from sim_plant.physics.trace import write_rows
+
+    for data in (np.arange(-5, 7).reshape(4, 3) * 10**15, np.zeros((3, 0)), np.array([[True], [False]])):
+        ours, numpy_s = io.StringIO(), io.StringIO()
+        write_rows(ours, data)
+        np.savetxt(numpy_s, data, fmt="%.10g", delimiter=",")
+        assert ours.getvalue() == numpy_s.getvalue()

@@ -10,8 +10,26 @@ from __future__ import annotations
 import csv
 import math
 from dataclasses import dataclass, field
+from typing import TextIO
 
 import numpy as np
+
+CSV_NUMBER = "%.10g"
+ROWS_PER_WRITE = 8192
+
+
+def write_rows(fh: TextIO, data: np.ndarray) -> None:
+    """The rows of ``data`` as ``np.savetxt(fh, data, fmt="%.10g", delimiter=",")`` writes them,
+    character for character, but formatted a block of rows at a time from Python numbers instead
+    of one row at a time from numpy scalars (the same ``%`` formatting of the same values)."""
+    if data.dtype.kind not in "fiu" or data.ndim != 2 or data.shape[1] == 0:
+        np.savetxt(fh, data, fmt=CSV_NUMBER, delimiter=",")
+        return
+    n_rows, n_cols = data.shape
+    row = ",".join([CSV_NUMBER] * n_cols) + "\n"
+    for first in range(0, n_rows, ROWS_PER_WRITE):
+        block = data[first : first + ROWS_PER_WRITE]
+        fh.write((row * len(block)) % tuple(block.ravel().tolist()))
 
 
 @dataclass
@@ -65,7 +83,7 @@ class Trace:
         try:
             with open(path, "w", newline="") as fh:
                 fh.write(",".join(names) + "\n")
-                np.savetxt(fh, data, fmt="%.10g", delimiter=",")
+                write_rows(fh, data)
         except OSError as exc:
             raise ValueError(f"cannot write {path}: {exc.strerror}") from None
 
