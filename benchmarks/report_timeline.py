@@ -71,7 +71,8 @@ def instrument(rec: Recorder) -> None:
 def summarise(events: list[dict[str, Any]], t_start: float, t_end: float, width: int) -> str:
     lines = []
     pids = sorted({e["pid"] for e in events}, key=lambda p: min(e["t0"] for e in events if e["pid"] == p))
-    names = {p: ("main" if p == os.getpid() else f"worker {k}") for k, p in enumerate(pids)}
+    workers = [p for p in pids if p != os.getpid()]
+    names = {os.getpid(): "main", **{p: f"worker {k + 1}" for k, p in enumerate(workers)}}
     total = t_end - t_start
     lines.append(f"{'process':9} {'start s':>8} {'end s':>8} {'wall s':>7} {'CPU s':>7}  piece")
     for e in sorted(events, key=lambda e: e["t0"]):

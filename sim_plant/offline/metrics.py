@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import welch
 
 from sim_plant.physics.params import VehicleParams
 from sim_plant.physics.trace import Trace
@@ -49,6 +48,8 @@ def dlc(f_tyre_n, static_load_n: float) -> float:
 
 def psd(x, fs_hz: float, nperseg: int | None = None):
     """One-sided Welch PSD (Hann window, 50 % overlap): (f_hz, units^2/Hz)."""
+    from scipy.signal import welch  # imported here: scipy.signal alone takes a second to import
+
     x = np.asarray(x, dtype=float)
     nperseg = min(x.size, nperseg or int(4 * fs_hz))
     return welch(x, fs=fs_hz, nperseg=nperseg)

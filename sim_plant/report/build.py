@@ -18,6 +18,7 @@ import multiprocessing
 import os
 import time
 from collections.abc import Callable
+from types import ModuleType
 from typing import Any, TextIO
 
 import numpy as np
@@ -25,7 +26,6 @@ import numpy as np
 from sim_plant.physics.params import VehicleParams
 from sim_plant.physics.trace import Trace
 from sim_plant.report import cases as rc
-from sim_plant.report import figures as figs  # matplotlib is imported before the workers fork
 from sim_plant.report import markdown as report_md
 from sim_plant.report.progress import Progress
 
@@ -41,6 +41,14 @@ def parse_cases(text: str | None) -> list[str]:
             f"--only: unknown case {', '.join(bad) or repr(text)}; choose from {', '.join(rc.CASE_NAMES)}"
         )
     return [c for c in rc.CASE_NAMES if c in asked]
+
+
+def _figures_module() -> ModuleType:
+    """:mod:`sim_plant.report.figures`, imported (with matplotlib) on first use: in this process
+    only, once the workers are running (they draw nothing)."""
+    from sim_plant.report import figures as module
+
+    return module
 
 
 def _execute_to_csv(run: rc.Run, csv_path: str) -> tuple[Trace, Any]:
@@ -103,6 +111,9 @@ class Reporter:
         return done
 
     def run(self) -> dict[str, rc.CaseResult]:
+        """The closed-loop runs go to the workers, longest first; meanwhile this process runs every
+        passive run and the offline sweeps, then finishes each case (analysis, CSV, figure) as soon
+        as its closed-loop runs are in, whichever case that is: little is left once the workers end."""
         os.makedirs(os.path.join(self.data_dir, "sweep"), exist_ok=True)
         self.static_n = VehicleParams().static_tyre_load_n()[0]
         plan = self.runs
@@ -124,28 +135,42 @@ class Reporter:
             for r in mr_runs:
                 futures[r.key] = pool.submit(_execute_to_csv, r, self._csv(r.key))
                 futures[r.key].add_done_callback(self._mr_done(r))
-            for c in self.cases:  # the offline work of each case here, while the workers run
-                passive: dict[str, Trace] = {}
-                mr: dict[str, Trace] = {}
+            passive: dict[str, dict[str, Trace]] = {c: {} for c in self.cases}
+            for c in self.cases:  # the offline work, while the workers run
                 for r in plan[c]:
                     if r.suspension == "passive":
-                        passive[r.key], _ = rc.execute(r)
-                        passive[r.key].to_csv(self._csv(r.key))
+                        passive[c][r.key], _ = rc.execute(r)
+                        passive[c][r.key].to_csv(self._csv(r.key))
                         self.progress.done(f"{r.key} (offline)")
-                dense = None
-                if c == "sweep":
-                    t0 = self.clock()
-                    dense = rc.sweep_offline(self.plan)
-                    self.log(
-                        f"sweep: passive and offline MR curves, {len(self.plan.sweep_freqs()[1])} "
-                        f"frequencies each, in {self.clock() - t0:.1f} s"
-                    )
+            dense = None
+            if "sweep" in self.cases:
+                t0 = self.clock()
+                dense = self._sweep_offline_curves(rc.sweep_offline(self.plan))
+                self.log(
+                    f"sweep: passive and offline MR curves, {len(self.plan.sweep_freqs()[1])} "
+                    f"frequencies each, in {self.clock() - t0:.1f} s"
+                )
+            left = list(self.cases)
+            while left:
+                ready = [
+                    c for c in left if all(futures[r.key].done() for r in plan[c] if r.suspension == "mr")
+                ]
+                if not ready:
+                    waiting = [futures[r.key] for c in left for r in plan[c] if r.suspension == "mr"]
+                    cf.wait(waiting, return_when=cf.FIRST_COMPLETED)
+                    continue
+                c = ready[0]
+                mr: dict[str, Trace] = {}
                 for r in plan[c]:
                     if r.suspension == "mr":
                         mr[r.key], self.stats[r.key] = futures[r.key].result()
-                self._finish(c, mr, passive, dense)
+                self._finish(c, mr, passive[c], dense)
+                left.remove(c)
         finally:
             pool.shutdown(wait=True)
+        # in the order of the cases, whatever the order they finished in
+        self.results = {c: self.results[c] for c in self.cases}
+        self.figures = {c: self.figures[c] for c in self.cases}
         return self.results
 
     def _finish(self, case: str, mr: dict[str, Trace], passive: dict[str, Trace], dense: Any) -> None:
@@ -155,13 +180,13 @@ class Reporter:
             p, m = passive[f"{case}_passive"], mr[f"{case}_mr"]
             res = rc.analyse_steady(case, p, m, names, self.plan)
             amps = "2 cm both sides" if case == "harmonic" else "2.5 cm left, 0.5 cm right"
-            figs.time_traces(
+            _figures_module().time_traces(
                 png, f"Harmonic 1.5 Hz, {amps}, rear delayed 0.17 s: steady state", p, m, names, res.window_s
             )
         elif case == "pulse":
             p, m = passive["pulse_passive"], mr["pulse_mr"]
             res = rc.analyse_pulse(p, m)
-            figs.time_traces(
+            _figures_module().time_traces(
                 png,
                 "Rounded pulse, 2 cm left / 1 cm right, rear delayed 0.17 s",
                 p,
@@ -173,7 +198,7 @@ class Reporter:
             p, m = passive["random_passive"], mr["random_mr"]
             res = rc.analyse_random(p, m, self.plan, self.static_n)
             self._write_psd(res)
-            figs.psds(
+            _figures_module().psds(
                 png,
                 f"ISO 8608 class {rc.ROAD_CLASS} road, 50 km/h, rear delayed 0.199 s, right side 50 %: "
                 "Welch PSD",
@@ -192,23 +217,16 @@ class Reporter:
             f"{first['label']}: passive {first['passive']:.4g}, MR {first['mr']:.4g} ({first['change_pct']:+.1f} %)"
         )
 
-    def _finish_sweep(self, mr: dict[str, Trace], dense: Any, png: str) -> rc.CaseResult:
-        freqs, dense_f = self.plan.sweep_freqs()
-        keys = [r.key for r in self.runs["sweep"]]
-        mr_w = rc.sweep_windows([mr[k] for k in keys], freqs, self.plan)
-        pas_w_dense, off_w_dense = dense
-        step = self.plan.sweep_dense
-        pas_w = pas_w_dense[::step]
-        for k, (wm, wp) in enumerate(zip(mr_w, pas_w)):
-            wm.to_csv(os.path.join(self.data_dir, "sweep", f"mr_window_{k:02d}.csv"))
+    def _sweep_offline_curves(self, windows: tuple[list[Trace], list[Trace]]) -> dict[str, Any]:
+        """What the sweep takes from the offline runs alone (before its closed-loop runs are in):
+        the passive windows' CSV files, the dense curves and ``sweep_dense.csv``."""
+        _, dense_f = self.plan.sweep_freqs()
+        pas_w_dense, off_w_dense = windows
+        pas_w = pas_w_dense[:: self.plan.sweep_dense]
+        for k, wp in enumerate(pas_w):
             wp.to_csv(os.path.join(self.data_dir, "sweep", f"passive_window_{k:02d}.csv"))
         curves = {}
-        for name, ws in (
-            ("mr", mr_w),
-            ("passive", pas_w),
-            ("passive_dense", pas_w_dense),
-            ("offline", off_w_dense),
-        ):
+        for name, ws in (("passive", pas_w), ("passive_dense", pas_w_dense), ("offline", off_w_dense)):
             vals = np.array([rc.sweep_point_metrics(w, self.static_n) for w in ws])
             curves[name] = {"T_ag": vals[:, 0], "DLC_1": vals[:, 1]}
         d = {
@@ -219,6 +237,17 @@ class Reporter:
             "DLC_1_offline": curves["offline"]["DLC_1"],
         }
         Trace(d).to_csv(os.path.join(self.data_dir, "sweep_dense.csv"))
+        return {"curves": curves, "dense": d}
+
+    def _finish_sweep(self, mr: dict[str, Trace], offline: dict[str, Any], png: str) -> rc.CaseResult:
+        freqs, dense_f = self.plan.sweep_freqs()
+        keys = [r.key for r in self.runs["sweep"]]
+        mr_w = rc.sweep_windows([mr[k] for k in keys], freqs, self.plan)
+        for k, wm in enumerate(mr_w):
+            wm.to_csv(os.path.join(self.data_dir, "sweep", f"mr_window_{k:02d}.csv"))
+        vals = np.array([rc.sweep_point_metrics(w, self.static_n) for w in mr_w])
+        curves = {"mr": {"T_ag": vals[:, 0], "DLC_1": vals[:, 1]}, **offline["curves"]}
+        d = offline["dense"]
         Trace(
             {
                 "freq_hz": freqs,
@@ -229,7 +258,7 @@ class Reporter:
             }
         ).to_csv(os.path.join(self.data_dir, "sweep.csv"))
         res = rc.analyse_sweep(freqs, curves["mr"], curves["passive"], d)
-        figs.sweep(
+        _figures_module().sweep(
             png,
             freqs,
             curves["mr"],
