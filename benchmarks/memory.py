@@ -28,24 +28,42 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 SOAK = r"""
-import gc, itertools, math, sys, threading
+import gc, itertools, os, sys, threading
 import can
+from can_dbc.codec import DriverFaults, DriverStatus, default_matrix
 from firmware_py import Ecu, EcuConfig
 from firmware_py.runloop import run_loop
 from firmware_py.testing import SensorFeed
 
+PERIOD_S = 0.002
+WRAP = 750  # cycles: every frame's alive counter wraps a whole number of times in one wrap
+
 def rss():
     with open("/proc/self/statm") as f:
-        import os
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
+# a still car and a healthy damper driver (DRV_Status every 10 ms, DRV_Faults every 100 ms)
+# reporting the current the ECU commands it, as tests/test_memory_soak.py feeds them
+probe = Ecu(EcuConfig())
+SensorFeed().drive(probe, 50)
+current = probe.setpoints_a
+active = default_matrix().value_of("DRV_Status", "DriverState", "Active")
 feed = SensorFeed()
-rows = [[feed.velocity(c, 0.2 * math.sin(2 * math.pi * k / 15 + c), 0.0) for c in range(4)] for k in range(15)]
+rows = []
+for k in range(WRAP):
+    row = [feed.velocity(c, 0.0, 0.0) for c in range(4)]
+    if k % 5 == 0:
+        row.append(feed.message(DriverStatus(current, 12.0, active)))
+    if k % 50 == 0:
+        row.append(feed.message(DriverFaults((False,) * 4, (False,) * 4, (False,) * 4, False)))
+    rows.append(row)
 
 class Bus(can.BusABC):
+    # the same wrap of frames for ever, each cycle's frames and then a silence (a receive that
+    # times out, as between two bursts); counts the commands sent in Running
     def __init__(self):
         super().__init__(channel="soak")
-        self.frames = itertools.cycle([m for r in rows for m in r])
+        self.frames = itertools.cycle([m for r in rows for m in [*r, None]])
         self.running = 0
     def _recv_internal(self, timeout):
         return next(self.frames), False
@@ -55,9 +73,10 @@ class Bus(can.BusABC):
             self.running += 1
 
 class Clock:
+    # monotonic time that moves an eighth of a period per call
     t = 1000.0
     def __call__(self):
-        self.t += 0.002 / 8
+        self.t += PERIOD_S / 8
         return self.t
 
 n = int(sys.argv[1])
@@ -70,7 +89,7 @@ bus = Bus()
 run_loop(ecu, bus, threading.Event(), clock=clock, perf=clock, wall=lambda: 0.0, max_cycles=n)
 gc.collect()
 after = rss()
-print(before, after, n, int("numpy" in sys.modules), bus.running)
+print(before, after, ecu.counters.cycles - 20_000, int("numpy" in sys.modules), bus.running)
 """
 
 
@@ -141,9 +160,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"ECU core + run loop, base install, {cycles} cycles ({cycles * 0.002 / 60:.1f} min at 500 Hz, "
-        f"simulated time, {running} commands in Running): {before / 2**20:.1f} MiB after warm-up, "
-        f"{after / 2**20:.1f} MiB at the end, growth {(after - before) / cycles:.3f} B per cycle; numpy imported: "
-        f"{'yes' if has_numpy else 'no'}"
+        f"simulated time, {running} of its commands sent in Running): {before / 2**20:.1f} MiB "
+        f"after a warm-up of 20000 cycles, {after / 2**20:.1f} MiB at the end, growth {(after - before) / 1024:.0f} KiB, "
+        f"{(after - before) / cycles:.3f} B per cycle; numpy imported: {'yes' if has_numpy else 'no'}"
     )
     if args.report:
         mr_sim = Path(sys.executable).parent / "mr-sim"
