@@ -7,7 +7,9 @@ every process: each run (closed loop in a worker, passive in the main process), 
 the offline sweeps, each case's analysis and figure, and the markdown. Prints one line per piece
 (process, start and end from the report's start, wall and CPU seconds), then each process's busy
 and CPU time and a chart of the processes against time. The report written is the ordinary one;
-only the timing is added around the functions it calls.
+only the timing is added around the functions it calls. This script imports the figures module
+(matplotlib) before the report starts, to time its functions: the imports it prints are its own,
+not those of ``mr-sim report``, which imports matplotlib after the workers have started.
 """
 
 from __future__ import annotations
