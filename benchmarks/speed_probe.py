@@ -4,11 +4,15 @@
 
 Measures, in this order and in the same process:
 
-- the unit: one cantools ``decode_message`` of an 8-byte frame (DMP_Command), p50;
+- the unit: one cantools ``decode_message`` of an 8-byte frame (DMP_Command), p50, at the start;
+  the ECU cycles' figures are in units of the same decode timed during their run (a short tight
+  loop every 50 cycles), so that a slow or fast minute of a shared machine weighs on both alike;
 - the codec's own steps: a sensor frame's decode and the command's encode into a ``can.Message``;
 - the ECU cycle (``Ecu.handle`` of the cycle's four sensor frames, and of a healthy damper
   driver's DRV_Status / DRV_Faults when due, + ``Ecu.tick``: law, output stage, DMP_Command
-  encoded, ECU_Status when due) with velocity and with accelerometer corners:
+  encoded, ECU_Status and ECU_Faults when due) with velocity and with accelerometer corners, twice:
+  with every DRV frame first due in the ECU's first cycle (so every 50th cycle takes all periodic
+  frames at once: the worst case), and with the driver on its own clock (``DRIVER_FIRST_S``):
   p50, p99, p99.9 and max, also in units of the cantools decode, by the wall clock and by the
   thread's CPU time (which leaves out the time the process waited for a core); bytes allocated per cycle
   (tracemalloc: the net growth over a run, and the peak of one cycle's allocations);
@@ -42,17 +46,22 @@ def _pct(sorted_ns: list[int], q: float) -> float:
     return sorted_ns[min(len(sorted_ns) - 1, int(q * len(sorted_ns)))] / 1000.0
 
 
-def cantools_decode_us(n: int = 20_000) -> float:
+def _unit_frame():
+    """cantools' ``decode_message`` and the 8-byte frame (DMP_Command) the unit decodes."""
     from can_dbc.codec import DamperCommand, default_matrix
 
     m = default_matrix()
     msg = m.message_for(DamperCommand((0.1, 0.2, 0.3, 0.4), 1, 3), 3)
-    db, fid, data = m.db, msg.arbitration_id, bytes(msg.data)
+    return m.db.decode_message, msg.arbitration_id, bytes(msg.data)
+
+
+def cantools_decode_us(n: int = 20_000) -> float:
+    decode, fid, data = _unit_frame()
     perf = time.perf_counter_ns
     out = []
     for _ in range(n):
         t0 = perf()
-        db.decode_message(fid, data)
+        decode(fid, data)
         out.append(perf() - t0)
     out.sort()
     return _pct(out, 0.5)
@@ -99,34 +108,74 @@ def _rows(cycles: int, kind: str) -> list[list]:
     return rows
 
 
-def _with_driver(rows: list[list], make) -> list[list]:
-    """The rows with a healthy damper driver's frames (DRV_Status, DRV_Faults at their cycle
-    times), so that the ECU runs its law rather than sitting in fail-safe for want of a driver;
-    a tree without an actuator monitor gets the rows as they are."""
+#: The driver on its own clock: the first DRV_Status 2 cycles and the first DRV_Faults 31 cycles
+#: after the ECU's first cycle, each then at its DBC cycle time (10 and 100 ms). Neither then
+#: comes in the cycle of ECU_Status and ECU_Faults (every 50th from the first), nor with the other.
+DRIVER_FIRST_S = {"DRV_Status": 0.004, "DRV_Faults": 0.062}
+
+
+def _with_driver(rows: list[list], make, first_s: dict[str, float] | None = None) -> list[list]:
+    """The rows with a healthy damper driver's frames, so that the ECU runs its law rather than
+    sitting in fail-safe for want of a driver: DRV_Status and DRV_Faults at their cycle times,
+    all first due in the first cycle (the tree's ``with_driver``), or each first at its time in
+    ``first_s`` (built here, so that a tree before this model is measured the same way); a tree
+    without an actuator monitor gets the rows as they are."""
     try:
-        from firmware_py.testing import with_driver
+        from firmware_py.testing import SensorFeed, with_driver
     except ImportError:
         return rows
-    return with_driver(rows, make(), 0.002)
+    if first_s is None:
+        return with_driver(rows, make(), 0.002)
+    from can_dbc.codec import DriverFaults, DriverStatus
+
+    ecu = make()
+    feed = SensorFeed(ecu.matrix)
+    cycle_s = {name: ecu.matrix.cycle_time_s(name) for name in ("DRV_Status", "DRV_Faults")}
+    due = dict(first_s)
+    ok = (False, False, False, False)
+    out = []
+    for k, row in enumerate(rows):  # as with_driver does, each DRV frame from its own first time
+        now = k * 0.002
+        for msg in row:
+            ecu.handle(msg, now)
+        drv = []
+        for name in ("DRV_Status", "DRV_Faults"):
+            if now + 1e-9 < due[name]:
+                continue
+            due[name] = now + cycle_s[name]
+            if name == "DRV_Status":
+                a, b, c, d = ecu.setpoints_a
+                drv.append(feed.message(DriverStatus((a, b, c, d), 12.0, 1), now))
+            else:
+                drv.append(feed.message(DriverFaults(ok, ok, ok, False), now))
+        for msg in drv:
+            ecu.handle(msg, now)
+        ecu.tick(now)
+        out.append(list(row) + drv)
+    return out
 
 
-def ecu_cycles(cycles: int, kind: str) -> dict:
+def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) -> dict:
+    """The ECU cycle's figures; ``first_s``: the driver's frames at offsets (None: every DRV
+    frame due in the first cycle, so that every 50th cycle takes all periodic frames at once)."""
     from firmware_py import Ecu, EcuConfig
 
     def make():
         return Ecu(EcuConfig(input_kinds=(kind,) * 4))
 
-    warm = _with_driver(_rows(2000, kind), make)
+    warm = _with_driver(_rows(2000, kind), make, first_s)
+    rows = _with_driver(_rows(cycles, kind), make, first_s)
     ecu = make()
     for k, row in enumerate(warm):
         for msg in row:
             ecu.handle(msg, k * 0.002)
         ecu.tick(k * 0.002)
-    rows = _with_driver(_rows(cycles, kind), make)
     ecu = make()
     gc.collect()
     gc.freeze()  # as `mr-ecu run` does after start-up
     handle, tick, perf, cpu = ecu.handle, ecu.tick, time.perf_counter_ns, time.thread_time_ns
+    unit_decode, unit_id, unit_data = _unit_frame()
+    unit_ns: list[int] = []
     ns, cpu_ns = [], []
     by_shape: dict[str, list[int]] = {}  # frames in / out of the cycle -> CPU times
     for k, row in enumerate(rows):
@@ -141,6 +190,12 @@ def ecu_cycles(cycles: int, kind: str) -> dict:
         cpu_ns.append(d)
         ns.append(t1 - t0)
         by_shape.setdefault(f"{len(row)} in, {len(out)} out", []).append(d)
+        if k % 50 == 49:  # the unit over the run: a slower or faster minute of the machine hits both
+            for j in range(20):  # a short tight loop, as the unit's own: the first ten warm it up
+                u0 = perf()
+                unit_decode(unit_id, unit_data)
+                if j >= 10:
+                    unit_ns.append(perf() - u0)
     gc.unfreeze()
     state = getattr(ecu.state, "name", str(ecu.state))
     ns.sort()
@@ -169,6 +224,9 @@ def ecu_cycles(cycles: int, kind: str) -> dict:
     tracemalloc.stop()
     return {
         "state": state,
+        # the cantools decode timed during this run (p50; ten of them every 50 cycles, each after
+        # ten untimed ones): the unit of its figures
+        "unit_us": _pct(sorted(unit_ns), 0.5),
         "p50_us": _pct(ns, 0.5),
         "p99_us": _pct(ns, 0.99),
         "p999_us": _pct(ns, 0.999),
@@ -300,6 +358,7 @@ def main(argv: list[str] | None = None) -> int:
         "cantools_decode_us": unit,
         "ecu": {k: ecu_cycles(args.cycles, k) for k in ("velocity", "accel")},
     }
+    out["ecu_driver_offset"] = {k: ecu_cycles(args.cycles, k, DRIVER_FIRST_S) for k in ("velocity", "accel")}
     out["codec"] = codec_us()
     out["cantools_decode_us_after"] = cantools_decode_us()
     if not args.no_sil:
@@ -314,9 +373,12 @@ def main(argv: list[str] | None = None) -> int:
         f"codec: a sensor frame's decode {cod['sensor_decode_us'] / unit:.2f} decodes, "
         f"the command's message_for {cod['command_encode_us'] / unit:.2f} decodes"
     )
-    for kind, r in out["ecu"].items():
+    ecu_runs = [("", r) for r in out["ecu"].items()]
+    ecu_runs += [(" (driver at offsets)", r) for r in out.get("ecu_driver_offset", {}).items()]
+    for how, (kind, r) in ecu_runs:
+        unit = r["unit_us"]  # the decode timed during this run
         print(
-            f"ECU cycle, {kind}: p50 {r['p50_us']:.1f} us = {r['p50_us'] / unit:.1f} decodes, "
+            f"ECU cycle, {kind}{how} (one decode during it {unit:.2f} us): p50 {r['p50_us']:.1f} us = {r['p50_us'] / unit:.1f} decodes, "
             f"p99 {r['p99_us']:.1f} us = {r['p99_us'] / unit:.1f}, p99.9 {r['p999_us']:.1f} us, "
             f"max {r['max_us']:.0f} us; CPU time p50 {r['cpu_p50_us'] / unit:.1f} decodes, "
             f"p99 {r['cpu_p99_us'] / unit:.1f}, p99.9 {r['cpu_p999_us'] / unit:.1f}, max {r['cpu_max_us'] / unit:.1f}; "
@@ -329,6 +391,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(f"  CPU time p50 per kind of cycle (frames in, out: cycles at decodes): {kinds}")
     if "sil" in out:
+        unit = out["cantools_decode_us"]
         s, f = out["sil"], out["floor"]
         ecu_us = out["ecu"]["velocity"]["p50_us"]
         floor_us = ecu_us + f["plant_advance_us"] + f["driver_decode_us"] + f["virtual_bus_5_frames_us"]
