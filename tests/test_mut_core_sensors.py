@@ -208,7 +208,9 @@ def plaus_ecu() -> tuple[Ecu, SensorFeed, float, int]:
     return ecu, feed, t, k
 
 
-@pytest.mark.parametrize(("flagged", "state"), [((0, 1, 2, 3), EcuState.FAILSAFE), ((0, 2), EcuState.DEGRADED)])
+@pytest.mark.parametrize(
+    ("flagged", "state"), [((0, 1, 2, 3), EcuState.FAILSAFE), ((0, 2), EcuState.DEGRADED)]
+)
 def test_corners_with_an_implausible_rate_are_taken_from_the_state(flagged, state):
     ecu, feed, t, k = plaus_ecu()
     jump = 20.0  # m/s^2 in one 2 ms period: 10,000 m/s^3, twice the body's rate limit
