@@ -80,17 +80,22 @@ def test_steady_frames_are_integrated_over_the_dbc_cycle_time():
     assert src.body_mps != 0.0
 
 
+def next_fl_frame_over(ecu: Ecu, feed: SensorFeed, refs, k: int, t: float, periods: int):
+    """The FL frame of sample ``k`` at ``t``, and the reference stepped over ``periods`` sample
+    periods to it; the FL accelerometer source after it."""
+    b, w = accel_of(k)
+    ecu.handle(feed.accel(0, b, w, t), t)
+    refs[0].step(b, periods * sample_s(ecu))
+    refs[1].step(w, periods * sample_s(ecu))
+    return fl_source(ecu)
+
+
 def test_a_lost_frame_doubles_the_interval_of_the_next():
     ecu, feed = accel_ecu(max_counter_jump=2)
     refs = reference(ecu)
     t, k = steady(ecu, feed, 20, refs)
     skip_frames(feed, 1)
-    t += T
-    b, w = accel_of(k)
-    ecu.handle(feed.accel(0, b, w, t), t)
-    refs[0].step(b, 2 * sample_s(ecu))
-    refs[1].step(w, 2 * sample_s(ecu))
-    src = fl_source(ecu)
+    src = next_fl_frame_over(ecu, feed, refs, k, t + T, 2)
     assert src.body_mps == pytest.approx(refs[0].v, rel=1e-12)
     assert src.wheel_mps == pytest.approx(refs[1].v, rel=1e-12)
 
@@ -173,12 +178,7 @@ def test_a_rejected_frame_between_two_good_ones_does_not_restart_the_integrator(
     ecu.handle(bad, t)
     assert ecu.corners[0].rejected == {"bad_crc": 1}
     assert ecu.corners[0].sources[0].good_run == 0
-    t += T
-    b, w = accel_of(k)
-    ecu.handle(feed.accel(0, b, w, t), t)
-    refs[0].step(b, 2 * sample_s(ecu))
-    refs[1].step(w, 2 * sample_s(ecu))
-    src = fl_source(ecu)
+    src = next_fl_frame_over(ecu, feed, refs, k, t + T, 2)
     assert src.body_mps == pytest.approx(refs[0].v, rel=1e-12)
 
 
