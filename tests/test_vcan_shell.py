@@ -205,10 +205,28 @@ def test_shell_error_frames_on_the_bus_make_bus_off_and_error_passive_in_ecu_fau
         (800, B.CAN_ERR_CRTL, crtl(B.CAN_ERR_CRTL_ACTIVE)),
     ]
     sent_at = {}
+    code = lambda label: M.value_of("ECU_Faults", "BusState", label)  # noqa: E731
+    # each error frame after the first waits until ECU_Faults has reported what the one before
+    # did (at 10 Hz), so that a guest that runs the ECU late cannot skip a state between reports
+    shown = [code("BusOff"), code("Ok"), code("ErrorPassive")]
+    reports: list[tuple[float, int]] = []
+    scanned = [0]
+
+    def reported(state: int, since: float) -> bool:
+        new_frames = listener.frames[scanned[0] :]
+        scanned[0] += len(new_frames)
+        reports.extend(
+            (t, M.decode_message(m).value.bus_state) for t, m in new_frames if m.arbitration_id == FAULTS_ID
+        )
+        return any(s == state and t >= since for t, s in reports)
 
     def on_burst(k, t):
         for i, (k_at, classes, data) in enumerate(script):
-            if k >= k_at and i not in sent_at:
+            if (
+                k >= k_at
+                and i not in sent_at
+                and (i == 0 or (i - 1 in sent_at and reported(shown[i - 1], sent_at[i - 1])))
+            ):
                 with can.Bus(interface="socketcan", channel=vcan_channel) as bus:
                     bus.send(
                         can.Message(
@@ -219,10 +237,11 @@ def test_shell_error_frames_on_the_bus_make_bus_off_and_error_passive_in_ecu_fau
 
     try:
         wait_for_frame(vcan_channel, CMD_ID)
-        send_bursts(vcan_channel, 2.2, on_burst)
+        send_bursts(vcan_channel, 3.0, on_burst)
     finally:
         frames = listener.stop()
         assert ecu.stop() == 0
+    assert len(sent_at) == len(script), sent_at
     lines = [ln for _, ln in ecu.lines if "bus state" in ln]
     assert lines == [
         "mr-ecu: bus state Ok -> BusOff",
@@ -230,7 +249,6 @@ def test_shell_error_frames_on_the_bus_make_bus_off_and_error_passive_in_ecu_fau
         "mr-ecu: bus state Ok -> ErrorPassive",
         "mr-ecu: bus state ErrorPassive -> Ok",
     ], lines
-    code = lambda label: M.value_of("ECU_Faults", "BusState", label)  # noqa: E731
     seen = [(t, f.bus_state) for t, f in decode([m for _, m in frames], FAULTS_ID)]
     states = [s for _, s in seen]
     assert code("BusOff") in states and code("ErrorPassive") in states and states[-1] == code("Ok")
