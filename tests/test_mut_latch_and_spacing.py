@@ -26,7 +26,7 @@ def test_an_open_coil_stays_latched_through_an_over_temperature_frame_without_it
     assert d.mon.verdict(t + 0.3).channel_off != NO
 
 
-class _Fresh:
+class _Fresh:  # as in test_ecu_trigger.py, which imports the simulator (not on the gateway)
     def __init__(self, t_us: int) -> None:
         self.stale, self.fresh, self.last_valid_us = False, True, t_us
 
