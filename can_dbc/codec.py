@@ -641,6 +641,13 @@ class Matrix:
         defn = self.db.dbc.attribute_definitions.get(attribute) if self.db.dbc else None
         return None if defn is None else defn.default_value
 
+    def start_delay_s(self, name: str) -> float:
+        """A cyclic message's GenMsgStartDelayTime (ms): how long after the sender's first cycle
+        its first frame goes out, which fixes its phase against the sender's other cyclic frames.
+        0 when the DBC gives none."""
+        ms = self.attribute(name, "GenMsgStartDelayTime")
+        return int(ms) / 1000.0 if ms else 0.0
+
     def rx_timeout_s(self, name: str) -> float | None:
         """The receiver's timeout of a message (attribute MrRxTimeoutTime, ms): for DMP_Command,
         the time after which the damper driver falls to 0 A. None when the DBC gives none."""

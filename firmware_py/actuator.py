@@ -272,9 +272,10 @@ class ActuatorMonitor:
                 self._supply_fault = True
                 self._onset("supply_voltage")
         # coil current against the commands (only while the driver regulates: Active)
-        active = v.state == self._state_active
+        band = self._band(t) if v.state == self._state_active else None
+        coil = v.coil_currents_a
         for k, ch in enumerate(self._channels):
-            if not active or self._follows(k, v.coil_currents_a[k], t):
+            if self._within(band, k, coil[k]):
                 ch.mismatch_since = None
                 continue
             if ch.mismatch_since is None:
@@ -283,31 +284,44 @@ class ActuatorMonitor:
                 ch.latched.add("current_mismatch")
                 self._onset("current_mismatch")
 
-    def _follows(self, k: int, measured_a: float, t: int) -> bool:
-        """The measured current lies within the tolerance of the commands of the last lag window
-        (the command in force at the window's start included, and at least the last LAG_COMMANDS).
-        No command yet: nothing to judge."""
-        lo: float | None = None
-        hi: float | None = None
+    def _band(self, t: int) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
+        """Per channel, the lowest and the highest current of the commands of the last lag window
+        before ``t`` (the command in force at the window's start included, and at least the last
+        LAG_COMMANDS): a measured current within it, give or take the tolerance, follows the
+        commands. None when there is no command yet: nothing to judge."""
+        lo: list[float] | None = None
+        hi: list[float] = []
         start = t - self._lag_us
         n = 0
-        for tc, cur in reversed(self._commands):
+        for tc, cur in reversed(self._commands):  # one pass for the four channels
             if tc > t:
                 continue
-            x = cur[k]
-            lo = x if lo is None or x < lo else lo
-            hi = x if hi is None or x > hi else hi
+            if lo is None:
+                lo, hi = list(cur), list(cur)
+            else:
+                for k, x in enumerate(cur):
+                    if x < lo[k]:
+                        lo[k] = x
+                    elif x > hi[k]:
+                        hi[k] = x
             n += 1
             if tc <= start and n >= LAG_COMMANDS:
                 break
-        if lo is None or hi is None:
+        return None if lo is None else (tuple(lo), tuple(hi))
+
+    def _within(
+        self, band: tuple[tuple[float, ...], tuple[float, ...]] | None, k: int, measured_a: float
+    ) -> bool:
+        """Channel ``k``'s measured current follows the commands of ``band`` (:meth:`_band`),
+        give or take the tolerance; no band (no command yet): nothing to judge."""
+        if band is None:
             return True
-        return lo - self._tol_a - _EPS_A <= measured_a <= hi + self._tol_a + _EPS_A
+        return band[0][k] - self._tol_a - _EPS_A <= measured_a <= band[1][k] + self._tol_a + _EPS_A
 
     def note_command(self, currents_a: Sequence[float], now_s: float) -> None:
         """The currents the ECU commanded at ``now_s`` (the DMP_Command just built)."""
         t = us(now_s)
-        if not isinstance(t, int):
+        if type(t) is not int:
             return
         q = self._commands
         q.append((t, tuple(currents_a)))
@@ -319,7 +333,7 @@ class ActuatorMonitor:
     def verdict(self, now_s: float) -> Verdict:
         """The reaction for this cycle; also updates the loss of DRV frames (time-based)."""
         t = us(now_s)
-        if isinstance(t, int):
+        if type(t) is int:
             if self._start_us is None or t < self._start_us:
                 self._start_us = t
             lost = False
@@ -332,11 +346,17 @@ class ActuatorMonitor:
             if lost and not self._lost:
                 self._onset("driver_lost")
             self._lost = lost
-        off = tuple([bool(ch.latched) or ch.over_temp for ch in self._channels])
+        c0, c1, c2, c3 = self._channels  # no comprehension: once per cycle
+        off = (
+            bool(c0.latched) or c0.over_temp,
+            bool(c1.latched) or c1.over_temp,
+            bool(c2.latched) or c2.over_temp,
+            bool(c3.latched) or c3.over_temp,
+        )
         failsafe = self._lost or self._supply_fault or self._driver_fault
         v = self._verdict
         if v is None or v.failsafe != failsafe or v.channel_off != off:  # a new verdict only on a change
-            v = self._verdict = Verdict(off, failsafe)  # type: ignore[arg-type]
+            v = self._verdict = Verdict(off, failsafe)
         return v
 
     # --- what the ECU reports ----------------------------------------------------------------

@@ -126,6 +126,10 @@ class Ecu:
         self._timeout_us = cfg.sensor_timeout_us
         self._hold_us = cfg.intrusion_hold_us
         self._status_period_us = to_us(m.cycle_time_s("ECU_Status") or 0.1)
+        # ECU_Faults at its own cycle time, its DBC start delay after ECU_Status: the two frames
+        # never load the same control cycle (nor the bus) together
+        self._faults_period_us = to_us(m.cycle_time_s("ECU_Faults") or 0.1)
+        self._faults_delay_us = to_us(m.start_delay_s("ECU_Faults"))
         self._own_ids = {m.frame_id("DMP_Command"), m.frame_id("ECU_Status"), m.frame_id("ECU_Faults")}
         self._next_config: EcuConfig | None = None
         self._override: tuple[int, int] | None = None  # (corner, raw current) of an actuator test
@@ -134,18 +138,18 @@ class Ecu:
         self._status_saturated = m.value_of("SNS_FL_Velocity", "SensorStatus", "Saturated")
         self._no_input = m.no_input_counter
         self._corners = tuple(V.Corner(i, k, cfg.auto_prefer, cfg) for i, k in enumerate(cfg.input_kinds))
-        self._source_of_id: dict[int, tuple[V.Corner, str]] = {}
         sensor_cycle_us: dict[int, int] = {}
+        #: per sensor frame ID: its corner, the corner's source of that kind (None: a kind the
+        #: corner does not take) and its sample period, the accelerometer integrator's step per
+        #: counter step: its DBC cycle time (the control period if the DBC gives none)
+        self._source_of_id: dict[int, tuple[V.Corner, V.Source | None, int]] = {}
         for c in self._corners:
             for kind, suffix in (("velocity", "Velocity"), ("accel", "Accel")):
                 name = f"SNS_{CORNERS[c.index]}_{suffix}"
-                self._source_of_id[m.frame_id(name)] = (c, kind)
-                sensor_cycle_us[m.frame_id(name)] = to_us(m.cycle_time_s(name) or 0.0)
-        # sample period of each sensor frame, the accelerometer integrator's step per counter
-        # step: its DBC cycle time (the control period if the DBC gives none)
-        self._sample_us = {i: cyc or self._period_us for i, cyc in sensor_cycle_us.items()}
+                cycle_us = sensor_cycle_us[m.frame_id(name)] = to_us(m.cycle_time_s(name) or 0.0)
+                self._source_of_id[m.frame_id(name)] = (c, c.sources.get(kind), cycle_us or self._period_us)
         # sensors faster than the control rate: one cycle per control period, not one per burst
-        fastest_us = min(self._sample_us.values())
+        fastest_us = min(sample_us for _, _, sample_us in self._source_of_id.values())
         self._min_spacing_us = self._period_us - fastest_us // 2 if fastest_us < self._period_us else 0
         # the control grid the minimum spacing counts from: a cycle that came early (by at most the
         # spacing's slack) keeps the grid, so free-running corners at different phases, whose
@@ -162,6 +166,7 @@ class Ecu:
         self._t_start_us: int | None = None
         self._last_cycle_us: int | None = None
         self._next_status_us: int | None = None
+        self._next_faults_us: int | None = None
         self._raw = [self._fs_raw] * 4
         self._cmd_counter = 0
         self._status_counter = 0
@@ -237,20 +242,19 @@ class Ecu:
             if hit is None:
                 self._reject(V.REASON_OF_STATUS[status], None)
             else:
-                corner, kind = hit
-                self._reject(V.REASON_OF_STATUS[status], corner, corner.sources.get(kind))
+                self._reject(V.REASON_OF_STATUS[status], hit[0], hit[1])
             return
         value = dec.value
         frame_id = msg.arbitration_id
         hit = self._source_of_id.get(frame_id)
         if hit is not None:
-            corner, kind = hit
-            src = corner.sources.get(kind)
+            corner, src, sample_us = hit
             if src is None:
                 corner.ignored += 1
                 self._ignore(V.IGNORED_OTHER_KIND)
                 return
-            st = self._tracker.update(frame_id, dec.counter, now_us)
+            counter = dec.counter
+            st = self._tracker.update(frame_id, counter, now_us)
             counter_ok = st is _COUNTER_OK or st is _COUNTER_INITIAL
             if not self._backlog and self._senders.observe(frame_id, now_us, counter_ok):  # before use
                 self._second_sender(corner, now_us)
@@ -259,19 +263,28 @@ class Ecu:
                     return
             if not counter_ok and not self._counter_ok(st, corner, src):  # OK, INITIAL: nothing to count
                 return
-            if value.sensor_status not in self._status_usable:
+            sensor_status = value.sensor_status
+            if sensor_status not in self._status_usable:
                 self._reject(V.SENSOR_NOT_OK, corner, src)
                 return
-            sat = value.sensor_status == self._status_saturated
+            sat = sensor_status == self._status_saturated
             if sat:
                 self._saturated += 1
             if self._plaus is not None and not self._plaus.check_sample(
-                corner.index, kind, *_body_wheel(value), now_us, sat
+                corner.index, src.kind, *_body_wheel(value), now_us, sat
             ):
                 self._reject(IMPLAUSIBLE_VALUE, corner, src)
                 return
-            self._accept(corner, src, value, now_us, dec.counter, self._sample_us[frame_id])
-            self._input_counter = dec.counter
+            if src.est_body is None:  # a velocity sensor: the value as it is
+                src.body_mps = value.body_velocity_mps
+                src.wheel_mps = value.wheel_velocity_mps
+            else:
+                self._integrate(corner, src, value, now_us, counter, sample_us, sat)
+            src.fresh = True
+            src.good_run += 1
+            src.frames += 1
+            src.last_valid_us = now_us  # None (no time): the next cycle's time
+            self._input_counter = counter
         elif frame_id in self._drv_ids:
             now_s = now_us / 1e6 if now_us is not None else math.nan  # the monitor's own clock rule
             reason = self._actuator.on_frame(frame_id, value, dec.counter, now_s)
@@ -327,50 +340,44 @@ class Ecu:
             return True
         return now_us < until_us
 
-    def _accept(
+    def _integrate(
         self,
         corner: V.Corner,
         src: V.Source,
-        value: CornerVelocity | CornerAccel,
+        value: CornerAccel,
         now_us: int | None,
         counter: int,
         sample_us: int,
+        sat: bool,
     ) -> None:
-        if type(value) is CornerVelocity:
-            src.body_mps = value.body_velocity_mps
-            src.wheel_mps = value.wheel_velocity_mps
-        elif type(value) is CornerAccel:
-            # integrate over the true interval: counter step x the frame's DBC cycle time
-            eb, ew = src.est_body, src.est_wheel
-            assert eb is not None and ew is not None  # an accelerometer source has its estimators
-            dt_s = None
-            if src.stale and src.good_run == 0 or src.last_counter is None:
-                # cold start of the integrator: from the last velocity frame if there is one
-                vel = corner.sources.get("velocity")
-                if vel is not None and vel.frames > 0:
-                    eb.seed(vel.body_mps)
-                    ew.seed(vel.wheel_mps)
-                else:
-                    eb.seed(0.0)
-                    ew.seed(0.0)
+        """An accelerometer frame into its source's velocity estimates, over the true interval:
+        the counter step x the frame's DBC cycle time."""
+        eb, ew = src.est_body, src.est_wheel
+        assert eb is not None and ew is not None  # an accelerometer source has its estimators
+        dt_s = None
+        last_counter = src.last_counter
+        if src.stale and src.good_run == 0 or last_counter is None:
+            # cold start of the integrator: from the last velocity frame if there is one
+            vel = corner.sources.get("velocity")
+            if vel is not None and vel.frames > 0:
+                eb.seed(vel.body_mps)
+                ew.seed(vel.wheel_mps)
             else:
-                last_us = src.last_sample_us
-                elapsed_us = None if last_us is None or now_us is None else now_us - last_us
-                n = periods_between(counter - src.last_counter, elapsed_us, sample_us)
-                if n > MAX_GAP_PERIODS:
-                    eb.seed(0.0)
-                    ew.seed(0.0)
-                else:
-                    dt_s = n * sample_us / 1e6
-            sat = value.sensor_status == self._status_saturated
-            src.body_mps = eb.step(value.body_accel_mps2, dt_s, saturated=sat)
-            src.wheel_mps = ew.step(value.wheel_accel_mps2, dt_s, saturated=sat)
-            src.last_counter = counter
-            src.last_sample_us = now_us
-        src.fresh = True
-        src.good_run += 1
-        src.frames += 1
-        src.last_valid_us = now_us  # None (no time): the next cycle's time
+                eb.seed(0.0)
+                ew.seed(0.0)
+        else:
+            last_us = src.last_sample_us
+            elapsed_us = None if last_us is None or now_us is None else now_us - last_us
+            n = periods_between(counter - last_counter, elapsed_us, sample_us)
+            if n > MAX_GAP_PERIODS:
+                eb.seed(0.0)
+                ew.seed(0.0)
+            else:
+                dt_s = n * sample_us / 1e6
+        src.body_mps = eb.step(value.body_accel_mps2, dt_s, sat)
+        src.wheel_mps = ew.step(value.wheel_accel_mps2, dt_s, sat)
+        src.last_counter = counter
+        src.last_sample_us = now_us
 
     def _tester(self, req: DiagnosticRequest) -> None:
         """TST_Command is not authenticated (E2E P01 protects against faults, not against a
@@ -494,7 +501,8 @@ class Ecu:
                 self._overruns += 1
 
     def tick(self, now: float) -> list[can.Message]:
-        """One control cycle at time ``now``: [DMP_Command] or [DMP_Command, ECU_Status]."""
+        """One control cycle at time ``now``: [DMP_Command], then ECU_Status and ECU_Faults each
+        when due (at their DBC cycle times, ECU_Faults its DBC start delay after ECU_Status)."""
         self._backlog = False  # frames read after this cycle are live again
         try:
             return self._tick(now)
@@ -594,9 +602,11 @@ class Ecu:
         currents = (raw[0] * lsb, raw[1] * lsb, raw[2] * lsb, raw[3] * lsb)  # setpoints_a, once for both uses
         self._actuator.note_command(currents, now)
         out = [self._command_message(now, currents)]
-        if now_us is not None and self._status_due(now_us):
-            out.append(self._status_message(now))
-            out.append(self._faults_message(now))
+        if now_us is not None:
+            if self._status_due(now_us):
+                out.append(self._status_message(now))
+            if self._faults_due(now_us):
+                out.append(self._faults_message(now))
         return out
 
     def _plausibility(self, plaus: PlausibilityMonitor) -> int:
@@ -630,6 +640,14 @@ class Ecu:
 
     def _status_due(self, now_us: int) -> bool:
         due, self._next_status_us = trigger.periodic_due(self._next_status_us, self._status_period_us, now_us)
+        return due
+
+    def _faults_due(self, now_us: int) -> bool:
+        """ECU_Faults: first its start delay after the first timed cycle, then every period."""
+        if self._next_faults_us is None and self._faults_delay_us > 0:
+            self._next_faults_us = now_us + self._faults_delay_us
+            return False
+        due, self._next_faults_us = trigger.periodic_due(self._next_faults_us, self._faults_period_us, now_us)
         return due
 
     # --- output -------------------------------------------------------------------------------

@@ -59,6 +59,8 @@ COUNTER_MODULO = 15
 MAX_GAP_PERIODS = 60
 #: :func:`periods_between` answers at most this (keeps the arithmetic finite on absurd times).
 GAP_CAP_PERIODS = 10**12
+#: Half a counter wrap: an arrival later than the counter step by less than this is no wrap.
+HALF_WRAP_PERIODS = COUNTER_MODULO / 2
 
 
 def periods_between(counter_step: int, elapsed: float | None, sample: float) -> int:
@@ -71,8 +73,10 @@ def periods_between(counter_step: int, elapsed: float | None, sample: float) -> 
     by_time = elapsed / sample
     if not by_time < GAP_CAP_PERIODS:  # a silence of years (or a clock jump): just "very long"
         return GAP_CAP_PERIODS
-    k = round((by_time - step) / COUNTER_MODULO)
-    return max(1, step + COUNTER_MODULO * max(k, 0))
+    late = by_time - step  # periods beyond the counter step
+    if late < HALF_WRAP_PERIODS:  # the wrap count round(late / 15) is 0 (or below): the usual case
+        return step
+    return step + COUNTER_MODULO * round(late / COUNTER_MODULO)
 
 
 class VelocityEstimator:
@@ -126,15 +130,17 @@ class VelocityEstimator:
                 self._coef[dt_s] = c
         return c
 
-    def step(self, accel_mps2: float, dt_s: float | None = None, *, saturated: bool = False) -> float:
+    def step(self, accel_mps2: float, dt_s: float | None = None, saturated: bool = False) -> float:
         """Advance by ``dt_s`` (default one period) to the sample ``accel_mps2``; returns the new
         estimate. A ``saturated`` sample is integrated (its sign is right) but does not move the
         bias estimate, nor does the next interval (whose mean holds the clipped sample)."""
-        dt = self.period_s if dt_s is None else dt_s
-        if not (dt > 0 and math.isfinite(dt)):
-            dt = self.period_s
-        coef = self._coef.get(dt)  # the cache _coefficients keeps, read without a call
-        p, g, kb = coef if coef is not None else self._coefficients(dt)
+        # the cache _coefficients keeps holds valid intervals only
+        if dt_s is not None and (coef := self._coef.get(dt_s)) is not None:
+            dt = dt_s
+        else:
+            dt = self.period_s if dt_s is None or not (dt_s > 0 and math.isfinite(dt_s)) else dt_s
+            coef = self._coefficients(dt)
+        p, g, kb = coef
         p_int = p
         # the state read once into locals (two signals per corner, every sample)
         t_b, tau_b = self.bias_time_s, self.bias_tau_s

@@ -199,8 +199,9 @@ def test_the_measured_current_may_follow_any_command_of_the_lag_window(since_s, 
     while (tc := round(t0 + k * 0.002, 6)) <= tq:
         mon.note_command((0.5,) * 4, tc)
         k += 1
-    assert mon._follows(0, 0.0, A.us(tq)) is ok
-    assert mon._follows(0, 0.5, A.us(tq))
+    lo, hi = mon._band(A.us(tq))
+    assert lo == ((0.0 if ok else 0.5),) * 4  # a 0 A measurement follows while 0 A is in the window
+    assert hi == (0.5,) * 4
 
 
 def test_before_any_command_nothing_is_judged():
@@ -371,9 +372,9 @@ def test_on_a_bench_slower_than_real_time_the_last_two_commands_always_count():
     mon = A.ActuatorMonitor(M)
     mon.note_command((0.0,) * 4, 1.0)
     mon.note_command((0.5,) * 4, 1.1)
-    assert mon._follows(0, 0.0, A.us(1.15)) and mon._follows(0, 0.5, A.us(1.15))
+    assert mon._band(A.us(1.15)) == ((0.0,) * 4, (0.5,) * 4)  # 0 A and 0.5 A both follow
     mon.note_command((0.3,) * 4, 1.2)
-    assert not mon._follows(0, 0.0, A.us(1.25))
+    assert mon._band(A.us(1.25)) == ((0.3,) * 4, (0.5,) * 4)  # 0 A no longer does
 
 
 @pytest.mark.parametrize("extra_s,lost", [(0.0, False), (US, True)])

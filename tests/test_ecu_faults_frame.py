@@ -1,4 +1,4 @@
-"""ECU_Faults: the fault detail frame goes out with ECU_Status and carries what the shell notes."""
+"""ECU_Faults: the fault detail frame goes out at its cycle time, half a cycle after ECU_Status, and carries what the shell notes."""
 
 from __future__ import annotations
 
@@ -15,13 +15,24 @@ def _faults_of(frames):
     return got[0] if got else None
 
 
-def test_ecu_faults_goes_out_with_every_ecu_status_and_names_lost_corners():
+def _names(frames):
+    return [M.decode_message(f).name for f in frames]
+
+
+def test_ecu_faults_goes_out_at_its_cycle_time_half_a_cycle_after_ecu_status_and_names_lost_corners():
+    period_s, delay_s = M.cycle_time_s("ECU_Faults"), M.start_delay_s("ECU_Faults")
+    assert (period_s, delay_s) == (M.cycle_time_s("ECU_Status"), period_s / 2)  # the DBC's phase
     ecu = Ecu()
-    first = _faults_of(ecu.tick(0.0))
+    assert _names(ecu.tick(0.0)) == ["DMP_Command", "ECU_Status"]
+    assert _names(ecu.tick(delay_s - 0.002)) == ["DMP_Command"]
+    first = _faults_of(ecu.tick(delay_s))
     assert isinstance(first, EcuFaults)
     lost = M.value_of("ECU_Faults", "CornerFaultFL", "SensorLost")
     assert first.corner_fault == (lost,) * 4
-    assert _faults_of(ecu.tick(0.002)) is None  # not due again before the status period
+    assert _faults_of(ecu.tick(delay_s + 0.002)) is None  # not due again before its period
+    assert _names(ecu.tick(period_s)) == ["DMP_Command", "ECU_Status"]
+    assert _names(ecu.tick(period_s + delay_s - 0.002)) == ["DMP_Command"]
+    assert _names(ecu.tick(period_s + delay_s)) == ["DMP_Command", "ECU_Faults"]
 
 
 def test_bus_state_and_missed_cycles_noted_by_the_shell_are_reported_and_are_faults():
@@ -31,7 +42,8 @@ def test_bus_state_and_missed_cycles_noted_by_the_shell_are_reported_and_are_fau
     ecu.note_missed_cycles(3)
     ecu.note_missed_cycles(0)
     ecu.note_missed_cycles(-5)  # not a count: ignored
-    fl = _faults_of(ecu.tick(0.0))
+    ecu.tick(0.0)
+    fl = _faults_of(ecu.tick(M.start_delay_s("ECU_Faults")))
     assert (fl.bus_state, fl.missed_cycles) == (bus_off, 3)
     assert "bus_off" in ecu.active_faults
     ecu.note_bus_state(M.value_of("ECU_Faults", "BusState", "Ok"))

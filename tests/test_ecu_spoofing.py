@@ -219,7 +219,8 @@ def test_an_injected_frame_right_after_the_cycle_is_never_used():
 def test_a_second_ecu_is_reported_and_the_ecu_holds_failsafe(name):
     bus, t = running()
     other = Ecu(CFG)
-    frames = other.tick(t / 1e6)
+    # its first cycles: ECU_Status goes out in the first, ECU_Faults its start delay later
+    frames = other.tick(t / 1e6) + other.tick(t / 1e6 + M.start_delay_s("ECU_Faults"))
     msg = next(f for f in frames if f.arbitration_id == M.frame_id(name))
     bus.at(t, msg)
     bus.genuine(t + 10)

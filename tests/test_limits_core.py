@@ -113,7 +113,9 @@ def test_each_ignored_frame_is_counted_by_reason():
 @pytest.mark.parametrize("name", ["DMP_Command", "ECU_Status", "ECU_Faults"])
 def test_a_frame_with_an_own_id_from_the_bus_is_a_second_ecu(name):
     ecu, feed, t = running()
-    (msg,) = [f for f in Ecu().tick(0.0) if f.arbitration_id == M.frame_id(name)]  # another ECU's
+    other = Ecu()  # another ECU's first cycles: ECU_Faults comes its start delay after ECU_Status
+    frames = other.tick(0.0) + other.tick(M.start_delay_s("ECU_Faults"))
+    msg = next(f for f in frames if f.arbitration_id == M.frame_id(name))
     ecu.handle(msg, t)
     assert ecu.counters.second_ecu_frames == 1 and dict(ecu.counters.ignored) == {}
     assert ecu.sends_id(M.frame_id(name))
@@ -176,7 +178,8 @@ def test_missed_cycles_add_up_only_for_positive_counts(n, total):
     assert ecu.missed_cycles == total
     ecu.note_missed_cycles(3)
     assert ecu.missed_cycles == total + 3
-    (fl,) = of("ECU_Faults", ecu.tick(0.0))
+    ecu.tick(0.0)
+    (fl,) = of("ECU_Faults", ecu.tick(M.start_delay_s("ECU_Faults")))
     assert fl.missed_cycles == total + 3
 
 
@@ -650,13 +653,16 @@ def test_a_fresh_ecu_is_in_startup_at_the_failsafe_current_with_nothing_counted(
 def test_every_frame_kind_counts_its_alive_counter_from_zero():
     ecu = Ecu()
     frames = []
-    for k in range(17):
+    delay = M.start_delay_s("ECU_Faults")
+    for k in range(17):  # a status cycle, then a faults cycle, each period
         frames += ecu.tick(k * STATUS_PERIOD)
+        frames += ecu.tick(k * STATUS_PERIOD + delay)
     for name in ("DMP_Command", "ECU_Status", "ECU_Faults"):
         fid = M.frame_id(name)
         counters = [M.decode_message(f).counter for f in frames if f.arbitration_id == fid]
-        assert counters == [k % 15 for k in range(17)], name
-    assert ecu.counters.cycles == 17
+        n = 34 if name == "DMP_Command" else 17
+        assert counters == [k % 15 for k in range(n)], name
+    assert ecu.counters.cycles == 34
 
 
 def test_ecu_faults_has_no_second_ecu_and_no_driver_fault_in_a_fault_free_run():

@@ -45,10 +45,12 @@ def test_a_defect_while_building_the_status_sends_the_failsafe_command_at_the_cy
 
 def test_status_and_faults_frames_carry_the_cycle_time():
     ecu = Ecu()
-    frames = ecu.tick(3.5)
     names = {M.frame_id(n): n for n in ("DMP_Command", "ECU_Status", "ECU_Faults")}
-    assert {names.get(f.arbitration_id) for f in frames} >= set(names.values())
-    assert all(f.timestamp == 3.5 for f in frames)
+    t_faults = 3.5 + M.start_delay_s("ECU_Faults")
+    for t, sent in ((3.5, {"DMP_Command", "ECU_Status"}), (t_faults, {"DMP_Command", "ECU_Faults"})):
+        frames = ecu.tick(t)
+        assert {names.get(f.arbitration_id) for f in frames} == sent
+        assert all(f.timestamp == t for f in frames)
 
 
 def test_a_law_that_raises_is_an_internal_fault_counted_once_per_cycle_not_a_handler_error():

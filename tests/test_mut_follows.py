@@ -19,20 +19,38 @@ def monitor(commands) -> A.ActuatorMonitor:
     return mon
 
 
+def follows(mon: A.ActuatorMonitor, k: int, measured_a: float, t_us: int) -> bool:
+    """Channel ``k``'s measurement at ``t_us`` against the commands, as a DRV_Status judges it."""
+    return mon._within(mon._band(t_us), k, measured_a)
+
+
+def test_each_channel_has_its_own_band_from_one_pass_over_the_commands():
+    mon = A.ActuatorMonitor(M)
+    mon.note_command((0.1, 0.2, 0.3, 0.4), 1.000)
+    mon.note_command((0.4, 0.3, 0.2, 0.1), 1.002)
+    mon.note_command((0.25, 0.25, 0.25, 0.25), 1.004)
+    assert mon._band(A.us(1.004)) == ((0.1, 0.2, 0.2, 0.1), (0.4, 0.3, 0.3, 0.4))
+    assert mon._band(A.us(0.999)) is None  # every command is newer than the frame
+
+
+def test_no_command_yet_judges_nothing():
+    assert follows(A.ActuatorMonitor(M), 2, 0.5, A.us(1.0))
+
+
 def test_the_command_at_the_frames_own_time_counts():
     mon = monitor([(1.000, 0.0), (1.010, 0.07), (1.020, 0.14)])
-    assert mon._follows(0, 0.14, A.us(1.020))
+    assert follows(mon, 0, 0.14, A.us(1.020))
 
 
 def test_commands_newer_than_the_frame_are_skipped_and_the_older_ones_judge_it():
     mon = monitor([(1.000 + k * 2 * MS, 0.25) for k in range(11)] + [(1.022, 0.45), (1.024, 0.45)])
     t = A.us(1.021)
-    assert mon._follows(0, 0.25, t) and not mon._follows(0, 0.45, t)
+    assert follows(mon, 0, 0.25, t) and not follows(mon, 0, 0.45, t)
 
 
 def test_the_lowest_command_of_the_window_bounds_it_from_below():
     mon = monitor([(1.000, 0.45), (1.010, 0.30), (1.020, 0.15)])
-    assert mon._follows(0, 0.15, A.us(1.020))
+    assert follows(mon, 0, 0.15, A.us(1.020))
 
 
 def test_the_window_ends_at_the_first_command_at_or_before_its_start_once_two_are_counted():
@@ -40,8 +58,8 @@ def test_the_window_ends_at_the_first_command_at_or_before_its_start_once_two_ar
     cmds = [(1.000 + k * 2 * MS, 0.0) for k in range(8)] + [(T - 4 * MS, 0.1), (T - 2 * MS, 0.2), (T, 0.3)]
     mon = monitor(cmds)
     t = A.us(T + A.CURRENT_LAG_S - 2 * MS)  # the window starts exactly at the command of T - 2 ms
-    assert mon._follows(0, 0.2, t) and mon._follows(0, 0.3, t)
-    assert not mon._follows(0, 0.1, t)  # the command before: outside
+    assert follows(mon, 0, 0.2, t) and follows(mon, 0, 0.3, t)
+    assert not follows(mon, 0, 0.1, t)  # the command before: outside
 
 
 def test_a_lasting_mismatch_is_one_onset():
@@ -54,7 +72,7 @@ def test_commands_older_than_the_window_and_its_first_command_are_dropped_at_the
     window's start), the one of 8 ms goes, even for a frame judged later at an earlier time."""
     cmds = [(k * 2 * MS, 0.45 if k == 4 else 0.1) for k in range(16)]  # 0 .. 30 ms, 8 ms: 0.45
     mon = monitor(cmds)
-    assert not mon._follows(0, 0.45, 28_500)
+    assert not follows(mon, 0, 0.45, 28_500)
 
 
 def test_a_lost_status_frame_is_not_hidden_by_a_faults_frame_still_in_its_grace():
@@ -70,5 +88,5 @@ def test_a_current_exactly_at_the_tolerance_follows_on_both_sides():
     mon = monitor([(1.000, 0.25), (1.010, 0.25)])
     t = A.us(1.010)
     tol = A.CURRENT_TOLERANCE_A
-    assert mon._follows(0, 0.25 + tol, t) and mon._follows(0, 0.25 - tol, t)
-    assert not mon._follows(0, 0.25 + tol + 0.001, t) and not mon._follows(0, 0.25 - tol - 0.001, t)
+    assert follows(mon, 0, 0.25 + tol, t) and follows(mon, 0, 0.25 - tol, t)
+    assert not follows(mon, 0, 0.25 + tol + 0.001, t) and not follows(mon, 0, 0.25 - tol - 0.001, t)
