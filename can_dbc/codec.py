@@ -556,6 +556,10 @@ class Matrix:
             )
             self._by_id[msg.frame_id] = entry
             self._by_name[msg.name] = entry
+        #: frame ID -> (length, generated decode) of the messages with a whole generated frame path
+        self._frame_decode: dict[int, tuple[int, Callable[[Any], Decoded]]] = {
+            fid: (e.length, e.frame.decode) for fid, e in self._by_id.items() if e.frame is not None
+        }
         self._value_encoders = _value_dispatch(value_encoders)
         self._self_test(where)
 
@@ -785,15 +789,16 @@ class Matrix:
             if msg.is_error_frame or msg.is_remote_frame or getattr(msg, "is_fd", False):
                 return Decoded(FrameStatus.NOT_DATA, None, -1, "")
             ext = msg.is_extended_id
+            if not ext:
+                fast = self._frame_decode.get(msg.arbitration_id)
+                if fast is not None:
+                    data = msg.data
+                    if type(data) is bytearray and len(data) == fast[0]:
+                        return fast[1](data)  # the usual frame: _decode's first steps, inlined
             entry = None if ext else self._by_id.get(msg.arbitration_id)
             if entry is None:
                 return self._decode_raw(msg.arbitration_id, msg.data, ext)
-            data = msg.data
-            frame = entry.frame
-            if frame is not None and type(data) is bytearray and len(data) == entry.length:
-                decoded: Decoded = frame.decode(data)  # the usual frame: _decode's first steps, inlined
-                return decoded
-            return self._decode(entry, data)
+            return self._decode(entry, msg.data)
         except Exception:  # a foreign object with odd attributes: still a dropped frame, not a crash
             return Decoded(FrameStatus.NOT_DATA, None, -1, "")
 

@@ -14,6 +14,7 @@ multiplexed signals) is left to cantools: :func:`compile_message` returns None f
 from __future__ import annotations
 
 import math
+import string
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -97,11 +98,16 @@ def compile_message(message: Any) -> Layout | None:
     return Layout(message.length, signals, unpack, pack)
 
 
-def _unpack_lines(rows: tuple[SignalLayout, ...]) -> tuple[list[str], list[str]]:
+def _unpack_lines(
+    rows: tuple[SignalLayout, ...], only: set[int] | None = None
+) -> tuple[list[str], list[str]]:
     """Lines that set ``v0``, ``v1``, ... (the physical values, as cantools computes them) from
-    ``raw``, the payload as a little-endian integer; and the expression of each value."""
+    ``raw``, the payload as a little-endian integer; and the expression of each value. ``only``:
+    the indices of the rows to unpack (default all), in their order."""
     lines, exprs = [], []
     for k, r in enumerate(rows):
+        if only is not None and k not in only:
+            continue
         lines.append(f"    v{k} = (raw >> {r.start}) & {r.mask}")
         if r.sign_bit:
             lines.append(f"    if v{k} & {r.sign_bit}:")
@@ -157,6 +163,9 @@ def _pack_lines(
             )
         pk.append(f"    raw |= (v & {r.mask}) << {r.start}" if r.sign_bit else f"    raw |= v << {r.start}")
     return pk
+
+
+_FORMAT = string.Formatter()
 
 
 def _compile(source: list[str], where: str, env: dict[str, Any]) -> dict[str, Any]:
@@ -243,7 +252,21 @@ def compile_frame_codec(
         "_OUT_OF_RANGE": status.OUT_OF_RANGE,
         "_new": object.__new__,
     }
-    lines, exprs = _unpack_lines(rows)
+    phys = {r.name: f"p{k}" for k, r in enumerate(rows)}
+    items = None
+    needs: set[str] = set(phys)  # the signals the value is built from
+    if value is not None:
+        make, fields = value
+        try:
+            items = ", ".join(f"{f!r}: {expr.format(**phys)}" for f, expr in fields.items())
+            env["_cls"] = make
+            needs = {name for expr in fields.values() for _, name, _, _ in _FORMAT.parse(expr) if name}
+        except KeyError:  # a signal the value needs is missing: the general path reports it
+            items = None
+    # only what the value and the range checks read is unpacked (the CRC and the counter, read
+    # first, are not, unless the value carries them)
+    used = {k for k, r in enumerate(rows) if r.name in needs or any(r.name == sig for sig, _, _ in rx_limits)}
+    lines, exprs = _unpack_lines(rows, used)
     de = [
         "def decode(payload):",
         f"    counter = payload[{ctr_byte}] & {ctr_mask}",
@@ -254,19 +277,10 @@ def compile_frame_codec(
         "    raw = _from_bytes(payload, 'little')",
         *lines,
     ]
-    phys = {r.name: f"p{k}" for k, r in enumerate(rows)}
-    de += [f"    p{k} = {e}" for k, e in enumerate(exprs)]
+    de += [f"    p{k} = {e}" for k, e in zip(sorted(used), exprs, strict=True)]
     for sig, lo, hi in rx_limits:
         de.append(f"    if not {lo - 1e-9!r} <= {phys[sig]} <= {hi + 1e-9!r}:")
         de.append("        return _Decoded(_OUT_OF_RANGE, None, counter, _NAME)")
-    items = None
-    if value is not None:
-        make, fields = value
-        try:
-            items = ", ".join(f"{f!r}: {expr.format(**phys)}" for f, expr in fields.items())
-            env["_cls"] = make
-        except KeyError:  # a signal the value needs is missing: the general path reports it
-            items = None
     if items is not None:
         de += ["    obj = _new(_cls)", "    obj.__dict__.update({" + items + "})"]
     else:

@@ -289,25 +289,18 @@ class ActuatorMonitor:
         before ``t`` (the command in force at the window's start included, and at least the last
         LAG_COMMANDS): a measured current within it, give or take the tolerance, follows the
         commands. None when there is no command yet: nothing to judge."""
-        lo: list[float] | None = None
-        hi: list[float] = []
         start = t - self._lag_us
-        n = 0
-        for tc, cur in reversed(self._commands):  # one pass for the four channels
+        window = []
+        for tc, cur in reversed(self._commands):
             if tc > t:
                 continue
-            if lo is None:
-                lo, hi = list(cur), list(cur)
-            else:
-                for k, x in enumerate(cur):
-                    if x < lo[k]:
-                        lo[k] = x
-                    elif x > hi[k]:
-                        hi[k] = x
-            n += 1
-            if tc <= start and n >= LAG_COMMANDS:
+            window.append(cur)
+            if tc <= start and len(window) >= LAG_COMMANDS:
                 break
-        return None if lo is None else (tuple(lo), tuple(hi))
+        if not window:
+            return None
+        by_channel = tuple(zip(*window))  # the four channels' columns: min and max in C
+        return tuple(map(min, by_channel)), tuple(map(max, by_channel))
 
     def _within(
         self, band: tuple[tuple[float, ...], tuple[float, ...]] | None, k: int, measured_a: float

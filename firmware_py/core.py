@@ -526,20 +526,22 @@ class Ecu:
             self._last_cycle_us = now_us
             self._advance_grid(now_us)
         healthy = 0
+        timeout_us, recovery, hold_us = self._timeout_us, cfg.recovery_frames, self._hold_us
         for c in self._corners:
-            c.active = None
-            if c.intrusion_until_us is not None and now_us is not None:
-                if c.intrusion_until_us - now_us > self._hold_us:  # the clock went back
-                    c.intrusion_until_us = now_us + self._hold_us
-                elif now_us >= c.intrusion_until_us:
-                    c.intrusion_until_us = None
-            held = c.intrusion_until_us is not None
-            for kind in c.order:
-                s = c.sources[kind]
-                s.end_cycle(now_us, self._timeout_us, cfg.recovery_frames)
-                if c.active is None and s.usable and not held:
-                    c.active = s
-            healthy += c.active is not None
+            until = c.intrusion_until_us
+            if until is not None and now_us is not None:
+                if until - now_us > hold_us:  # the clock went back
+                    until = c.intrusion_until_us = now_us + hold_us
+                elif now_us >= until:
+                    until = c.intrusion_until_us = None
+            active = None
+            for s in c.sources.values():  # in the corner's order of preference
+                s.end_cycle(now_us, timeout_us, recovery)
+                if active is None and s.usable and until is None:
+                    active = s
+            c.active = active
+            if active is not None:
+                healthy += 1
         until = self._second_ecu_until_us
         if until is not None and now_us is not None and until - now_us > self._hold_us:
             until = self._second_ecu_until_us = now_us + self._hold_us
@@ -574,14 +576,15 @@ class Ecu:
                 a = c.active
                 if a is None:
                     continue
+                i = c.index
                 try:
-                    r = setpoint_raw(law(a.body_mps, a.wheel_mps), prev[c.index], lim)
+                    r = setpoint_raw(law(a.body_mps, a.wheel_mps), prev[i], lim)
                 except Exception:  # e.g. OverflowError from a power: an internal fault
                     r = None
                 if r is None:
                     fault = True
                 else:
-                    raw[c.index] = r
+                    raw[i] = r
             if fault:
                 self._internal_faults += 1
                 self._fault_active = self._fault_latched = True
