@@ -84,6 +84,10 @@ REPEATED_COUNTER = "repeated_counter"
 SKIPPED_COUNTER = "skipped_counter"
 
 _EPS_A = 1e-9
+#: per channel, the lowest and the highest current of the commands a measurement may follow
+Band = tuple[tuple[float, ...], tuple[float, ...]]
+#: every channel follows (no command to judge against, or the driver not regulating)
+_ALL_FOLLOW = (True, True, True, True)
 
 
 @dataclass(frozen=True)
@@ -272,10 +276,21 @@ class ActuatorMonitor:
                 self._supply_fault = True
                 self._onset("supply_voltage")
         # coil current against the commands (only while the driver regulates: Active)
-        band = self._band(t) if v.state == self._state_active else None
         coil = v.coil_currents_a
+        follows: Sequence[bool] = _ALL_FOLLOW
+        if v.state == self._state_active:
+            newest = self._newest_command(t)
+            if newest is not None:
+                # the band of the lag window spans the newest command: a channel within the
+                # tolerance of that command is within the band's (the usual case), and only
+                # a channel off it needs the whole window
+                band: Band | None = (newest, newest)
+                follows = [self._within(band, k, coil[k]) for k in range(4)]
+                if not all(follows):
+                    band = self._band(t)
+                    follows = [self._within(band, k, coil[k]) for k in range(4)]
         for k, ch in enumerate(self._channels):
-            if self._within(band, k, coil[k]):
+            if follows[k]:
                 ch.mismatch_since = None
                 continue
             if ch.mismatch_since is None:
@@ -284,7 +299,14 @@ class ActuatorMonitor:
                 ch.latched.add("current_mismatch")
                 self._onset("current_mismatch")
 
-    def _band(self, t: int) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
+    def _newest_command(self, t: int) -> tuple[float, ...] | None:
+        """The currents of the newest command at or before ``t`` (None: no command yet)."""
+        for tc, cur in reversed(self._commands):
+            if tc <= t:
+                return cur
+        return None
+
+    def _band(self, t: int) -> Band | None:
         """Per channel, the lowest and the highest current of the commands of the last lag window
         before ``t`` (the command in force at the window's start included, and at least the last
         LAG_COMMANDS): a measured current within it, give or take the tolerance, follows the
@@ -302,9 +324,7 @@ class ActuatorMonitor:
         by_channel = tuple(zip(*window))  # the four channels' columns: min and max in C
         return tuple(map(min, by_channel)), tuple(map(max, by_channel))
 
-    def _within(
-        self, band: tuple[tuple[float, ...], tuple[float, ...]] | None, k: int, measured_a: float
-    ) -> bool:
+    def _within(self, band: Band | None, k: int, measured_a: float) -> bool:
         """Channel ``k``'s measured current follows the commands of ``band`` (:meth:`_band`),
         give or take the tolerance; no band (no command yet): nothing to judge."""
         if band is None:

@@ -3,7 +3,7 @@
     ecu = Ecu(EcuConfig())
     ecu.handle(msg, now)        # any frame, any time value: never raises
     if ecu.cycle_due(now):      # the shell's trigger rule (sensor frames in, or the back-up timer)
-        frames = ecu.tick(now)  # one control cycle: DMP_Command, plus ECU_Status when due
+        frames = ecu.tick(now)  # one control cycle: DMP_Command, plus ECU_Status, ECU_Faults when due
 
 One :meth:`Ecu.tick` is one control cycle: the command frame goes out on every tick, the status
 frames at their DBC cycle time. Time comes in as float seconds and is converted once, at the edge,

@@ -90,3 +90,40 @@ def test_a_current_exactly_at_the_tolerance_follows_on_both_sides():
     tol = A.CURRENT_TOLERANCE_A
     assert follows(mon, 0, 0.25 + tol, t) and follows(mon, 0, 0.25 - tol, t)
     assert not follows(mon, 0, 0.25 + tol + 0.001, t) and not follows(mon, 0, 0.25 - tol - 0.001, t)
+
+
+def _channels_in_mismatch(d) -> list[bool]:
+    return [ch.mismatch_since is not None for ch in d.mon._channels]
+
+
+def test_a_frame_off_the_newest_command_is_judged_against_the_whole_window_channel_by_channel():
+    """Commands step at 100 ms, on channels 0 and 2 only: a measurement still at the old current,
+    or between the old and the new one, is off the newest command but within the window (no
+    mismatch); one beyond the window's band by more than the tolerance is a mismatch; and the
+    channels that kept their command are judged on their own."""
+    from test_actuator_monitor import Driver
+
+    d = Driver()
+    for k in range(50):
+        d.mon.note_command((0.1, 0.3, 0.1, 0.3), k * 2 * MS)
+    d.mon.note_command((0.4, 0.3, 0.4, 0.3), 0.100)
+    d.mon.note_command((0.4, 0.3, 0.4, 0.3), 0.102)
+    d.status(0.102, (0.1, 0.3, 0.46, 0.3))  # 0: the old current; 2: 0.06 A above the new one
+    assert _channels_in_mismatch(d) == [False, False, True, False]
+    d.status(0.103, (0.25, 0.3, 0.25, 0.3))  # between the two currents
+    assert _channels_in_mismatch(d) == [False, False, False, False]
+    d.status(0.104, (0.4, 0.3, 0.4, 0.3))  # on the newest command everywhere
+    assert _channels_in_mismatch(d) == [False, False, False, False]
+    d.status(0.106, (0.1, 0.2, 0.4, 0.3))  # 1 off its only command by 0.1 A
+    assert _channels_in_mismatch(d) == [False, True, False, False]
+
+
+def test_a_driver_that_does_not_regulate_is_not_judged_against_the_commands():
+    from test_actuator_monitor import Driver
+
+    d = Driver()
+    d.mon.note_command((0.4,) * 4, 0.100)
+    d.status(0.102, (0.0,) * 4, state=M.value_of("DRV_Status", "DriverState", "Fault"))
+    assert _channels_in_mismatch(d) == [False] * 4
+    d.status(0.104, (0.0,) * 4)  # Active: now a mismatch on every channel
+    assert _channels_in_mismatch(d) == [True] * 4
