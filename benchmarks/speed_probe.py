@@ -200,19 +200,21 @@ def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) 
     state = getattr(ecu.state, "name", str(ecu.state))
     ns.sort()
     cpu_ns.sort()
-    # allocations: net growth over a second run, and one cycle's peak (tracemalloc slows the run)
+    # allocations: net growth over a second run of the same rows, and one cycle's peak
+    # (tracemalloc slows the run); its first cycles untraced. The same rows from their start, so
+    # that the driver's frames match this ECU's commands (a healthy driver: the ECU Running)
     ecu2 = make()
-    for k, row in enumerate(warm):
+    n_warm = min(2000, cycles // 2)
+    for k, row in enumerate(rows[:n_warm]):
         for msg in row:
             ecu2.handle(msg, k * 0.002)
         ecu2.tick(k * 0.002)
-    n_alloc = min(cycles, 5000)
+    n_alloc = min(cycles - n_warm, 5000)
     tracemalloc.start()
     base, _ = tracemalloc.get_traced_memory()
     peaks = []
-    t_off = len(warm) * 0.002
-    for k, row in enumerate(rows[:n_alloc]):
-        now = t_off + k * 0.002
+    for k, row in enumerate(rows[n_warm : n_warm + n_alloc], start=n_warm):
+        now = k * 0.002
         tracemalloc.reset_peak()
         before, _ = tracemalloc.get_traced_memory()
         for msg in row:
@@ -222,6 +224,7 @@ def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) 
         peaks.append(peak - before)
     end, _ = tracemalloc.get_traced_memory()
     tracemalloc.stop()
+    alloc_state = getattr(ecu2.state, "name", str(ecu2.state))
     return {
         "state": state,
         # the cantools decode timed during this run (p50; ten of them every 50 cycles, each after
@@ -244,6 +247,7 @@ def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) 
         "cycles_by_kind": {k: len(v) for k, v in sorted(by_shape.items())},
         "alloc_peak_bytes_per_cycle_p50": statistics.median(peaks),
         "alloc_net_bytes_per_cycle": (end - base) / n_alloc,
+        "alloc_state": alloc_state,  # the ECU of the allocation run, at its end
     }
 
 
@@ -383,7 +387,7 @@ def main(argv: list[str] | None = None) -> int:
             f"max {r['max_us']:.0f} us; CPU time p50 {r['cpu_p50_us'] / unit:.1f} decodes, "
             f"p99 {r['cpu_p99_us'] / unit:.1f}, p99.9 {r['cpu_p999_us'] / unit:.1f}, max {r['cpu_max_us'] / unit:.1f}; "
             f"allocated per cycle: peak {r['alloc_peak_bytes_per_cycle_p50']:.0f} B, "
-            f"net {r['alloc_net_bytes_per_cycle']:.1f} B ({r['state']})"
+            f"net {r['alloc_net_bytes_per_cycle']:.1f} B ({r['state']}; {r['alloc_state']} in the allocation run)"
         )
         kinds = ", ".join(
             f"{shape}: {r['cycles_by_kind'][shape]} at {us / unit:.1f}"
