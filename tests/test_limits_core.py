@@ -636,6 +636,37 @@ def test_without_a_cycle_time_in_the_matrix_the_status_goes_out_every_100_ms(tmp
     assert times == pytest.approx([0.0, 0.1, 0.2], abs=1e-9)
 
 
+def faults_times(ecu: Ecu, seconds: float) -> list[float]:
+    fid = ecu.matrix.frame_id("ECU_Faults")
+    out = []
+    for k in range(round(seconds / PERIOD)):
+        out += [f.timestamp for f in ecu.tick(k * PERIOD) if f.arbitration_id == fid]
+    return out
+
+
+def test_ecu_faults_keeps_the_matrix_cycle_time_and_start_delay(tmp_path):
+    m = variant_dbc(tmp_path, 'BA_ "GenMsgCycleTime" BO_ 305 100;', 'BA_ "GenMsgCycleTime" BO_ 305 50;')
+    m2 = variant_dbc(
+        tmp_path, 'BA_ "GenMsgStartDelayTime" BO_ 305 50;', 'BA_ "GenMsgStartDelayTime" BO_ 305 20;'
+    )
+    assert (m.cycle_time_s("ECU_Faults"), m.start_delay_s("ECU_Faults")) == (0.05, 0.05)
+    assert faults_times(Ecu(matrix=m), 0.2) == pytest.approx([0.05, 0.1, 0.15], abs=1e-9)
+    assert m2.start_delay_s("ECU_Faults") == 0.02
+    assert faults_times(Ecu(matrix=m2), 0.3) == pytest.approx([0.02, 0.12, 0.22], abs=1e-9)
+
+
+def test_without_a_start_delay_ecu_faults_goes_out_with_the_first_cycle(tmp_path):
+    m = variant_dbc(tmp_path, 'BA_ "GenMsgStartDelayTime" BO_ 305 50;', "")
+    assert m.start_delay_s("ECU_Faults") == 0.0
+    assert faults_times(Ecu(matrix=m), 0.3) == pytest.approx([0.0, 0.1, 0.2], abs=1e-9)
+
+
+def test_without_a_cycle_time_in_the_matrix_ecu_faults_goes_out_every_100_ms(tmp_path):
+    m = variant_dbc(tmp_path, 'BA_ "GenMsgCycleTime" BO_ 305 100;', "")
+    assert m.cycle_time_s("ECU_Faults") is None
+    assert faults_times(Ecu(matrix=m), 0.3) == pytest.approx([0.05, 0.15, 0.25], abs=1e-9)
+
+
 # --- a fresh ECU, before its first cycle ----------------------------------------------------------------
 
 
