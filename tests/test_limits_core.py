@@ -613,9 +613,9 @@ def variant_dbc(tmp_path, old: str, new: str):
     return Matrix(p)
 
 
-def status_times(ecu: Ecu, seconds: float) -> list[float]:
-    m = ecu.matrix
-    fid = m.frame_id("ECU_Status")
+def frame_times(ecu: Ecu, seconds: float, name: str = "ECU_Status") -> list[float]:
+    """When ``ecu`` sends ``name`` over ``seconds`` of control cycles (no sensor input)."""
+    fid = ecu.matrix.frame_id(name)
     out = []
     for k in range(round(seconds / PERIOD)):
         out += [f.timestamp for f in ecu.tick(k * PERIOD) if f.arbitration_id == fid]
@@ -625,23 +625,15 @@ def status_times(ecu: Ecu, seconds: float) -> list[float]:
 def test_the_status_period_is_the_matrix_cycle_time(tmp_path):
     m = variant_dbc(tmp_path, 'BA_ "GenMsgCycleTime" BO_ 304 100;', 'BA_ "GenMsgCycleTime" BO_ 304 50;')
     assert m.cycle_time_s("ECU_Status") == 0.05
-    times = status_times(Ecu(matrix=m), 0.2)
+    times = frame_times(Ecu(matrix=m), 0.2)
     assert times == pytest.approx([0.0, 0.05, 0.1, 0.15], abs=1e-9)
 
 
 def test_without_a_cycle_time_in_the_matrix_the_status_goes_out_every_100_ms(tmp_path):
     m = variant_dbc(tmp_path, 'BA_ "GenMsgCycleTime" BO_ 304 100;', "")
     assert m.cycle_time_s("ECU_Status") is None
-    times = status_times(Ecu(matrix=m), 0.3)
+    times = frame_times(Ecu(matrix=m), 0.3)
     assert times == pytest.approx([0.0, 0.1, 0.2], abs=1e-9)
-
-
-def faults_times(ecu: Ecu, seconds: float) -> list[float]:
-    fid = ecu.matrix.frame_id("ECU_Faults")
-    out = []
-    for k in range(round(seconds / PERIOD)):
-        out += [f.timestamp for f in ecu.tick(k * PERIOD) if f.arbitration_id == fid]
-    return out
 
 
 def test_ecu_faults_keeps_the_matrix_cycle_time_and_start_delay(tmp_path):
@@ -650,21 +642,21 @@ def test_ecu_faults_keeps_the_matrix_cycle_time_and_start_delay(tmp_path):
         tmp_path, 'BA_ "GenMsgStartDelayTime" BO_ 305 50;', 'BA_ "GenMsgStartDelayTime" BO_ 305 20;'
     )
     assert (m.cycle_time_s("ECU_Faults"), m.start_delay_s("ECU_Faults")) == (0.05, 0.05)
-    assert faults_times(Ecu(matrix=m), 0.2) == pytest.approx([0.05, 0.1, 0.15], abs=1e-9)
+    assert frame_times(Ecu(matrix=m), 0.2, "ECU_Faults") == pytest.approx([0.05, 0.1, 0.15], abs=1e-9)
     assert m2.start_delay_s("ECU_Faults") == 0.02
-    assert faults_times(Ecu(matrix=m2), 0.3) == pytest.approx([0.02, 0.12, 0.22], abs=1e-9)
+    assert frame_times(Ecu(matrix=m2), 0.3, "ECU_Faults") == pytest.approx([0.02, 0.12, 0.22], abs=1e-9)
 
 
 def test_without_a_start_delay_ecu_faults_goes_out_with_the_first_cycle(tmp_path):
     m = variant_dbc(tmp_path, 'BA_ "GenMsgStartDelayTime" BO_ 305 50;', "")
     assert m.start_delay_s("ECU_Faults") == 0.0
-    assert faults_times(Ecu(matrix=m), 0.3) == pytest.approx([0.0, 0.1, 0.2], abs=1e-9)
+    assert frame_times(Ecu(matrix=m), 0.3, "ECU_Faults") == pytest.approx([0.0, 0.1, 0.2], abs=1e-9)
 
 
 def test_without_a_cycle_time_in_the_matrix_ecu_faults_goes_out_every_100_ms(tmp_path):
     m = variant_dbc(tmp_path, 'BA_ "GenMsgCycleTime" BO_ 305 100;', "")
     assert m.cycle_time_s("ECU_Faults") is None
-    assert faults_times(Ecu(matrix=m), 0.3) == pytest.approx([0.05, 0.15, 0.25], abs=1e-9)
+    assert frame_times(Ecu(matrix=m), 0.3, "ECU_Faults") == pytest.approx([0.05, 0.15, 0.25], abs=1e-9)
 
 
 # --- a fresh ECU, before its first cycle ----------------------------------------------------------------
