@@ -27,6 +27,7 @@ from vcan_support import (
     need,
     send_bursts,
     wait_for_frame,
+    wait_for_two_senders,
 )
 
 from firmware_py import EcuConfig
@@ -177,7 +178,7 @@ def test_shell_two_ecus_on_one_bus_each_report_second_ecu(vcan_channel, tmp_path
     logs = [tmp_path / "ecu1.log", tmp_path / "ecu2.log"]
     ecus = [Ecu(vcan_channel, EcuConfig(), log_path=p) for p in logs]
     try:
-        wait_for_frame(vcan_channel, CMD_ID)
+        wait_for_two_senders(vcan_channel, CMD_ID)  # both on the bus (a guest may start one late)
         send_bursts(vcan_channel, 1.0)
     finally:
         for e in ecus:

@@ -228,6 +228,25 @@ def wait_for_frame(channel: str, can_id: int, timeout_s: float = TIMEOUT_S) -> N
     raise AssertionError(f"no frame {can_id:03X} on {channel} within {timeout_s:g} s")
 
 
+def wait_for_two_senders(channel: str, can_id: int, timeout_s: float = TIMEOUT_S) -> None:
+    """Wait until two nodes send ``can_id``: one sender's alive counter steps by 1 from frame to
+    frame (vcan loses none), two senders' interleaved counters do not (five such steps)."""
+    with can.Bus(interface="socketcan", channel=channel) as bus:
+        deadline = time.monotonic() + timeout_s
+        prev, breaks = None, 0
+        while (left := deadline - time.monotonic()) > 0:
+            m = bus.recv(min(left, 0.5))
+            if m is None or m.arbitration_id != can_id:
+                continue
+            counter = M.decode_message(m).counter
+            if prev is not None and (counter - prev) % 15 != 1:
+                breaks += 1
+                if breaks >= 5:
+                    return
+            prev = counter
+    raise AssertionError(f"not two senders of {can_id:03X} on {channel} within {timeout_s:g} s")
+
+
 def decode(frames, can_id: int):
     """(timestamp, decoded value) of the frames of ``can_id``."""
     return [(m.timestamp, M.decode_message(m).value) for m in frames if m.arbitration_id == can_id]
