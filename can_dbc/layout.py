@@ -254,7 +254,7 @@ def compile_frame_codec(
     }
     phys = {r.name: f"p{k}" for k, r in enumerate(rows)}
     items = None
-    needs: set[str] = set(phys)  # the signals the value is built from
+    needs: set[str] = set(phys)  # the signals the value is built from, then the checked ones
     if value is not None:
         make, fields = value
         try:
@@ -265,7 +265,8 @@ def compile_frame_codec(
             items = None
     # only what the value and the range checks read is unpacked (the CRC and the counter, read
     # first, are not, unless the value carries them)
-    used = {k for k, r in enumerate(rows) if r.name in needs or any(r.name == sig for sig, _, _ in rx_limits)}
+    needs |= {sig for sig, _, _ in rx_limits}
+    used = {k for k, r in enumerate(rows) if r.name in needs}
     lines, exprs = _unpack_lines(rows, used)
     de = [
         "def decode(payload):",

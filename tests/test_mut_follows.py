@@ -4,7 +4,7 @@ and the highest command of the window; a lasting mismatch is one onset."""
 
 from __future__ import annotations
 
-from test_actuator_monitor import M, _mismatch_run
+from test_actuator_monitor import Driver, M, _mismatch_run
 
 from can_dbc.codec import DriverStatus
 from firmware_py import actuator as A
@@ -101,8 +101,6 @@ def test_a_frame_off_the_newest_command_is_judged_against_the_whole_window_chann
     or between the old and the new one, is off the newest command but within the window (no
     mismatch); one beyond the window's band by more than the tolerance is a mismatch; and the
     channels that kept their command are judged on their own."""
-    from test_actuator_monitor import Driver
-
     d = Driver()
     for k in range(50):
         d.mon.note_command((0.1, 0.3, 0.1, 0.3), k * 2 * MS)
@@ -119,8 +117,6 @@ def test_a_frame_off_the_newest_command_is_judged_against_the_whole_window_chann
 
 
 def test_a_driver_that_does_not_regulate_is_not_judged_against_the_commands():
-    from test_actuator_monitor import Driver
-
     d = Driver()
     d.mon.note_command((0.4,) * 4, 0.100)
     d.status(0.102, (0.0,) * 4, state=M.value_of("DRV_Status", "DriverState", "Fault"))
