@@ -64,6 +64,9 @@ def figures(run: dict) -> dict[str, float]:
             if f"cpu_{q}_us" in r:
                 out[f"ECU cycle {kind} CPU {q}, decodes"] = r[f"cpu_{q}_us"] / u
         out[f"ECU cycle {kind} alloc peak, B"] = r["alloc_peak_bytes_per_cycle_p50"]
+        if "ref_cpu_p50_us" in r:  # the machine's spread of a constant workload, in this run
+            for q in ("p50", "p99"):
+                out[f"reference {r['ref_decodes']} decodes {kind} run {q}"] = r[f"ref_cpu_{q}_us"] / u
     for kind, r in run.get("ecu_driver_offset", {}).items():
         u = r["unit_us"]
         for q in ("p50", "p99", "p999"):

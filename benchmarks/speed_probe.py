@@ -16,6 +16,9 @@ Measures, in this order and in the same process:
   p50, p99, p99.9 and max, also in units of the cantools decode, by the wall clock and by the
   thread's CPU time (which leaves out the time the process waited for a core); bytes allocated per cycle
   (tracemalloc: the net growth over a run, and the peak of one cycle's allocations);
+- after each of those runs, the reference: as many samples of a constant workload (``REF_DECODES``
+  cantools decodes, the goal's p50) timed by the same CPU clock: its p99 over its p50 is the
+  spread this machine gives any workload of that length, the floor of the cycle's own p99;
 - the closed loop, lockstep on the virtual bus with the ECU embedded: simulated s per wall s,
   and per CPU s of this process (on a shared machine the wall clock also counts the time the
   process waited for a core);
@@ -155,6 +158,13 @@ def _with_driver(rows: list[list], make, first_s: dict[str, float] | None = None
     return out
 
 
+#: The reference workload timed right after the ECU cycles, once per cycle: this many cantools
+#: decodes of the unit's frame (the goal's p50), the same work every time; its spread (p99 over
+#: p50) is the machine's, not the code's.
+REF_DECODES = 10
+_REF_LOOP = range(REF_DECODES)
+
+
 def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) -> dict:
     """The ECU cycle's figures; ``first_s``: the driver's frames at offsets (None: every DRV
     frame due in the first cycle, so that every 50th cycle takes all periodic frames at once)."""
@@ -176,7 +186,7 @@ def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) 
     handle, tick, perf, cpu = ecu.handle, ecu.tick, time.perf_counter_ns, time.thread_time_ns
     unit_decode, unit_id, unit_data = _unit_frame()
     unit_ns: list[int] = []
-    ns, cpu_ns = [], []
+    ns, cpu_ns, ref_ns = [], [], []
     by_shape: dict[str, list[int]] = {}  # frames in / out of the cycle -> CPU times
     for k, row in enumerate(rows):
         now = k * 0.002
@@ -196,10 +206,16 @@ def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) 
                 unit_decode(unit_id, unit_data)
                 if j >= 10:
                     unit_ns.append(perf() - u0)
+    for _ in rows:  # the reference: as many samples of a workload that never changes, same clock
+        c0 = cpu()
+        for _ in _REF_LOOP:
+            unit_decode(unit_id, unit_data)
+        ref_ns.append(cpu() - c0)
     gc.unfreeze()
     state = getattr(ecu.state, "name", str(ecu.state))
     ns.sort()
     cpu_ns.sort()
+    ref_ns.sort()
     # allocations: net growth over a second run of the same rows, and one cycle's peak
     # (tracemalloc slows the run); its first cycles untraced. The same rows from their start, so
     # that the driver's frames match this ECU's commands (a healthy driver: the ECU Running)
@@ -241,6 +257,13 @@ def ecu_cycles(cycles: int, kind: str, first_s: dict[str, float] | None = None) 
         "cpu_p99_us": _pct(cpu_ns, 0.99),
         "cpu_p999_us": _pct(cpu_ns, 0.999),
         "cpu_max_us": cpu_ns[-1] / 1000.0,
+        # the reference right after the cycles, one sample per cycle: REF_DECODES cantools decodes,
+        # the same work every time, timed by the same clock: the spread this machine gives a
+        # constant workload
+        "ref_decodes": REF_DECODES,
+        "ref_cpu_p50_us": _pct(ref_ns, 0.5),
+        "ref_cpu_p99_us": _pct(ref_ns, 0.99),
+        "ref_cpu_p999_us": _pct(ref_ns, 0.999),
         # per kind of cycle (4 sensor frames in and the command out; with DRV_Status; with
         # DRV_Faults too and ECU_Status, ECU_Faults out): how many, and the CPU time's median
         "cpu_p50_us_by_cycle": {k: _pct(sorted(v), 0.5) for k, v in sorted(by_shape.items())},
@@ -394,6 +417,10 @@ def main(argv: list[str] | None = None) -> int:
             for shape, us in r["cpu_p50_us_by_cycle"].items()
         )
         print(f"  CPU time p50 per kind of cycle (frames in, out: cycles at decodes): {kinds}")
+        print(
+            f"  reference, {r['ref_decodes']} decodes a sample, as many samples, CPU time: p50 {r['ref_cpu_p50_us'] / unit:.1f}, "
+            f"p99 {r['ref_cpu_p99_us'] / unit:.1f}, p99.9 {r['ref_cpu_p999_us'] / unit:.1f} decodes"
+        )
     if "sil" in out:
         unit = out["cantools_decode_us"]
         s, f = out["sil"], out["floor"]
