@@ -36,6 +36,28 @@ from firmware_py.config import BusConfig
 pytestmark = pytest.mark.vcan
 
 MIN_GAP_S = PERIOD_S / 2
+RUNNING = M.value_of("DMP_Command", "EcuMode", "Running")
+SENSOR_TIMEOUT_S = EcuConfig().sensor_timeout_ms / 1e3
+SENSOR_IDS = [M.frame_id(f"SNS_{c}_Velocity") for c in ("FL", "FR", "RL", "RR")]
+
+
+def _stall_gap(commands: list) -> int:
+    """Index of the stall's gap in (time, DMP_Command) pairs: the longest gap once the ECU ran
+    (mode Running). The stall comes 0.8 s into the bursts; in the User-Mode Linux guest, a start
+    that took longer than the stall would otherwise be taken for it."""
+    start = next(k for k, (_, c) in enumerate(commands) if c.mode == RUNNING)
+    gaps = [commands[k + 1][0] - commands[k][0] for k in range(start, len(commands) - 1)]
+    return start + max(range(len(gaps)), key=gaps.__getitem__)
+
+
+def _first_late_sensor_gap(frames: list, after: float, late_s: float) -> float:
+    """The first instant after ``after`` at which a corner's sensor frame on the wire was
+    ``late_s`` overdue (its previous frame ``late_s`` old); inf when none was."""
+    out = math.inf
+    for fid in SENSOR_IDS:
+        ts = [m.timestamp for m in frames if m.arbitration_id == fid]
+        out = min([out] + [a + late_s for a, b in zip(ts, ts[1:]) if b - a >= late_s and b > after])
+    return out
 
 
 def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_missed(
@@ -67,22 +89,28 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
     stalled_s = times["cont"] - times["stop"]
 
     # on the wire: never two commands closer than half a period, no burst after the stall
-    wire = [t for t, _ in decode(frames, CMD_ID)][:-1]  # the last is the goodbye after SIGTERM
+    commands = decode(frames, CMD_ID)[:-1]  # the last is the goodbye after SIGTERM
+    wire = [t for t, _ in commands]
     wire_gaps = [b - a for a, b in zip(wire, wire[1:])]
     assert min(wire_gaps) >= MIN_GAP_S - 20e-6, min(wire_gaps)
-    w = max(range(len(wire_gaps)), key=wire_gaps.__getitem__)
+    w = _stall_gap(commands)
     burst = [t for t in wire if wire[w + 1] <= t < wire[w + 1] + 0.020]
     assert len(burst) <= 0.020 / MIN_GAP_S + 1, len(burst)
-    # the fresh frames were used: Running right after the stall, no fail-safe episode
-    modes_after = [c.mode for t, c in decode(frames, CMD_ID) if wire[w + 1] <= t < wire[w + 1] + 0.050]
-    assert modes_after and all(m == 1 for m in modes_after), modes_after
+    # the fresh frames were used: Running right after the stall, no fail-safe episode, for as
+    # long as the sender kept its cadence (in the guest it too can be starved: a sensor frame
+    # more than half the sensor timeout late makes the ECU's Degraded or FailSafe a right answer)
+    t_res = wire[w + 1]
+    late = _first_late_sensor_gap(frames, t_res, SENSOR_TIMEOUT_S / 2)
+    modes_after = [c.mode for t, c in commands if t_res <= t < min(t_res + 0.050, late)]
+    assert late <= t_res or modes_after and all(m == RUNNING for m in modes_after), modes_after
 
     # the ECU's own log: its cycle times and its ECU_Faults
     reader = can.LogReader(str(ecu_log))
     own = [m for m in reader if not m.is_rx]
-    stamps = [t for t, _ in decode(own, CMD_ID)][:-1]
+    own_commands = decode(own, CMD_ID)[:-1]
+    stamps = [t for t, _ in own_commands]
     spacing = [b - a for a, b in zip(stamps, stamps[1:])]
-    i = max(range(len(spacing)), key=spacing.__getitem__)
+    i = _stall_gap(own_commands)
     gap_s, t_resume = spacing[i], stamps[i + 1]
     assert gap_s >= stalled_s - 0.002, (gap_s, stalled_s)
     # ECU_Faults counts what was missed: at least the 2 ms steps of the gap less the one it ran,

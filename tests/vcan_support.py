@@ -5,9 +5,11 @@ Waits are on frames, pipes, sockets and process exits, each bounded; never on sl
 from __future__ import annotations
 
 import os
+import select
 import shutil
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import tempfile
@@ -112,6 +114,7 @@ class Ecu:
             f.write(cfg.to_toml())
         cmd = [sys.executable, "-m", "firmware_py.cli", "run", "--config", self.config_path]
         cmd += ["--interface", "socketcan", "--channel", channel]
+        self.log_path = log_path
         if log_path:
             cmd += ["--log", str(log_path)]
         env = dict(os.environ)
@@ -144,6 +147,19 @@ class Ecu:
     def first_line(self, words: str, after: float = 0.0) -> float | None:
         return next((t for t, ln in self.lines if words in ln and t >= after), None)
 
+    def wait_for_log(self, timeout_s: float = TIMEOUT_S) -> None:
+        """Wait until the ``--log`` writer has opened its file: its start (a Python process
+        importing python-can) takes seconds of the User-Mode Linux guest's one CPU, which the
+        ECU would otherwise share with it while the test runs."""
+        deadline = time.monotonic() + timeout_s
+        while not os.path.exists(self.log_path):
+            assert time.monotonic() < deadline, f"the log writer never opened {self.log_path}"
+            try:
+                self.proc.wait(0.01)
+                raise AssertionError(f"mr-ecu exited: {self.lines[-5:]}")
+            except subprocess.TimeoutExpired:
+                pass
+
     def wait_line(self, words: str, timeout_s: float = TIMEOUT_S) -> float:
         """Wait for a stderr line holding ``words`` (polling the list the reader fills, paced by
         the process: a bounded wait for it to exit)."""
@@ -172,30 +188,45 @@ class Ecu:
         return self.proc.returncode
 
 
+#: A classic CAN frame as SocketCAN's raw socket reads and writes it (struct can_frame).
+_CAN_FRAME = struct.Struct("=IB3x8s")
+
+
+def _raw_frame(m: can.Message) -> bytes:
+    return _CAN_FRAME.pack(m.arbitration_id, len(m.data), bytes(m.data))
+
+
 def send_bursts(channel: str, duration_s: float, on_burst=None, body_mps: float = 0.2) -> dict:
     """Velocity frames of the four corners every period for ``duration_s`` of wall time, paced
     by receive timeouts on the bus; a burst that is late is skipped, not sent twice. With them, a
     healthy damper driver: DRV_Status every 10 ms measuring the last DMP_Command it received,
     DRV_Faults every 100 ms without a fault bit (the DBC's cycle times). Send errors (a link that
-    is down) are counted. ``on_burst(k, t)`` is called before burst k."""
+    is down) are counted. ``on_burst(k, t)`` is called before burst k.
+
+    A raw CAN socket, one system call per frame sent or read: in the User-Mode Linux guest each
+    system call is caught by ptrace (tens of microseconds), and python-can's send and receive
+    add a ``select`` (and a clock read) to each, which left too little of the guest's one CPU for
+    the ECU at 500 Hz (late bursts, so gaps in the sensor frames the test did not mean)."""
     feed = SensorFeed()
     out = {"bursts": 0, "send_errors": 0}
     currents = (0.25,) * 4  # the fail-safe current of a starting ECU
     due = {"DRV_Status": 0.0, "DRV_Faults": 0.0}  # next send time of each driver frame
-    with can.Bus(interface="socketcan", channel=channel) as bus:
+    with socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW) as sock:
+        sock.bind((channel,))
         t0 = time.monotonic()
         k = 0
         while (now := time.monotonic()) - t0 < duration_s:
             t_next = t0 + k * PERIOD_S
             if now < t_next:
                 try:
-                    m = bus.recv(t_next - now)
-                except can.CanError:
-                    m = None
-                if m is not None and m.arbitration_id == CMD_ID:
-                    d = M.decode_message(m)
-                    if d.value is not None:
-                        currents = d.value.currents_a
+                    if select.select([sock], [], [], t_next - now)[0]:
+                        can_id, dlc, data = _CAN_FRAME.unpack(sock.recv(_CAN_FRAME.size))
+                        if can_id == CMD_ID:  # (an extended, remote or error frame has flag bits set)
+                            d = M.decode(CMD_ID, data[:dlc])
+                            if d.value is not None:
+                                currents = d.value.currents_a
+                except OSError:  # the link went down: reported once on the socket
+                    pass
                 continue
             if on_burst is not None:
                 on_burst(k, now)
@@ -210,8 +241,8 @@ def send_bursts(channel: str, duration_s: float, on_burst=None, body_mps: float 
                 due["DRV_Faults"] = now + M.cycle_time_s("DRV_Faults")
             for m in frames:
                 try:
-                    bus.send(m)
-                except can.CanError:
+                    sock.send(_raw_frame(m))
+                except OSError:
                     out["send_errors"] += 1
             out["bursts"] += 1
             k = max(k + 1, int((time.monotonic() - t0) / PERIOD_S))
