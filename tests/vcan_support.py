@@ -114,7 +114,6 @@ class Ecu:
             f.write(cfg.to_toml())
         cmd = [sys.executable, "-m", "firmware_py.cli", "run", "--config", self.config_path]
         cmd += ["--interface", "socketcan", "--channel", channel]
-        self.log_path = log_path
         if log_path:
             cmd += ["--log", str(log_path)]
         env = dict(os.environ)
@@ -146,19 +145,6 @@ class Ecu:
 
     def first_line(self, words: str, after: float = 0.0) -> float | None:
         return next((t for t, ln in self.lines if words in ln and t >= after), None)
-
-    def wait_for_log(self, timeout_s: float = TIMEOUT_S) -> None:
-        """Wait until the ``--log`` writer has opened its file: its start (a Python process
-        importing python-can) takes seconds of the User-Mode Linux guest's one CPU, which the
-        ECU would otherwise share with it while the test runs."""
-        deadline = time.monotonic() + timeout_s
-        while not os.path.exists(self.log_path):
-            assert time.monotonic() < deadline, f"the log writer never opened {self.log_path}"
-            try:
-                self.proc.wait(0.01)
-                raise AssertionError(f"mr-ecu exited: {self.lines[-5:]}")
-            except subprocess.TimeoutExpired:
-                pass
 
     def wait_line(self, words: str, timeout_s: float = TIMEOUT_S) -> float:
         """Wait for a stderr line holding ``words`` (polling the list the reader fills, paced by
