@@ -456,7 +456,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             f"{stats.error_frames} error frames ({b.bus_off} bus-off, {b.error_passive} error-passive, "
             f"{b.lost_arbitration} lost arbitration), {b.link_down} link down, {b.send_failures} send "
             f"failures, bus {stats.bus_state}, {stats.missed_cycles} missed cycles in {stats.stalls} "
-            f"stall(s), {stats.log_dropped} log frames dropped, "
+            f"stall(s), {stats.drains_cut} receive batch(es) cut, {stats.log_dropped} log frames dropped, "
             f"max cycle {c.max_cycle_time_s * 1e6:.0f} us; final fail-safe frame "
             f"{'sent' if stats.final_frame_sent else 'NOT sent'}",
             file=sys.stderr,

@@ -15,7 +15,13 @@ MissedCycles), the frames that queued up meanwhile are handled, and one cycle ru
 the freshest of them.
 
 **Frames** are taken in batches: whatever is queued when the loop wakes (at most
-:data:`MAX_BATCH_FRAMES`) is handled at one time, then at most one cycle runs. Error frames go
+:data:`MAX_BATCH_FRAMES`, read for at most :data:`DRAIN_BUDGET_PERIODS` periods) is handled at
+one time, then at most one cycle runs. Frames that come faster than the loop reads them (a
+flooding sender, a CPU too slow for the bus) would otherwise hold off the cycles for
+``MAX_BATCH_FRAMES`` reads; a cut batch is counted and reported, and the rest is read after the
+cycle. The batch of a wake-up :data:`STALL_READ_WHOLE_PERIODS` periods late, or stopped that
+long between two reads (a stall), is read whole, so that the cycle after the stall runs with the
+newest frames. Error frames go
 to the bus monitor (:mod:`firmware_py.busmon`) and to the core (which counts them), frames a
 service wants (the diagnostic server) to that service, every other frame to the core. No received frame is changed: the log gets a copy.
 
@@ -53,6 +59,14 @@ MIN_GAP_PERIODS = 0.5
 STALL_PERIODS = 1.0
 #: most frames taken from the bus in one batch
 MAX_BATCH_FRAMES = 4096
+#: longest one batch is read for, in control periods: frames that keep coming faster than the
+#: loop reads them (a flooding sender, a CPU too slow for the bus) must not hold off the cycle
+#: for MAX_BATCH_FRAMES reads; inside the damper driver's command timeout (20 ms, 10 periods)
+DRAIN_BUDGET_PERIODS = 5
+#: a wake-up this many periods late follows a stall (a stopped process, a paused VM), not slow
+#: reading: its batch, the frames queued meanwhile, is read whole (up to MAX_BATCH_FRAMES), so
+#: that the cycle after the stall runs with the newest of them
+STALL_READ_WHOLE_PERIODS = 10
 #: most back-up timer cycles a replay runs in one gap of a log (the rest are counted as missed)
 MAX_CATCH_UP_CYCLES = 10_000
 
@@ -183,6 +197,7 @@ class RunStats:
     error_frames: int = 0
     stalls: int = 0
     missed_cycles: int = 0
+    drains_cut: int = 0  # batches ended by DRAIN_BUDGET_PERIODS (frames kept coming)
     watchdog_pings: int = 0  # calls of the watchdog callback (the notifier pings at its own interval)
     watchdog_held: bool = False  # the loop stopped feeding the watchdog (dead bus)
     log_dropped: int = 0
@@ -272,6 +287,10 @@ def run_loop(
     # not spin), but less than would make the loop late for a cycle
     backoff_s = cad.min_gap_s if error_backoff_s is None else error_backoff_s
     max_wait = cfg.period_s + cfg.backup_margin_s
+    drain_s = DRAIN_BUDGET_PERIODS * cfg.period_s
+    read_whole_s = STALL_READ_WHOLE_PERIODS * cfg.period_s
+    last_cut_line = [-math.inf]
+    cut_before = [False]  # the last batch was cut: a late wake-up is late from reading, not a stall
     cmd_id = ecu.matrix.frame_id("DMP_Command")
     last_cmd_clock: list[float | None] = [None]
     paced_s = [0.0]
@@ -345,15 +364,26 @@ def run_loop(
             reported["held"] = stats.watchdog_held = True
         return max_cycles is not None and stats.cycles >= max_cycles
 
-    def receive(timeout: float) -> list[can.Message]:
+    def receive(timeout: float, wake: float | None) -> list[can.Message]:
         frames: list[can.Message] = []
         try:
             msg = bus.recv(timeout)
-            while msg is not None:
-                frames.append(msg)
-                if len(frames) >= max_batch:
-                    break
-                msg = bus.recv(0.0)
+            if msg is not None:
+                t_start = t_prev = clock()
+                if wake is not None and t_start - wake >= read_whole_s and not cut_before[0]:
+                    t_start = math.inf  # after a stall: the backlog whole
+                while msg is not None:
+                    frames.append(msg)
+                    if len(frames) >= max_batch:
+                        break
+                    t = clock()
+                    if t - t_prev >= read_whole_s and not cut_before[0]:
+                        t_start = math.inf  # stopped between two reads: a stall, as above
+                    if t - t_start >= drain_s:  # the rest after the cycle
+                        stats.drains_cut += 1
+                        break
+                    t_prev = t
+                    msg = bus.recv(0.0)
             rep.ok("receive")
         except BUS_ERRORS as exc:
             rep.error("receive", exc)
@@ -372,7 +402,9 @@ def run_loop(
             wake = cad.wake_s()
             timeout = 0.0 if wake is None else min(max(wake - now, 0.0), max_wait)
             p_recv = perf()
-            frames = receive(timeout)
+            cuts = stats.drains_cut
+            frames = receive(timeout, wake)
+            cut_before[0] = stats.drains_cut != cuts
             now = now_us()
             recv_s = perf() - p_recv  # includes the wait for the first frame
             read, up = probe.poll(now)
@@ -410,6 +442,12 @@ def run_loop(
                     ecu.handle(msg, now)
             if frames:
                 bus_state_changed(now)
+            if cut_before[0] and now - last_cut_line[0] >= 1.0:
+                rep.say(
+                    f"frames came faster than the loop read them: {len(frames)} read in "
+                    f"{recv_s * 1e3:.1f} ms, the rest after the cycle ({stats.drains_cut} batch(es) cut in all)"
+                )
+                last_cut_line[0] = now
             if pre.missed and (stats.stalls == 1 or now - last_stall_line[0] >= 1.0):
                 rep.say(
                     f"loop {pre.missed} cycle(s) late ({stats.stalls} stall(s), {stats.missed_cycles} cycles "

@@ -42,6 +42,7 @@ class TimedBus(can.BusABC):
         send_fail=None,
         recv_fail=None,
         overshoot_s: float = 0.0,
+        read_s: float = 0.0,
     ):
         super().__init__(channel="timed")
         self.frames = sorted(schedule, key=lambda x: x[0])
@@ -50,6 +51,7 @@ class TimedBus(can.BusABC):
         self.send_fail = send_fail
         self.recv_fail = recv_fail  # recv_fail(t) -> errno: that receive fails and takes 0.2 ms
         self.overshoot_s = overshoot_s  # a receive that times out returns this much late
+        self.read_s = read_s  # each frame received takes this long (a slow CPU, a loaded system)
         self.sent: list[tuple[float, can.Message]] = []
         self.given: list[can.Message] = []
         self._is_shutdown = True  # nothing to release: no warning when the test drops it
@@ -74,6 +76,7 @@ class TimedBus(can.BusABC):
                 c.t = max(c.t, start + dur)
             return None
         self.given.append(msg)
+        c.t += self.read_s
         return msg
 
     def send(self, msg, timeout=None):

@@ -12,16 +12,23 @@ from runloop_support import CMD_ID, PERIOD_S, SimClock, TimedBus, no_sleep, sens
 
 from firmware_py import Ecu, EcuConfig, EcuState
 from firmware_py.cli import main
-from firmware_py.runloop import MIN_GAP_PERIODS, Cadence, Due, run_loop
+from firmware_py.runloop import (
+    DRAIN_BUDGET_PERIODS,
+    MIN_GAP_PERIODS,
+    STALL_READ_WHOLE_PERIODS,
+    Cadence,
+    Due,
+    run_loop,
+)
 from firmware_py.testing import SensorFeed
 from firmware_py.trigger import us
 
 GAP_S = MIN_GAP_PERIODS * PERIOD_S
 
 
-def _run(schedule, *, stalls=(), max_cycles=None, stop_at=None, log=None, cfg=None):
+def _run(schedule, *, stalls=(), max_cycles=None, stop_at=None, log=None, cfg=None, read_s=0.0):
     clock = SimClock()
-    bus = TimedBus(schedule, clock, stalls=stalls)
+    bus = TimedBus(schedule, clock, stalls=stalls, read_s=read_s)
     ecu = Ecu(cfg or EcuConfig())
     stop = threading.Event()
     n = [0]
@@ -152,6 +159,67 @@ def test_a_sender_at_ten_times_the_rate_never_brings_two_commands_closer_than_ha
     sent = [t for t, *_ in bus.commands()[:-1]]
     assert min(_spacings(sent)) >= us(GAP_S)
     assert len(sent) <= 0.2 / GAP_S + 2
+
+
+def test_frames_coming_faster_than_the_loop_reads_them_never_hold_off_the_cycle(capsys):
+    """Sensor frames at 20,000 a second, each taking the loop 0.1 ms to read: the queue never
+    empties. Without a bound the loop would read MAX_BATCH_FRAMES (0.4 s) before each cycle
+    (the damper driver drops to 0 A after 20 ms); each batch ends after the budget."""
+    sched = sensor_schedule(100.001, 100.401, period_s=0.0002)
+    _, bus, stats = _run(sched, stop_at=100.39, read_s=0.0001)
+    sent = [t for t, *_ in bus.commands()[:-1]]
+    budget_s = DRAIN_BUDGET_PERIODS * PERIOD_S
+    gaps = _spacings(sent)
+    # a batch ends with the first frame read at or after the budget, then the cycle runs
+    assert max(gaps) <= us(budget_s + PERIOD_S + 0.0001 + 1e-6), max(gaps)
+    assert min(gaps) >= us(GAP_S)
+    assert len(sent) >= 0.39 / (budget_s + PERIOD_S) and stats.drains_cut >= len(sent) - 2
+    assert "frames came faster than the loop read them" in capsys.readouterr().err
+    print(
+        f"\nframes at 20 kHz read at 0.1 ms: {len(sent)} commands in 0.39 s, longest gap "
+        f"{max(gaps) / 1e3:.1f} ms, {stats.drains_cut} batches cut"
+    )
+
+
+@pytest.mark.parametrize("read_us,burst_period_us,cut", [(0, 2000, False), (2, 2000, False), (5, 10, True)])
+def test_a_batch_is_cut_only_when_frames_keep_coming_for_the_budget(read_us, burst_period_us, cut):
+    """Bursts every 2 ms read at 2 us a frame never fill the budget; bursts every 10 us read at
+    5 us a frame (the queue outgrows the reads) do."""
+    sched = sensor_schedule(100.001, 100.101, period_s=burst_period_us * 1e-6)
+    _, _, stats = _run(sched, stop_at=100.09, read_s=read_us * 1e-6)
+    assert (stats.drains_cut > 0) is cut
+
+
+def test_a_stall_backlog_longer_than_the_read_budget_is_read_whole_and_the_newest_frames_run():
+    """A 300 ms stall, then 0.1 ms a frame to read: the 600 queued frames take 60 ms, six
+    budgets, and are read whole all the same (the wake-up comes a stall late). The cycle after
+    them has the newest burst; the ECU stays Running."""
+    sched = sensor_schedule(100.001, 100.801)
+    ecu, bus, stats = _run(sched, stalls=[(100.2005, 0.3)], stop_at=100.79, read_s=0.0001)
+    cmds = bus.commands()[:-1]
+    resume = next(c for c in cmds if c[0] > 100.5)
+    # the 600 frames queued and those that came while reading them (4 a period, read at 0.1 ms
+    # each: 20 % of the time), until the loop caught up; the first batch never cut
+    assert resume[0] == pytest.approx(100.5005 + 0.0001 * 600 / (1 - 0.0004 / PERIOD_S), abs=0.002)
+    assert resume[2].input_counter == round((resume[0] - 0.0011 - 100.001) / PERIOD_S) % 15
+    assert all(c[2].mode == EcuState.RUNNING for c in cmds if c[0] > 100.1)
+    assert ecu.counters.second_sender_events == 0
+    print(
+        f"\nstall 300 ms, 0.1 ms a read: backlog read whole, first command {(resume[0] - 100.5005) * 1e3:.1f} ms after"
+    )
+
+
+@pytest.mark.parametrize(
+    "late_periods,whole", [(STALL_READ_WHOLE_PERIODS - 1, False), (STALL_READ_WHOLE_PERIODS, True)]
+)
+def test_a_wake_up_late_by_less_than_a_stall_keeps_the_read_budget(late_periods, whole):
+    """A stop of 9 periods (less than the read-whole threshold) then slow reads: the batch is
+    cut at the budget; a stop of 10 periods is a stall, its backlog read whole."""
+    sched = sensor_schedule(100.001, 100.301)
+    stop_s = late_periods * PERIOD_S
+    _, _, stats = _run(sched, stalls=[(100.1005, stop_s)], stop_at=100.29, read_s=0.0004)
+    # 0.4 ms a frame: five frames a burst (2 ms) read in 2 ms, never faster than they come
+    assert (stats.drains_cut == 0) is whole
 
 
 def test_a_log_of_a_run_with_a_stall_replays_to_its_very_commands(tmp_path, capsys):
