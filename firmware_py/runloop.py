@@ -21,7 +21,8 @@ flooding sender, a CPU too slow for the bus) would otherwise hold off the cycles
 ``MAX_BATCH_FRAMES`` reads; a cut batch is counted and reported, and the rest is read after the
 cycle. The batch of a wake-up :data:`STALL_READ_WHOLE_PERIODS` periods late, or stopped that
 long between two reads (a stall), is read whole, so that the cycle after the stall runs with the
-newest frames. Error frames go
+newest frames: as many as the matrix sends the ECU over the stall, at the DBC's cycle times
+(and :data:`BACKLOG_EXTRA_FRAMES`), not the frames that keep coming while it reads. Error frames go
 to the bus monitor (:mod:`firmware_py.busmon`) and to the core (which counts them), frames a
 service wants (the diagnostic server) to that service, every other frame to the core. No received frame is changed: the log gets a copy.
 
@@ -64,9 +65,11 @@ MAX_BATCH_FRAMES = 4096
 #: for MAX_BATCH_FRAMES reads; inside the damper driver's command timeout (20 ms, 10 periods)
 DRAIN_BUDGET_PERIODS = 5
 #: a wake-up this many periods late follows a stall (a stopped process, a paused VM), not slow
-#: reading: its batch, the frames queued meanwhile, is read whole (up to MAX_BATCH_FRAMES), so
-#: that the cycle after the stall runs with the newest of them
+#: reading: its batch, the frames queued meanwhile, is read whole, so that the cycle after the
+#: stall runs with the newest of them: as many frames as the matrix sends the ECU over the stall
+#: (at the DBC's cycle times) and BACKLOG_EXTRA_FRAMES more, not those that keep coming after it
 STALL_READ_WHOLE_PERIODS = 10
+BACKLOG_EXTRA_FRAMES = 64
 #: most back-up timer cycles a replay runs in one gap of a log (the rest are counted as missed)
 MAX_CATCH_UP_CYCLES = 10_000
 
@@ -290,7 +293,16 @@ def run_loop(
     drain_s = DRAIN_BUDGET_PERIODS * cfg.period_s
     read_whole_s = STALL_READ_WHOLE_PERIODS * cfg.period_s
     last_cut_line = [-math.inf]
-    cut_before = [False]  # the last batch was cut: a late wake-up is late from reading, not a stall
+    # frames a second the matrix sends to the ECU (every cyclic message it does not send itself,
+    # both sensor kinds): a stall's backlog holds no more than that over the stall
+    rx_per_s = sum(
+        1000.0 / m.cycle_time for m in ecu.matrix.db.messages if m.cycle_time and not ecu.sends_id(m.frame_id)
+    )
+
+    def _backlog_frames(stall_s: float) -> int:
+        return math.ceil(stall_s * rx_per_s) + BACKLOG_EXTRA_FRAMES
+
+    cut_before = [False]  # this wake-up's batch was cut (for the report line)
     cmd_id = ecu.matrix.frame_id("DMP_Command")
     last_cmd_clock: list[float | None] = [None]
     paced_s = [0.0]
@@ -370,15 +382,18 @@ def run_loop(
             msg = bus.recv(timeout)
             if msg is not None:
                 t_start = t_prev = clock()
-                if wake is not None and t_start - wake >= read_whole_s and not cut_before[0]:
-                    t_start = math.inf  # after a stall: the backlog whole
+                limit = max_batch
+                if wake is not None and t_start - wake >= read_whole_s:  # after a stall: its backlog
+                    t_start, limit = math.inf, min(max_batch, _backlog_frames(t_start - wake))
                 while msg is not None:
                     frames.append(msg)
-                    if len(frames) >= max_batch:
+                    if len(frames) >= limit:
+                        if limit < max_batch:
+                            stats.drains_cut += 1
                         break
                     t = clock()
-                    if t - t_prev >= read_whole_s and not cut_before[0]:
-                        t_start = math.inf  # stopped between two reads: a stall, as above
+                    if t - t_prev >= read_whole_s and t_start != math.inf:  # stopped between two reads
+                        t_start, limit = math.inf, min(max_batch, len(frames) + _backlog_frames(t - t_prev))
                     if t - t_start >= drain_s:  # the rest after the cycle
                         stats.drains_cut += 1
                         break

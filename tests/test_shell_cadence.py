@@ -4,6 +4,7 @@ a run with a stall replaying to its very commands. Simulated time (runloop_suppo
 
 from __future__ import annotations
 
+import math
 import threading
 
 import can
@@ -13,7 +14,9 @@ from runloop_support import CMD_ID, PERIOD_S, SimClock, TimedBus, no_sleep, sens
 from firmware_py import Ecu, EcuConfig, EcuState
 from firmware_py.cli import main
 from firmware_py.runloop import (
+    BACKLOG_EXTRA_FRAMES,
     DRAIN_BUDGET_PERIODS,
+    MAX_BATCH_FRAMES,
     MIN_GAP_PERIODS,
     STALL_READ_WHOLE_PERIODS,
     Cadence,
@@ -210,16 +213,39 @@ def test_a_stall_backlog_longer_than_the_read_budget_is_read_whole_and_the_newes
 
 
 @pytest.mark.parametrize(
-    "late_periods,whole", [(STALL_READ_WHOLE_PERIODS - 1, False), (STALL_READ_WHOLE_PERIODS, True)]
+    "late_periods,whole", [(STALL_READ_WHOLE_PERIODS - 1, False), (STALL_READ_WHOLE_PERIODS + 1, True)]
 )
 def test_a_wake_up_late_by_less_than_a_stall_keeps_the_read_budget(late_periods, whole):
-    """A stop of 9 periods (less than the read-whole threshold) then slow reads: the batch is
-    cut at the budget; a stop of 10 periods is a stall, its backlog read whole."""
+    """A stop of 9 periods (the wake-up less than the read-whole threshold late), then 0.3 ms a
+    read: the 36 queued frames take 10.8 ms, and the batch is cut at the budget. After a stop of
+    11 periods (the wake-up, due within the stop, at least 10 periods late: a stall) the 44
+    frames and those that come while reading them (about 33 ms in all, fewer than the backlog
+    limit) are read in one batch."""
     sched = sensor_schedule(100.001, 100.301)
     stop_s = late_periods * PERIOD_S
-    _, _, stats = _run(sched, stalls=[(100.1005, stop_s)], stop_at=100.29, read_s=0.0004)
-    # 0.4 ms a frame: five frames a burst (2 ms) read in 2 ms, never faster than they come
+    _, _, stats = _run(sched, stalls=[(100.1005, stop_s)], stop_at=100.29, read_s=0.0003)
     assert (stats.drains_cut == 0) is whole
+
+
+def test_a_stall_backlog_ends_at_what_the_matrix_sends_over_the_stall_when_frames_keep_coming():
+    """A 300 ms stall in frames at 20 kHz, read at 0.1 ms each: the queue never empties. The
+    batch after the stall ends at the frames the matrix sends the ECU in 300 ms at its cycle
+    times (and BACKLOG_EXTRA_FRAMES), not at MAX_BATCH_FRAMES; a cycle follows at once."""
+    sched = sensor_schedule(100.001, 100.801, period_s=0.0002)
+    ecu, bus, stats = _run(sched, stalls=[(100.2005, 0.3)], stop_at=100.79, read_s=0.0001)
+    m = ecu.matrix
+    rx_per_s = sum(
+        1000 / x.cycle_time for x in m.db.messages if x.cycle_time and not ecu.sends_id(x.frame_id)
+    )
+    limit = math.ceil(0.3 * rx_per_s) + BACKLOG_EXTRA_FRAMES
+    assert limit < MAX_BATCH_FRAMES
+    sent = [t for t, *_ in bus.commands()[:-1]]
+    resume = next(t for t in sent if t > 100.5)
+    # the stall ends at 100.5005 (within a read); the batch reads limit frames, then the cycle
+    assert resume - 100.5005 <= limit * 0.0001 + 0.0003, resume
+    print(
+        f"\nstall 300 ms in a 20 kHz flood: the batch after it {limit} frames, first command {(resume - 100.5005) * 1e3:.1f} ms after"
+    )
 
 
 def test_a_log_of_a_run_with_a_stall_replays_to_its_very_commands(tmp_path, capsys):
