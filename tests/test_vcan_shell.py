@@ -51,8 +51,8 @@ def _stall_gap(commands: list) -> int:
 
 
 def _first_late_sensor_gap(frames: list, after: float, late_s: float) -> float:
-    """The first instant after ``after`` at which a corner's sensor frame on the wire was
-    ``late_s`` overdue (its previous frame ``late_s`` old); inf when none was."""
+    """The first instant after ``after`` at which a corner's sensor frame in ``frames`` (by their
+    timestamps) was ``late_s`` overdue (its previous frame ``late_s`` old); inf when none was."""
     out = math.inf
     for fid in SENSOR_IDS:
         ts = [m.timestamp for m in frames if m.arbitration_id == fid]
@@ -96,23 +96,23 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
     w = _stall_gap(commands)
     burst = [t for t in wire if wire[w + 1] <= t < wire[w + 1] + 0.020]
     assert len(burst) <= 0.020 / MIN_GAP_S + 1, len(burst)
-    # the fresh frames were used: Running right after the stall, no fail-safe episode, for as
-    # long as the sender kept its cadence (in the guest it too can be starved: a sensor frame
-    # more than half the sensor timeout late makes the ECU's Degraded or FailSafe a right answer)
-    t_res = wire[w + 1]
-    late = _first_late_sensor_gap(frames, t_res, SENSOR_TIMEOUT_S / 2)
-    modes_after = [c.mode for t, c in commands if t_res <= t < min(t_res + 0.050, late)]
-    assert late <= t_res or modes_after and all(m == RUNNING for m in modes_after), modes_after
-
     # the ECU's own log: its cycle times and its ECU_Faults
-    reader = can.LogReader(str(ecu_log))
-    own = [m for m in reader if not m.is_rx]
+    logged = list(can.LogReader(str(ecu_log)))
+    own = [m for m in logged if not m.is_rx]
     own_commands = decode(own, CMD_ID)[:-1]
     stamps = [t for t, _ in own_commands]
     spacing = [b - a for a, b in zip(stamps, stamps[1:])]
     i = _stall_gap(own_commands)
     gap_s, t_resume = spacing[i], stamps[i + 1]
     assert gap_s >= stalled_s - 0.002, (gap_s, stalled_s)
+    # the fresh frames were used: Running right after the stall, no fail-safe episode, for as
+    # long as no corner went stale in the ECU's own view (the times it read the frames, on its
+    # clock, as logged: a corner is stale at a cycle a sensor timeout after its last frame). In
+    # the guest the sender and the ECU's own reads can be starved that long, and then Degraded
+    # or FailSafe is the right answer
+    late = _first_late_sensor_gap([m for m in logged if m.is_rx], t_resume, SENSOR_TIMEOUT_S)
+    modes_after = [c.mode for t, c in own_commands if t_resume <= t < min(t_resume + 0.050, late)]
+    assert late <= t_resume or modes_after and all(m == RUNNING for m in modes_after), modes_after
     # ECU_Faults counts what was missed: at least the 2 ms steps of the gap less the one it ran,
     # at most those of every gap of the commands between the two ECU_Faults frames (after a
     # stall the ECU first handles the frames queued meanwhile, which takes time of its own)
@@ -132,7 +132,8 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
         f"\nstall {stalled_s * 1e3:.0f} ms (SIGSTOP..SIGCONT): command gap {gap_s * 1e3:.1f} ms, "
         f"{after - before} cycles counted missed ({lower} in the gap, {upper} in all gaps), longest "
         f"gap in the 0.5 s after {drain_s * 1e3:.1f} ms (the queued frames), {len(burst)} commands in "
-        f"the 20 ms after on the wire, closest two commands {min(wire_gaps) * 1e3:.3f} ms apart; "
+        f"the 20 ms after on the wire, closest two commands {min(wire_gaps) * 1e3:.3f} ms apart, "
+        f"{len(modes_after)} command(s) Running after it before a corner could be stale in the ECU's own view; "
         f"ECU: {worst.split('not replayed; ')[1]}"
     )
 
