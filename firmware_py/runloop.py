@@ -200,7 +200,7 @@ class RunStats:
     error_frames: int = 0
     stalls: int = 0
     missed_cycles: int = 0
-    drains_cut: int = 0  # batches ended by DRAIN_BUDGET_PERIODS (frames kept coming)
+    drains_cut: int = 0  # batches ended by the read budget or at a stall's backlog (frames kept coming)
     watchdog_pings: int = 0  # calls of the watchdog callback (the notifier pings at its own interval)
     watchdog_held: bool = False  # the loop stopped feeding the watchdog (dead bus)
     log_dropped: int = 0
