@@ -1,6 +1,6 @@
 """The speed figures of one source tree, measured in one process, in units of that process.
 
-    python benchmarks/speed_probe.py [--cycles N] [--sil-duration S] [--json]
+    python benchmarks/speed_probe.py [--cycles N] [--sil-duration S] [--json] [--per-frame]
 
 Measures, in this order and in the same process:
 
@@ -26,6 +26,9 @@ Measures, in this order and in the same process:
   (``PlantNode.advance``, sensor frames encoded included), and the bus's share (the command
   decoded by the driver model, five frames through the closed loop's in-process bus: python-can's
   virtual bus, or ``sim_plant.closedloop.vbus.LocalBus`` where the tree has it).
+
+``--per-frame`` measures only where a cycle's time goes: each ``Ecu.handle`` and ``Ecu.tick``
+timed alone in the same cycles (medians per part).
 
 ``benchmarks/compare_commits.py`` runs this script against two commits side by side. Figures
 from an emulator (qemu-user) are not speed figures.
@@ -295,6 +298,44 @@ def _sil_api():
     return run_sil, spec
 
 
+def frame_costs(cycles: int, kind: str) -> dict[str, float]:
+    """Where one cycle's time goes, frame by frame: the wall time (perf_counter) of each
+    ``Ecu.handle`` and of ``Ecu.tick`` in the cycles of ``ecu_cycles`` with the driver on its own
+    clock, as medians per part, in microseconds. Timing each call adds two clock reads to it (the
+    pair's own cost is given), so the parts add up to a little more than the cycle."""
+    from firmware_py import Ecu, EcuConfig
+
+    def make():
+        return Ecu(EcuConfig(input_kinds=(kind,) * 4))
+
+    rows = _with_driver(_rows(cycles, kind), make, DRIVER_FIRST_S)
+    ecu = make()
+    names = {ecu.matrix.frame_id(n): n for n in ("DRV_Status", "DRV_Faults")}
+    perf = time.perf_counter_ns
+    parts: dict[str, list[int]] = {}
+    gc.collect()
+    gc.freeze()
+    for k, row in enumerate(rows):
+        now = k * 0.002
+        for j, msg in enumerate(row):
+            t0 = perf()
+            ecu.handle(msg, now)
+            d = perf() - t0
+            name = names.get(msg.arbitration_id, "first sensor frame" if j == 0 else "other sensor frame")
+            parts.setdefault(name, []).append(d)
+        t0 = perf()
+        out = ecu.tick(now)
+        d = perf() - t0
+        parts.setdefault(
+            "tick, command only" if len(out) == 1 else "tick, with ECU_Status/Faults", []
+        ).append(d)
+    gc.unfreeze()
+    pair = sorted(perf() - perf() for _ in range(1000))
+    out_us = {name: statistics.median(v) / 1000.0 for name, v in parts.items()}
+    out_us["clock pair"] = -pair[len(pair) // 2] / 1000.0
+    return out_us
+
+
 def closed_loop(duration_s: float) -> dict:
     from firmware_py.laws import LawGains
     from sim_plant.physics.roads import Harmonic
@@ -375,10 +416,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sil-duration", type=float, default=4.0, help="closed-loop simulated s (default 4)")
     ap.add_argument("--no-sil", action="store_true", help="skip the closed loop and its floor")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument(
+        "--per-frame",
+        action="store_true",
+        help="only where a cycle's time goes: each handle and tick timed alone (driver on its own clock)",
+    )
     args = ap.parse_args(argv)
     if args.cycles < 100 or not args.sil_duration > 0:
         ap.error("--cycles must be >= 100 and --sil-duration > 0")
     unit = cantools_decode_us()
+    if args.per_frame:
+        for kind in ("velocity", "accel"):
+            costs = frame_costs(args.cycles, kind)
+            shown = ", ".join(f"{name} {us / unit:.2f}" for name, us in costs.items())
+            print(f"{kind} corners, median wall time per part in decodes ({unit:.2f} us): {shown}")
+        return 0
     out: dict = {
         "python": platform.python_version(),
         "machine": platform.machine(),
