@@ -302,7 +302,6 @@ def run_loop(
     def _backlog_frames(stall_s: float) -> int:
         return math.ceil(stall_s * rx_per_s) + BACKLOG_EXTRA_FRAMES
 
-    cut_now = [False]  # this wake-up's batch was cut (for the report line)
     cmd_id = ecu.matrix.frame_id("DMP_Command")
     last_cmd_clock: list[float | None] = [None]
     paced_s = [0.0]
@@ -419,7 +418,7 @@ def run_loop(
             p_recv = perf()
             cuts = stats.drains_cut
             frames = receive(timeout, wake)
-            cut_now[0] = stats.drains_cut != cuts
+            cut = stats.drains_cut != cuts  # this wake-up's batch (for the report line)
             now = now_us()
             recv_s = perf() - p_recv  # includes the wait for the first frame
             read, up = probe.poll(now)
@@ -457,7 +456,7 @@ def run_loop(
                     ecu.handle(msg, now)
             if frames:
                 bus_state_changed(now)
-            if cut_now[0] and now - last_cut_line[0] >= 1.0:
+            if cut and now - last_cut_line[0] >= 1.0:
                 rep.say(
                     f"frames came faster than the loop read them: {len(frames)} read in "
                     f"{recv_s * 1e3:.1f} ms, the rest after the cycle ({stats.drains_cut} batch(es) cut in all)"

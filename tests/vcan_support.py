@@ -9,7 +9,6 @@ import select
 import shutil
 import signal
 import socket
-import struct
 import subprocess
 import sys
 import tempfile
@@ -18,8 +17,10 @@ import time
 
 import can
 import pytest
+from can.interfaces.socketcan.socketcan import build_can_frame, dissect_can_frame
 
 from can_dbc.codec import DriverFaults, DriverStatus, default_matrix
+from can_dbc.e2e import COUNTER_MODULO
 from firmware_py.testing import SensorFeed
 
 M = default_matrix()
@@ -29,6 +30,7 @@ FAULTS_ID = M.frame_id("ECU_Faults")
 PERIOD_S = M.cycle_time_s("DMP_Command")
 READY_ID, END_ID = 0x7FF, 0x7FE
 TIMEOUT_S = 30.0
+CAN_FRAME_BYTES = 16  # a classic frame on a raw SocketCAN socket (struct can_frame)
 
 
 def need(tool: str) -> str:
@@ -174,14 +176,6 @@ class Ecu:
         return self.proc.returncode
 
 
-#: A classic CAN frame as SocketCAN's raw socket reads and writes it (struct can_frame).
-_CAN_FRAME = struct.Struct("=IB3x8s")
-
-
-def _raw_frame(m: can.Message) -> bytes:
-    return _CAN_FRAME.pack(m.arbitration_id, len(m.data), bytes(m.data))
-
-
 def send_bursts(channel: str, duration_s: float, on_burst=None, body_mps: float = 0.2) -> dict:
     """Velocity frames of the four corners every period for ``duration_s`` of wall time, paced
     by receive timeouts on the bus; a burst that is late is skipped, not sent twice. With them, a
@@ -206,9 +200,9 @@ def send_bursts(channel: str, duration_s: float, on_burst=None, body_mps: float 
             if now < t_next:
                 try:
                     if select.select([sock], [], [], t_next - now)[0]:
-                        can_id, dlc, data = _CAN_FRAME.unpack(sock.recv(_CAN_FRAME.size))
+                        can_id, _, _, data = dissect_can_frame(sock.recv(CAN_FRAME_BYTES))
                         if can_id == CMD_ID:  # (an extended, remote or error frame has flag bits set)
-                            d = M.decode(CMD_ID, data[:dlc])
+                            d = M.decode(CMD_ID, data)
                             if d.value is not None:
                                 currents = d.value.currents_a
                 except OSError:  # the link went down: reported once on the socket
@@ -227,7 +221,7 @@ def send_bursts(channel: str, duration_s: float, on_burst=None, body_mps: float 
                 due["DRV_Faults"] = now + M.cycle_time_s("DRV_Faults")
             for m in frames:
                 try:
-                    sock.send(_raw_frame(m))
+                    sock.send(build_can_frame(m))
                 except OSError:
                     out["send_errors"] += 1
             out["bursts"] += 1
@@ -256,7 +250,7 @@ def wait_for_two_senders(channel: str, can_id: int, timeout_s: float = TIMEOUT_S
             if m is None or m.arbitration_id != can_id:
                 continue
             counter = M.decode_message(m).counter
-            if prev is not None and (counter - prev) % 15 != 1:
+            if prev is not None and (counter - prev) % COUNTER_MODULO != 1:
                 breaks += 1
                 if breaks >= 5:
                     return
