@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
 from . import e2e, load_database
-from .layout import FrameCodec, Layout, Signals, compile_frame_codec, compile_message
+from .layout import FrameCodec, Layout, Signals, compile_frame_codec, compile_message, compile_raw_encoder
 
 if TYPE_CHECKING:
     import can
@@ -616,7 +616,7 @@ class Matrix:
         for m in (*self._raw_by_id.values(), *(e.message for e in self._by_name.values())):
             if m.name == name:
                 a = (m.dbc.attributes if m.dbc else {}).get("GenMsgDelayTime")
-                return a.value / 1000.0 if a is not None and a.value else None
+                return float(a.value) / 1000.0 if a is not None and a.value else None
         raise KeyError(name)
 
     def signal(self, message_name: str, signal_name: str) -> Signal:
@@ -711,9 +711,63 @@ class Matrix:
         e2e.protect(payload, entry.data_id, counter, entry.id_crc)
         return entry.message.frame_id, bytes(payload)
 
+    def raw_encoder(self, name: str, signals: tuple[str, ...]) -> Callable[..., bytes]:
+        """``encode(counter, *raw)``: the payload of message ``name`` from the raw (integer)
+        values of ``signals``, in that order: every signal of the message but its CRC and alive
+        counter. Each raw value is checked against the raw values its DBC limits allow
+        (``ValueError`` outside, as :meth:`encode` refuses a physical value outside them), then
+        the alive counter and the CRC go in: the bytes :meth:`encode` gives for the physical values
+        ``raw * scale + offset``. For a sender whose output stage already works in the signal's
+        raw units (the ECU's setpoints, in LSBs): no round trip through floats, no value object.
+        ``ValueError`` when ``signals`` does not name each of those signals once."""
+        entry = self._by_name[name]
+        limits = {sig: (lo, hi) for sig, lo, hi in entry.limits}
+        layout = entry.layout
+        fast = None
+        if layout is not None and 2 <= entry.length <= 64:
+            fast = compile_raw_encoder(
+                name,
+                layout,
+                tuple(signals),
+                id_crc=entry.id_crc,
+                crc=_frame_crc(entry.length),
+                e2e_fields=_E2E_FIELDS,
+                limits=limits,
+            )
+        if fast is not None:
+            return fast
+        # the general path: a message the layout compiler does not cover
+        msg = entry.message
+        others = {s.name for s in msg.signals} - set(_E2E_SIGNALS)
+        if len(signals) != len(set(signals)) or set(signals) != others:
+            raise ValueError(
+                f"{name}: a raw encoder takes each of {', '.join(sorted(others))} once, got {', '.join(signals)}"
+            )
+        conv = tuple((sig, msg.get_signal_by_name(sig)) for sig in signals)
+
+        def encode(counter: int, *raw: int) -> bytes:
+            values: dict[str, Any] = {
+                sig: r * s.scale + s.offset for (sig, s), r in zip(conv, raw, strict=True)
+            }
+            for sig, (lo, hi) in limits.items():
+                if not lo - 1e-9 <= values[sig] <= hi + 1e-9:
+                    raise ValueError(f"{name}.{sig}: raw value {values[sig]!r} is outside its limits")
+            values["Crc"] = 0
+            values["AliveCounter"] = counter % e2e.COUNTER_MODULO
+            payload = bytearray(msg.encode(values, scaling=True, strict=False))
+            e2e.protect(payload, entry.data_id, counter, entry.id_crc)
+            return bytes(payload)
+
+        return encode
+
     def message_for(self, value: Any, counter: int, timestamp: float = 0.0) -> can.Message:
         """A ``can.Message`` carrying ``value``."""
         frame_id, data = self.encode(value, counter)
+        return self.frame(frame_id, data, timestamp)
+
+    @staticmethod
+    def frame(frame_id: int, data: bytes, timestamp: float = 0.0) -> can.Message:
+        """A ``can.Message`` (11-bit ID, classic CAN) of a payload this codec encoded."""
         msg: can.Message = _can_message()(
             arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp
         )

@@ -331,3 +331,80 @@ def compile_frame_codec(
         ev += _pack_lines(rows, env, local, known) + tail
     _compile(de + [""] + en + ev, f"<frame codec of {name}>", env)
     return FrameCodec(env["decode"], env["encode"], env.get("encode_value"))
+
+
+def raw_bounds(r: SignalLayout, lo: float | None, hi: float | None) -> tuple[int, int]:
+    """The raw values of signal ``r`` that fit in its bits and whose physical value
+    ``raw * scale + offset`` lies within its DBC limits [lo, hi] (None: no limit), with the
+    decoder's 1e-9 tolerance: what :func:`compile_raw_encoder` accepts."""
+    b_lo, b_hi = (-r.sign_bit, r.sign_bit - 1) if r.sign_bit else (0, r.mask)
+    if lo is None or hi is None or not r.scale:
+        return b_lo, b_hi
+
+    def inside(raw: int) -> bool:
+        return lo - 1e-9 <= raw * r.scale + r.offset <= hi + 1e-9
+
+    ends = sorted(((lo - r.offset) / r.scale, (hi - r.offset) / r.scale))
+    first = max(b_lo, math.ceil(ends[0]) - 1)
+    last = min(b_hi, math.floor(ends[1]) + 1)
+    while first <= last and not inside(first):
+        first += 1
+    while last >= first and not inside(last):
+        last -= 1
+    return first, last
+
+
+def compile_raw_encoder(
+    name: str,
+    layout: Layout,
+    signals: tuple[str, ...],
+    *,
+    id_crc: int,
+    crc: Callable[[Any, int], int],
+    e2e_fields: tuple[str, str, int, int, int, int, int],
+    limits: dict[str, tuple[float, float]],
+) -> Callable[..., bytes] | None:
+    """``encode(counter, *raw)``: the payload of an E2E-protected message from the raw integer
+    values of ``signals`` (every signal but the CRC and the alive counter, in that order), each
+    checked against :func:`raw_bounds` of its DBC ``limits`` (ValueError outside), then the alive
+    counter and the CRC. None when the E2E fields are not plain integers where the E2E layout puts
+    them. ValueError when ``signals`` does not name each other signal exactly once."""
+    crc_sig, ctr_sig, crc_byte, ctr_byte, ctr_mask, _, ctr_mod = e2e_fields
+    by_name = {r.name: r for r in layout.signals}
+    crc_row, ctr_row = by_name.get(crc_sig), by_name.get(ctr_sig)
+    if not (
+        crc_row is not None
+        and (crc_row.start, crc_row.mask, crc_row.sign_bit, crc_row.kind)
+        == (8 * crc_byte, 0xFF, 0, "identity")
+        and ctr_row is not None
+        and (ctr_row.start, ctr_row.mask, ctr_row.sign_bit, ctr_row.kind)
+        == (8 * ctr_byte, ctr_mask, 0, "identity")
+    ):
+        return None
+    others = set(by_name) - {crc_sig, ctr_sig}
+    if len(signals) != len(set(signals)) or set(signals) != others:
+        raise ValueError(
+            f"{name}: a raw encoder takes each of {', '.join(sorted(others))} once, got {', '.join(signals)}"
+        )
+    args = [f"r{k}" for k in range(len(signals))]
+    src = [f"def encode(counter, {', '.join(args)}):"]
+    parts = [f"(counter % {ctr_mod}) << {ctr_row.start}"]
+    for a, sig in zip(args, signals, strict=True):
+        r = by_name[sig]
+        lo, hi = limits.get(sig, (None, None))
+        first, last = raw_bounds(r, lo, hi)
+        src.append(f"    if not {first} <= {a} <= {last}:  # also refuses NaN")
+        src.append(
+            f"        raise ValueError({name + '.' + sig!r} + ': raw value ' + repr({a}) + "
+            f"{f' is outside [{first}, {last}]'!r})"
+        )
+        parts.append(f"(({a} & {r.mask}) << {r.start})" if r.sign_bit else f"({a} << {r.start})")
+    src.append("    raw = " + " | ".join(parts))
+    src.append(f"    payload = raw.to_bytes({layout.length}, 'little')")
+    src.append(
+        f"    return (raw | (_crc(payload, {id_crc}) << {8 * crc_byte})).to_bytes({layout.length}, 'little')"
+    )
+    env: dict[str, Any] = {"_crc": crc}
+    _compile(src, f"<raw encoder of {name}>", env)
+    encode: Callable[..., bytes] = env["encode"]
+    return encode

@@ -131,6 +131,12 @@ class ActuatorCounters:
     command_timeouts: int = 0  # DRV frames saying the driver timed out on DMP_Command
 
 
+def _time_us(now_s: float) -> int | None:
+    """A time in seconds as whole microseconds; None when it is not a usable time (NaN, inf)."""
+    t = us(now_s)
+    return t if isinstance(t, int) else None
+
+
 class _Channel:
     __slots__ = ("latched", "over_temp", "over_temp_clear_since", "mismatch_since", "flags_now")
 
@@ -197,8 +203,13 @@ class ActuatorMonitor:
         self, frame_id: int, value: DriverStatus | DriverFaults, counter: int, now_s: float
     ) -> str | None:
         """One DRV frame that the codec found valid; returns the reason when it is dropped."""
-        u = us(now_s)
-        t = u if isinstance(u, int) else None  # None: no usable time, frames still counted
+        return self.on_frame_us(frame_id, value, counter, _time_us(now_s))
+
+    def on_frame_us(
+        self, frame_id: int, value: DriverStatus | DriverFaults, counter: int, t: int | None
+    ) -> str | None:
+        """:meth:`on_frame` at ``t`` in whole microseconds (None: no usable time, the frame is
+        still counted): the core's own unit, converted once at its edge."""
         last = self._last_valid_us.get(frame_id)
         if t is not None and last is not None and t - last > self._timeout_us[frame_id]:
             self._tracker.forget(frame_id)  # after a loss the counter may have wrapped: re-synchronise
@@ -333,8 +344,11 @@ class ActuatorMonitor:
 
     def note_command(self, currents_a: Sequence[float], now_s: float) -> None:
         """The currents the ECU commanded at ``now_s`` (the DMP_Command just built)."""
-        t = us(now_s)
-        if type(t) is not int:
+        self.note_command_us(currents_a, _time_us(now_s))
+
+    def note_command_us(self, currents_a: Sequence[float], t: int | None) -> None:
+        """:meth:`note_command` at ``t`` in whole microseconds (None: no usable time, not kept)."""
+        if t is None:
             return
         q = self._commands
         q.append((t, tuple(currents_a)))
@@ -345,8 +359,12 @@ class ActuatorMonitor:
     # --- per cycle ---------------------------------------------------------------------------
     def verdict(self, now_s: float) -> Verdict:
         """The reaction for this cycle; also updates the loss of DRV frames (time-based)."""
-        t = us(now_s)
-        if type(t) is int:
+        return self.verdict_us(_time_us(now_s))
+
+    def verdict_us(self, t: int | None) -> Verdict:
+        """:meth:`verdict` at ``t`` in whole microseconds (None: no usable time, the loss of
+        DRV frames is not updated)."""
+        if t is not None:
             if self._start_us is None or t < self._start_us:
                 self._start_us = t
             lost = False

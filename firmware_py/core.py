@@ -29,7 +29,6 @@ invalid (fail-safe current) until ``intrusion_hold_ms`` after the last evidence.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from types import MappingProxyType
 from typing import TYPE_CHECKING
@@ -39,13 +38,11 @@ from can_dbc.codec import (
     CORNERS,
     CornerAccel,
     CornerVelocity,
-    DamperCommand,
     DiagnosticRequest,
     EcuFaults,
     EcuStatus,
     FrameStatus,
     Matrix,
-    Quad,
     default_matrix,
 )
 
@@ -74,6 +71,9 @@ _COUNTER_INITIAL = e2e.CounterStatus.INITIAL
 _TST_ALLOWED = frozenset((TesterCommand.NONE, TesterCommand.FORCE_FAILSAFE))
 
 
+#: The setpoint signals of DMP_Command, in corner order (FL, FR, RL, RR).
+_SETPOINT_SIGNALS = tuple(f"CurrentSetpoint{c}_A" for c in CORNERS)
+
 #: BusState label of the DBC -> fault key of :attr:`Ecu.active_faults`.
 _BUS_FAULT_KEYS = {
     "ErrorPassive": "bus_error_passive",
@@ -85,6 +85,11 @@ _BUS_FAULT_KEYS = {
 
 #: Rejection reason of a frame whose value fails the range or rate check (firmware_py.plausibility).
 IMPLAUSIBLE_VALUE = "implausible_value"
+
+
+def _timestamp(now: float) -> float:
+    """The timestamp of a frame sent at ``now``: 0.0 when ``now`` is not a usable time."""
+    return now if trigger.time_us(now) is not None else 0.0
 
 
 def _body_wheel(value: CornerVelocity | CornerAccel) -> tuple[float, float]:
@@ -131,6 +136,11 @@ class Ecu:
         self._faults_period_us = to_us(m.cycle_time_s("ECU_Faults") or 0.1)
         self._faults_delay_us = to_us(m.start_delay_s("ECU_Faults"))
         self._own_ids = {m.frame_id("DMP_Command"), m.frame_id("ECU_Status"), m.frame_id("ECU_Faults")}
+        self._cmd_id = m.frame_id("DMP_Command")
+        # the output stage works in the setpoint signal's LSBs: they go into the frame as they are
+        self._encode_command = m.raw_encoder(
+            "DMP_Command", (*_SETPOINT_SIGNALS, "EcuMode", "InputCounterEcho")
+        )
         self._next_config: EcuConfig | None = None
         self._override: tuple[int, int] | None = None  # (corner, raw current) of an actuator test
         self._tst_id = m.frame_id("TST_Command")
@@ -286,8 +296,7 @@ class Ecu:
             src.last_valid_us = now_us  # None (no time): the next cycle's time
             self._input_counter = counter
         elif frame_id in self._drv_ids:
-            now_s = now_us / 1e6 if now_us is not None else math.nan  # the monitor's own clock rule
-            reason = self._actuator.on_frame(frame_id, value, dec.counter, now_s)
+            reason = self._actuator.on_frame_us(frame_id, value, dec.counter, now_us)
             if reason is not None:
                 self._reject(reason, None)
         elif frame_id == self._tst_id:
@@ -512,7 +521,7 @@ class Ecu:
             self._fault_free_run = 0
             self._state = EcuState.FAILSAFE
             self._raw = [self._fs_raw] * 4
-            return [self._command_message(now)]
+            return [self._command_message(_timestamp(now))]
 
     def _tick(self, now: float) -> list[can.Message]:
         if self._next_config is not None:
@@ -596,15 +605,15 @@ class Ecu:
         if self._fault_active:
             base = EcuState.FAILSAFE
             raw = [self._fs_raw] * 4
-        base, raw = apply_verdict(self._actuator.verdict(now), base, raw, self._fs_raw)
+        base, raw = apply_verdict(self._actuator.verdict_us(now_us), base, raw, self._fs_raw)
         if self._override is not None and base is EcuState.RUNNING:
             raw[self._override[0]] = self._override[1]
         self._state = base
         self._raw = raw
         lsb = self.limits.lsb_a
         currents = (raw[0] * lsb, raw[1] * lsb, raw[2] * lsb, raw[3] * lsb)  # setpoints_a, once for both uses
-        self._actuator.note_command(currents, now)
-        out = [self._command_message(now, currents)]
+        self._actuator.note_command_us(currents, now_us)
+        out = [self._command_message(now if now_us is not None else 0.0)]
         if now_us is not None:
             if self._status_due(now_us):
                 out.append(self._status_message(now))
@@ -654,16 +663,15 @@ class Ecu:
         return due
 
     # --- output -------------------------------------------------------------------------------
-    def _command_message(self, now: float, currents: Quad | None = None) -> can.Message:
-        """DMP_Command of the current setpoints (``currents``: :attr:`setpoints_a`, when known)."""
-        if currents is None:
-            lsb = self.limits.lsb_a
-            raw = self._raw
-            currents = (raw[0] * lsb, raw[1] * lsb, raw[2] * lsb, raw[3] * lsb)
-        cmd = DamperCommand(currents, int(self._state), self._input_counter)
-        msg = self.matrix.message_for(cmd, self._cmd_counter, now if now == now else 0.0)
+    def _command_message(self, timestamp: float) -> can.Message:
+        """DMP_Command of the current raw setpoints and state (the encoder checks each raw value
+        against the DBC limits of its signal, as for any frame sent)."""
+        r = self._raw
+        data = self._encode_command(
+            self._cmd_counter, r[0], r[1], r[2], r[3], int(self._state), self._input_counter
+        )
         self._cmd_counter = e2e.next_counter(self._cmd_counter)
-        return msg
+        return self.matrix.frame(self._cmd_id, data, timestamp)
 
     def _status_message(self, now: float) -> can.Message:
         fl, fr, rl, rr = self._corners
@@ -799,7 +807,7 @@ class Ecu:
         """The last frame before stopping: DMP_Command at the fail-safe current, FailSafe mode."""
         self._state = EcuState.FAILSAFE
         self._raw = [self._fs_raw] * 4
-        return [self._command_message(now)]
+        return [self._command_message(_timestamp(now))]
 
     # --- read-only state ----------------------------------------------------------------------
     def _stale(self, c: V.Corner) -> bool:

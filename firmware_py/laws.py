@@ -1,7 +1,8 @@
 """Semi-active control laws: per corner, body and wheel absolute velocity in, coil current out.
 
 Each law is one pure function ``law(v_body_mps, v_wheel_mps, gains) -> current_a``. The
-functions use arithmetic and comparisons only, so the very same code runs on Python floats
+functions use arithmetic and comparisons on the velocities only (a branch only on a scalar gain,
+the switch band), so the very same code runs on Python floats
 (the ECU, four corners per cycle, no numpy on the gateway) and on numpy arrays (the simulator,
 a batch of vehicles per step). ``v_body_mps`` is the absolute vertical velocity of the body *at
 the corner*, ``v_wheel_mps`` that of the wheel; positive up.
@@ -73,18 +74,19 @@ def switch(p_mps: Value, q_mps: Value, band_mps: float) -> Value:
     """The on/off switch of a law whose switching condition is p*q > 0 (skyhook: p = v_s,
     q = v_s - v_u).
 
-    band 0: 1 when p*q > 0, else 0 (the paper's step). band > 0: a boundary layer, the saturated
+    band 0 (or less: no band): 1 when p*q > 0, else 0 (the paper's step). band > 0: a boundary layer, the saturated
     ramp clip(p*q / (band*(|p| + |q|)), 0, 1). The ratio is about the smaller of |p|, |q| with the
     sign of p*q, so the switch ramps over ``band`` of whichever velocity crosses zero: near a sign
     change of v_s - v_u at a large v_s (where Eq. 5's current jumps), noise of a few mm/s on the
     estimates moves the current a little instead of switching it fully (chatter)."""
     prod = p_mps * q_mps
-    den = band_mps * (abs(p_mps) + abs(q_mps)) + (band_mps == 0) + 1e-300
-    x = prod / den  # the ramp is not used when band == 0
-    return (prod > 0) * (band_mps == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (band_mps > 0)
+    if band_mps > 0:  # the band is a scalar gain: a branch on it works on arrays too
+        x = prod / (band_mps * (abs(p_mps) + abs(q_mps)) + 1e-300)
+        return x * ((x > 0) & (x < 1)) + (x >= 1)
+    return (prod > 0) * 1.0
 
 
-# The laws below spell the switch out (the same expression as :func:`switch`): the simulator
+# The laws below spell the switch out (the same expressions as :func:`switch`): the simulator
 # compiles each law from its own code with numba, which cannot call a plain Python helper.
 
 
@@ -93,8 +95,11 @@ def modified_skyhook(v_body_mps: Value, v_wheel_mps: Value, g: LawGains) -> Valu
     ``switch_band_mps`` > 0 the switch is the ramp of :func:`switch`)."""
     p, q, band = v_body_mps, v_body_mps - v_wheel_mps, g.switch_band_mps
     prod = p * q
-    x = prod / (band * (abs(p) + abs(q)) + (band == 0) + 1e-300)
-    on = (prod > 0) * (band == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (band > 0)
+    if band > 0:
+        x = prod / (band * (abs(p) + abs(q)) + 1e-300)
+        on = x * ((x > 0) & (x < 1)) + (x >= 1)
+    else:
+        on = (prod > 0) * 1.0
     return g.kd * abs(v_body_mps) ** g.m * on
 
 
@@ -102,8 +107,11 @@ def onoff_skyhook(v_body_mps: Value, v_wheel_mps: Value, g: LawGains) -> Value:
     """Two-state skyhook: i_on when v_s*(v_s - v_u) > 0, else i_off (ramp with a switch band)."""
     p, q, band = v_body_mps, v_body_mps - v_wheel_mps, g.switch_band_mps
     prod = p * q
-    x = prod / (band * (abs(p) + abs(q)) + (band == 0) + 1e-300)
-    on = (prod > 0) * (band == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (band > 0)
+    if band > 0:
+        x = prod / (band * (abs(p) + abs(q)) + 1e-300)
+        on = x * ((x > 0) & (x < 1)) + (x >= 1)
+    else:
+        on = (prod > 0) * 1.0
     return g.i_off_a + (g.i_on_a - g.i_off_a) * on
 
 
@@ -121,8 +129,11 @@ def groundhook(v_body_mps: Value, v_wheel_mps: Value, g: LawGains) -> Value:
     """Groundhook: i = kd_ground*|v_u|^m when -v_u*(v_s - v_u) > 0 (damper force opposes v_u)."""
     p, q, band = -v_wheel_mps, v_body_mps - v_wheel_mps, g.switch_band_mps
     prod = p * q
-    x = prod / (band * (abs(p) + abs(q)) + (band == 0) + 1e-300)
-    on = (prod > 0) * (band == 0) + (x * ((x > 0) & (x < 1)) + (x >= 1)) * (band > 0)
+    if band > 0:
+        x = prod / (band * (abs(p) + abs(q)) + 1e-300)
+        on = x * ((x > 0) & (x < 1)) + (x >= 1)
+    else:
+        on = (prod > 0) * 1.0
     return g.kd_ground * abs(v_wheel_mps) ** g.m * on
 
 

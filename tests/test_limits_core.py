@@ -198,20 +198,40 @@ def test_a_defect_in_frame_handling_is_counted_and_holds_failsafe_for_the_recove
     assert ecu.counters.handler_errors == 2
 
 
-def test_a_defect_in_the_cycle_sends_the_failsafe_command():
+def test_a_defect_in_the_cycle_sends_the_failsafe_command(monkeypatch):
     ecu, feed, t = running()
-    frames = ecu.tick("not a time")  # type: ignore[arg-type]
+
+    def defect(t_us):
+        raise RuntimeError("a defect in the cycle")
+
+    monkeypatch.setattr(ecu._actuator, "verdict_us", defect)
+    frames = ecu.tick(t)
+    monkeypatch.undo()
     (cmd,) = commands(M, frames)
     assert cmd.mode == F and cmd.currents_a == (ecu.config.failsafe_current_a,) * 4
+    assert frames[0].timestamp == t
     assert ecu.counters.handler_errors == 1 and ecu.internal_fault and ecu.state is F
     assert ecu.setpoints_raw == (ecu.limits.raw_of(ecu.config.failsafe_current_a),) * 4
-    # the cycle had no usable time and no frame, so every source went stale as well: the
-    # corners take a run of good frames, then the internal fault a run of fault-free cycles
-    assert all(c.stale for c in ecu.corners)
+    # the internal fault clears after a run of fault-free cycles
     n = ecu.config.recovery_frames
-    seen, t = states_over(ecu, feed, t, 2 * n - 1)
-    assert seen == [F] * (2 * n - 2) + [R]
+    seen, t = states_over(ecu, feed, t, n)
+    assert seen == [F] * (n - 1) + [R]
     assert not ecu.internal_fault
+
+
+@pytest.mark.parametrize("not_a_time", ["not a time", None, math.nan, math.inf, 1e300])
+def test_a_cycle_at_a_value_that_is_not_a_time_is_no_defect_and_judges_every_corner_stale(not_a_time):
+    ecu, feed, t = running()
+    frames = ecu.tick(not_a_time)  # type: ignore[arg-type]
+    (cmd,) = commands(M, frames)
+    assert frames[0].timestamp == 0.0  # a frame's timestamp is a time, or 0.0
+    assert ecu.counters.handler_errors == 0 and not ecu.internal_fault
+    # without a usable time and without a frame of its own every source went stale: the corners
+    # take a run of good frames again
+    assert all(c.stale for c in ecu.corners) and cmd.mode == F and ecu.state is F
+    n = ecu.config.recovery_frames
+    seen, t = states_over(ecu, feed, t, n)
+    assert seen == [F] * (n - 1) + [R]
 
 
 def test_an_internal_fault_recovers_after_exactly_the_recovery_run_and_stays_latched():

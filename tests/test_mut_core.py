@@ -13,13 +13,18 @@ from firmware_py.testing import SensorFeed, commands
 M = default_matrix()
 
 
-def test_every_defective_cycle_is_counted_and_sends_the_failsafe_command():
+def test_every_defective_cycle_is_counted_and_sends_the_failsafe_command(monkeypatch):
     ecu = Ecu(EcuConfig())
     feed = SensorFeed()
     t, _ = feed.drive(ecu, ecu.config.recovery_frames)
     fs = ecu.config.failsafe_current_a
+
+    def defect(t_us):
+        raise RuntimeError("a defect in the cycle")
+
+    monkeypatch.setattr(ecu._actuator, "verdict_us", defect)
     for k in range(1, 4):
-        (cmd,) = commands(M, ecu.tick("not a time"))  # type: ignore[arg-type]
+        (cmd,) = commands(M, ecu.tick(t + k * 0.002))
         assert (cmd.mode, cmd.currents_a) == (EcuState.FAILSAFE, (fs,) * 4)
         assert ecu.counters.handler_errors == k
     assert ecu.internal_fault and ecu.state is EcuState.FAILSAFE
