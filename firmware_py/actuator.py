@@ -293,11 +293,18 @@ class ActuatorMonitor:
             newest = self._newest_command(t)
             if newest is not None:
                 # the band of the lag window spans the newest command: a channel within the
-                # tolerance of that command is within the band's (the usual case), and only
-                # a channel off it needs the whole window
-                band: Band | None = (newest, newest)
-                follows = [self._within(band, k, coil[k]) for k in range(4)]
-                if not all(follows):
+                # tolerance of that command is within the band's (the usual case, checked here
+                # as _within checks it, channel by channel), and only a channel off it needs the
+                # whole window
+                tol = self._tol_a
+                n0, n1, n2, n3 = newest
+                m0, m1, m2, m3 = coil
+                if not (
+                    n0 - tol - _EPS_A <= m0 <= n0 + tol + _EPS_A
+                    and n1 - tol - _EPS_A <= m1 <= n1 + tol + _EPS_A
+                    and n2 - tol - _EPS_A <= m2 <= n2 + tol + _EPS_A
+                    and n3 - tol - _EPS_A <= m3 <= n3 + tol + _EPS_A
+                ):
                     band = self._band(t)
                     follows = [self._within(band, k, coil[k]) for k in range(4)]
         for k, ch in enumerate(self._channels):

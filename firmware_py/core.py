@@ -39,8 +39,6 @@ from can_dbc.codec import (
     CornerAccel,
     CornerVelocity,
     DiagnosticRequest,
-    EcuFaults,
-    EcuStatus,
     FrameStatus,
     Matrix,
     default_matrix,
@@ -73,6 +71,25 @@ _TST_ALLOWED = frozenset((TesterCommand.NONE, TesterCommand.FORCE_FAILSAFE))
 
 #: The setpoint signals of DMP_Command, in corner order (FL, FR, RL, RR).
 _SETPOINT_SIGNALS = tuple(f"CurrentSetpoint{c}_A" for c in CORNERS)
+
+#: The signals of ECU_Status and ECU_Faults in the order the core gives their raw values.
+_STATUS_SIGNALS = (
+    "EcuState",
+    *(f"CornerStale{c}" for c in CORNERS),
+    *(f"CornerInvalid{c}" for c in CORNERS),
+    "ControlLaw",
+    "InternalFault",
+    "TesterFailSafe",
+    "RejectedFrames",
+    "CycleOverruns",
+)
+_FAULTS_SIGNALS = (
+    "BusState",
+    *(f"CornerFault{c}" for c in CORNERS),
+    "SecondEcu",
+    "DriverFault",
+    "MissedCycles",
+)
 
 #: BusState label of the DBC -> fault key of :attr:`Ecu.active_faults`.
 _BUS_FAULT_KEYS = {
@@ -141,6 +158,14 @@ class Ecu:
         self._encode_command = m.raw_encoder(
             "DMP_Command", (*_SETPOINT_SIGNALS, "EcuMode", "InputCounterEcho")
         )
+        self._status_id = m.frame_id("ECU_Status")
+        self._encode_status = m.raw_encoder("ECU_Status", _STATUS_SIGNALS)
+        self._faults_id = m.frame_id("ECU_Faults")
+        self._encode_faults = m.raw_encoder("ECU_Faults", _FAULTS_SIGNALS)
+        # the counters the status frames carry wrap at their signal's width
+        self._wrap_rejected = 1 << m.signal("ECU_Status", "RejectedFrames").length
+        self._wrap_overruns = 1 << m.signal("ECU_Status", "CycleOverruns").length
+        self._wrap_missed = 1 << m.signal("ECU_Faults", "MissedCycles").length
         self._next_config: EcuConfig | None = None
         self._override: tuple[int, int] | None = None  # (corner, raw current) of an actuator test
         self._tst_id = m.frame_id("TST_Command")
@@ -674,27 +699,29 @@ class Ecu:
         return self.matrix.frame(self._cmd_id, data, timestamp)
 
     def _status_message(self, now: float) -> can.Message:
+        """ECU_Status (the codec's EcuStatus, its fields as raw values, each checked by the encoder)."""
         fl, fr, rl, rr = self._corners
-        st = EcuStatus(
+        data = self._encode_status(
+            self._status_counter,
             int(self._state),
-            (self._stale(fl), self._stale(fr), self._stale(rl), self._stale(rr)),
-            (
-                fl.invalid_since_status,
-                fr.invalid_since_status,
-                rl.invalid_since_status,
-                rr.invalid_since_status,
-            ),
+            self._stale(fl),
+            self._stale(fr),
+            self._stale(rl),
+            self._stale(rr),
+            fl.invalid_since_status,
+            fr.invalid_since_status,
+            rl.invalid_since_status,
+            rr.invalid_since_status,
             LAW_CODES.get(self.config.law, 0),
             self._fault_active or self._fault_latched,
             self._forced,
-            self._rejected_total,
-            self._overruns,
+            self._rejected_total % self._wrap_rejected,
+            self._overruns % self._wrap_overruns,
         )
-        for c in self._corners:
-            c.invalid_since_status = False
-        msg = self.matrix.message_for(st, self._status_counter, now)
+        fl.invalid_since_status = fr.invalid_since_status = False
+        rl.invalid_since_status = rr.invalid_since_status = False
         self._status_counter = e2e.next_counter(self._status_counter)
-        return msg
+        return self.matrix.frame(self._status_id, data, now)
 
     def _corner_fault(self, c: V.Corner) -> int:
         """CornerFault value (DBC value table) of the fault that holds corner ``c``, 0 when none."""
@@ -713,18 +740,22 @@ class Ecu:
         return self._fault_code["None"]
 
     def _faults_message(self, now: float) -> can.Message:
+        """ECU_Faults (the codec's EcuFaults, its fields as raw values, each checked by the encoder)."""
         fault = self._corner_fault
         fl, fr, rl, rr = self._corners
-        value = EcuFaults(
+        data = self._encode_faults(
+            self._faults_counter,
             self._bus_state,
-            (fault(fl), fault(fr), fault(rl), fault(rr)),
+            fault(fl),
+            fault(fr),
+            fault(rl),
+            fault(rr),
             self._second_ecu,
             self._actuator.any_fault,
-            self._missed_cycles,
+            self._missed_cycles % self._wrap_missed,
         )
-        msg = self.matrix.message_for(value, self._faults_counter, now)
         self._faults_counter = e2e.next_counter(self._faults_counter)
-        return msg
+        return self.matrix.frame(self._faults_id, data, now)
 
     def sends_id(self, frame_id: int) -> bool:
         """``frame_id`` is one of the IDs this ECU sends (DMP_Command, ECU_Status, ECU_Faults). On

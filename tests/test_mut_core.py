@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from limits_support import driver_frames, stale_cycles
 
-from can_dbc.codec import EcuStatus, Matrix, default_matrix
+from can_dbc.codec import Matrix, default_matrix
 from firmware_py import Ecu, EcuConfig, EcuState
 from firmware_py.config import ConfigError
 from firmware_py.testing import SensorFeed, commands
@@ -33,10 +33,15 @@ def test_every_defective_cycle_is_counted_and_sends_the_failsafe_command(monkeyp
 class StatusFails(Matrix):
     """The shipped matrix, but building ECU_Status raises: a defect in the middle of a cycle."""
 
-    def message_for(self, value, counter, timestamp=0.0):
-        if isinstance(value, EcuStatus):
+    def raw_encoder(self, name, signals):
+        encode = super().raw_encoder(name, signals)
+        if name != "ECU_Status":
+            return encode
+
+        def defect(counter, *raw):
             raise RuntimeError("defect")
-        return super().message_for(value, counter, timestamp)
+
+        return defect
 
 
 def test_a_defect_while_building_the_status_sends_the_failsafe_command_at_the_cycle_time():
