@@ -424,10 +424,14 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.cycles < 100 or not args.sil_duration > 0:
         ap.error("--cycles must be >= 100 and --sil-duration > 0")
+    # a first run of the unit in a fresh process is slower (seen here: twice the time, as if
+    # the CPU's clock had to come up first): warm up before the first figure
+    cantools_decode_us()
     unit = cantools_decode_us()
     if args.per_frame:
         for kind in ("velocity", "accel"):
             costs = frame_costs(args.cycles, kind)
+            unit = cantools_decode_us()  # right after the parts, as the cycle runs time theirs
             shown = ", ".join(f"{name} {us / unit:.2f}" for name, us in costs.items())
             print(f"{kind} corners, median wall time per part in decodes ({unit:.2f} us): {shown}")
         return 0
