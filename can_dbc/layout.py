@@ -185,6 +185,23 @@ def _generate(name: str, length: int, rows: tuple[SignalLayout, ...]) -> tuple[U
     return env["unpack"], env["pack"]
 
 
+def _e2e_fields_in_place(
+    by_name: dict[str, SignalLayout], e2e_fields: tuple[str, str, int, int, int, int, int]
+) -> bool:
+    """The CRC and the alive counter are plain unsigned integers where the E2E layout puts them
+    (the CRC byte, the counter's bits of its byte)."""
+    crc_sig, ctr_sig, crc_byte, ctr_byte, ctr_mask, _, _ = e2e_fields
+    crc_row, ctr_row = by_name.get(crc_sig), by_name.get(ctr_sig)
+    return (
+        crc_row is not None
+        and (crc_row.start, crc_row.mask, crc_row.sign_bit, crc_row.kind)
+        == (8 * crc_byte, 0xFF, 0, "identity")
+        and ctr_row is not None
+        and (ctr_row.start, ctr_row.mask, ctr_row.sign_bit, ctr_row.kind)
+        == (8 * ctr_byte, ctr_mask, 0, "identity")
+    )
+
+
 class FrameCodec(NamedTuple):
     """One message's whole frame path, generated from its layout: E2E, ranges and value."""
 
@@ -230,15 +247,7 @@ def compile_frame_codec(
     crc_sig, ctr_sig, crc_byte, ctr_byte, ctr_mask, ctr_invalid, ctr_mod = e2e_fields
     rows = layout.signals
     by_name = {r.name: r for r in rows}
-    crc_row, ctr_row = by_name.get(crc_sig), by_name.get(ctr_sig)
-    if not (
-        crc_row is not None
-        and (crc_row.start, crc_row.mask, crc_row.sign_bit, crc_row.kind)
-        == (8 * crc_byte, 0xFF, 0, "identity")
-        and ctr_row is not None
-        and (ctr_row.start, ctr_row.mask, ctr_row.sign_bit, ctr_row.kind)
-        == (8 * ctr_byte, ctr_mask, 0, "identity")
-    ):
+    if not _e2e_fields_in_place(by_name, e2e_fields):
         return None  # the E2E fields are not where the E2E layout puts them: the general path
     env: dict[str, Any] = {
         "_from_bytes": int.from_bytes,
@@ -369,18 +378,11 @@ def compile_raw_encoder(
     checked against :func:`raw_bounds` of its DBC ``limits`` (ValueError outside), then the alive
     counter and the CRC. None when the E2E fields are not plain integers where the E2E layout puts
     them. ValueError when ``signals`` does not name each other signal exactly once."""
-    crc_sig, ctr_sig, crc_byte, ctr_byte, ctr_mask, _, ctr_mod = e2e_fields
+    crc_sig, ctr_sig, crc_byte, _, _, _, ctr_mod = e2e_fields
     by_name = {r.name: r for r in layout.signals}
-    crc_row, ctr_row = by_name.get(crc_sig), by_name.get(ctr_sig)
-    if not (
-        crc_row is not None
-        and (crc_row.start, crc_row.mask, crc_row.sign_bit, crc_row.kind)
-        == (8 * crc_byte, 0xFF, 0, "identity")
-        and ctr_row is not None
-        and (ctr_row.start, ctr_row.mask, ctr_row.sign_bit, ctr_row.kind)
-        == (8 * ctr_byte, ctr_mask, 0, "identity")
-    ):
+    if not _e2e_fields_in_place(by_name, e2e_fields):
         return None
+    ctr_row = by_name[ctr_sig]
     others = set(by_name) - {crc_sig, ctr_sig}
     if len(signals) != len(set(signals)) or set(signals) != others:
         raise ValueError(
