@@ -142,3 +142,15 @@ def test_raw_bounds_keep_only_raw_values_whose_physical_value_is_within_the_limi
     # limits wider than the bits, or none: the bits
     assert raw_bounds(_row(1.0, mask=0xFF), -10.0, 1000.0) == (0, 255)
     assert raw_bounds(_row(1.0, mask=0xFF), None, None) == (0, 255)
+
+
+def test_a_raw_value_that_is_not_an_integer_is_refused_not_packed():
+    sigs = (*(f"CurrentSetpoint{c}_A" for c in codec.CORNERS), "EcuMode", "InputCounterEcho")
+    enc = M.raw_encoder("DMP_Command", sigs)
+    ok = enc(1, 400, 0, 0, 0, 1, 3)
+    for bad in (400.0, "400", None):
+        with pytest.raises((TypeError, ValueError)):
+            enc(1, bad, 0, 0, 0, 1, 3)
+    # a flag is an integer: True and False are the raw values 1 and 0
+    assert enc(1, 400, 0, 0, 0, True, 3) == enc(1, 400, 0, 0, 0, 1, 3)
+    assert ok == enc(1, 400, 0, 0, 0, 1, 3)
