@@ -579,6 +579,50 @@ _VELOCITY_SIGNALS = (("SNS_FL_Velocity", "BodyVelocity_mps"), ("SNS_FL_Velocity"
 #: The sensor frames whose cycle time bounds the sensor timeout from below.
 SENSOR_MESSAGES = tuple(f"SNS_{c}_{k}" for c in CORNERS for k in ("Velocity", "Accel"))
 
+#: The signals of the ECU's own frames, in the order the core gives their raw values
+#: (``Matrix.raw_encoder``): DMP_Command's setpoints in the output stage's LSBs, every other
+#: signal as the core's plain integer or flag.
+SETPOINT_SIGNALS = tuple(f"CurrentSetpoint{c}_A" for c in CORNERS)
+RAW_SIGNALS = {
+    "DMP_Command": (*SETPOINT_SIGNALS, "EcuMode", "InputCounterEcho"),
+    "ECU_Status": (
+        "EcuState",
+        *(f"CornerStale{c}" for c in CORNERS),
+        *(f"CornerInvalid{c}" for c in CORNERS),
+        "ControlLaw",
+        "InternalFault",
+        "TesterFailSafe",
+        "RejectedFrames",
+        "CycleOverruns",
+    ),
+    "ECU_Faults": (
+        "BusState",
+        *(f"CornerFault{c}" for c in CORNERS),
+        "SecondEcu",
+        "DriverFault",
+        "MissedCycles",
+    ),
+}
+
+
+def _raw_unit_errors(matrix: Matrix) -> list[str]:
+    """The ECU sends raw values: each setpoint in the LSB of CurrentSetpointFL_A (the output
+    stage's unit: that scale, offset 0), every other signal of its frames as a plain integer
+    (scale 1, offset 0). A DBC that scales them otherwise would get wrong values, not an error."""
+    errors = []
+    lsb = matrix.signal("DMP_Command", "CurrentSetpointFL_A").scale
+    for message, names in RAW_SIGNALS.items():
+        for name in names:
+            s = matrix.signal(message, name)
+            scale = lsb if name in SETPOINT_SIGNALS else 1
+            if s.scale != scale or s.offset != 0:
+                errors.append(
+                    f"CAN matrix: {message}.{name} must have scale {scale:g} and offset 0 (the ECU sends "
+                    f"it as a raw {'setpoint in LSBs' if name in SETPOINT_SIGNALS else 'integer'}), "
+                    f"got scale {s.scale:g}, offset {s.offset:g}"
+                )
+    return errors
+
 
 def law_probe_points(matrix: Matrix) -> list[tuple[float, float]]:
     """(v_body, v_wheel) pairs the law is evaluated at: every combination of each velocity
@@ -671,4 +715,5 @@ def _check_matrix(c: EcuConfig, matrix: Matrix) -> tuple[list[str], list[str]]:
     e = _law_output_error(c, matrix)
     if e:
         errors.append(e)
+    errors += _raw_unit_errors(matrix)
     return errors, warnings

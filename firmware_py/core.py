@@ -47,7 +47,7 @@ from can_dbc.codec import (
 from . import trigger
 from . import validity as V
 from .actuator import ActuatorCounters, ActuatorMonitor, apply_verdict
-from .config import EcuConfig, to_us
+from .config import RAW_SIGNALS, EcuConfig, to_us
 from .estimator import MAX_GAP_PERIODS, periods_between
 from .intrusion import SenderMonitor
 from .laws import law_function
@@ -68,28 +68,6 @@ _COUNTER_OK = e2e.CounterStatus.OK
 _COUNTER_INITIAL = e2e.CounterStatus.INITIAL
 _TST_ALLOWED = frozenset((TesterCommand.NONE, TesterCommand.FORCE_FAILSAFE))
 
-
-#: The setpoint signals of DMP_Command, in corner order (FL, FR, RL, RR).
-_SETPOINT_SIGNALS = tuple(f"CurrentSetpoint{c}_A" for c in CORNERS)
-
-#: The signals of ECU_Status and ECU_Faults in the order the core gives their raw values.
-_STATUS_SIGNALS = (
-    "EcuState",
-    *(f"CornerStale{c}" for c in CORNERS),
-    *(f"CornerInvalid{c}" for c in CORNERS),
-    "ControlLaw",
-    "InternalFault",
-    "TesterFailSafe",
-    "RejectedFrames",
-    "CycleOverruns",
-)
-_FAULTS_SIGNALS = (
-    "BusState",
-    *(f"CornerFault{c}" for c in CORNERS),
-    "SecondEcu",
-    "DriverFault",
-    "MissedCycles",
-)
 
 #: BusState label of the DBC -> fault key of :attr:`Ecu.active_faults`.
 _BUS_FAULT_KEYS = {
@@ -154,14 +132,14 @@ class Ecu:
         self._faults_delay_us = to_us(m.start_delay_s("ECU_Faults"))
         self._own_ids = {m.frame_id("DMP_Command"), m.frame_id("ECU_Status"), m.frame_id("ECU_Faults")}
         self._cmd_id = m.frame_id("DMP_Command")
-        # the output stage works in the setpoint signal's LSBs: they go into the frame as they are
-        self._encode_command = m.raw_encoder(
-            "DMP_Command", (*_SETPOINT_SIGNALS, "EcuMode", "InputCounterEcho")
-        )
+        # the frames go out from raw values: the setpoints in the output stage's LSBs, the rest as
+        # the core's plain integers and flags (validate_for has checked that the matrix scales
+        # none of them otherwise)
+        self._encode_command = m.raw_encoder("DMP_Command", RAW_SIGNALS["DMP_Command"])
         self._status_id = m.frame_id("ECU_Status")
-        self._encode_status = m.raw_encoder("ECU_Status", _STATUS_SIGNALS)
+        self._encode_status = m.raw_encoder("ECU_Status", RAW_SIGNALS["ECU_Status"])
         self._faults_id = m.frame_id("ECU_Faults")
-        self._encode_faults = m.raw_encoder("ECU_Faults", _FAULTS_SIGNALS)
+        self._encode_faults = m.raw_encoder("ECU_Faults", RAW_SIGNALS["ECU_Faults"])
         # the counters the status frames carry wrap at their signal's width
         self._wrap_rejected = 1 << m.signal("ECU_Status", "RejectedFrames").length
         self._wrap_overruns = 1 << m.signal("ECU_Status", "CycleOverruns").length
