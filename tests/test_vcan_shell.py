@@ -110,9 +110,15 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
     # clock, as logged: a corner is stale at a cycle a sensor timeout after its last frame). In
     # the guest the sender and the ECU's own reads can be starved that long, and then Degraded
     # or FailSafe is the right answer
+    # The claim is the stall's: it holds for an ECU that was Running before it (in a guest too
+    # slow for the ECU at 500 Hz the actuator monitor can have latched a current mismatch before
+    # the stall, judging driver frames it read long after they were sent)
     late = _first_late_sensor_gap([m for m in logged if m.is_rx], t_resume, SENSOR_TIMEOUT_S)
+    mode_before = own_commands[i][1].mode
     modes_after = [c.mode for t, c in own_commands if t_resume <= t < min(t_resume + 0.050, late)]
-    assert late <= t_resume or modes_after and all(m == RUNNING for m in modes_after), modes_after
+    assert (
+        late <= t_resume or mode_before != RUNNING or modes_after and all(m == RUNNING for m in modes_after)
+    ), (mode_before, modes_after)
     # ECU_Faults counts what was missed: at least the 2 ms steps of the gap less the one it ran,
     # at most those of every gap of the commands between the two ECU_Faults frames (after a
     # stall the ECU first handles the frames queued meanwhile, which takes time of its own)
@@ -133,7 +139,8 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
         f"{after - before} cycles counted missed ({lower} in the gap, {upper} in all gaps), longest "
         f"gap in the 0.5 s after {drain_s * 1e3:.1f} ms (the queued frames), {len(burst)} commands in "
         f"the 20 ms after on the wire, closest two commands {min(wire_gaps) * 1e3:.3f} ms apart, "
-        f"{len(modes_after)} command(s) Running after it before a corner could be stale in the ECU's own view; "
+        f"mode {mode_before} before it, {len(modes_after)} command(s) {modes_after} after it before a corner "
+        f"could be stale in the ECU's own view; "
         f"ECU: {worst.split('not replayed; ')[1]}"
     )
 
