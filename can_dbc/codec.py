@@ -721,6 +721,12 @@ class Matrix:
         raw units (the ECU's setpoints, in LSBs): no round trip through floats, no value object.
         ``ValueError`` when ``signals`` does not name each of those signals once."""
         entry = self._by_name[name]
+        msg = entry.message
+        others = {s.name for s in msg.signals} - set(_E2E_SIGNALS)
+        if len(signals) != len(set(signals)) or set(signals) != others:
+            raise ValueError(
+                f"{name}: a raw encoder takes each of {', '.join(sorted(others))} once, got {', '.join(signals)}"
+            )
         limits = {sig: (lo, hi) for sig, lo, hi in entry.limits}
         layout = entry.layout
         fast = None
@@ -737,21 +743,17 @@ class Matrix:
         if fast is not None:
             return fast
         # the general path: a message the layout compiler does not cover
-        msg = entry.message
-        others = {s.name for s in msg.signals} - set(_E2E_SIGNALS)
-        if len(signals) != len(set(signals)) or set(signals) != others:
-            raise ValueError(
-                f"{name}: a raw encoder takes each of {', '.join(sorted(others))} once, got {', '.join(signals)}"
-            )
         conv = tuple((sig, msg.get_signal_by_name(sig)) for sig in signals)
 
         def encode(counter: int, *raw: int) -> bytes:
-            values: dict[str, Any] = {
-                sig: r * s.scale + s.offset for (sig, s), r in zip(conv, raw, strict=True)
-            }
-            for sig, (lo, hi) in limits.items():
-                if not lo - 1e-9 <= values[sig] <= hi + 1e-9:
-                    raise ValueError(f"{name}.{sig}: raw value {values[sig]!r} is outside its limits")
+            values: dict[str, Any] = {}
+            for (sig, s), r in zip(conv, raw, strict=True):
+                x = values[sig] = r * s.scale + s.offset
+                lim = limits.get(sig)
+                if lim is not None and not lim[0] - 1e-9 <= x <= lim[1] + 1e-9:
+                    raise ValueError(
+                        f"{name}.{sig}: raw value {r!r} is outside its limits [{lim[0]}, {lim[1]}]"
+                    )
             values["Crc"] = 0
             values["AliveCounter"] = counter % e2e.COUNTER_MODULO
             payload = bytearray(msg.encode(values, scaling=True, strict=False))

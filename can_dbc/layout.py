@@ -377,17 +377,13 @@ def compile_raw_encoder(
     values of ``signals`` (every signal but the CRC and the alive counter, in that order), each
     checked against :func:`raw_bounds` of its DBC ``limits`` (ValueError outside), then the alive
     counter and the CRC. None when the E2E fields are not plain integers where the E2E layout puts
-    them. ValueError when ``signals`` does not name each other signal exactly once."""
-    crc_sig, ctr_sig, crc_byte, _, _, _, ctr_mod = e2e_fields
+    them. The caller (``Matrix.raw_encoder``) has checked that ``signals`` names each other signal
+    exactly once."""
+    _, ctr_sig, crc_byte, _, _, _, ctr_mod = e2e_fields
     by_name = {r.name: r for r in layout.signals}
     if not _e2e_fields_in_place(by_name, e2e_fields):
         return None
     ctr_row = by_name[ctr_sig]
-    others = set(by_name) - {crc_sig, ctr_sig}
-    if len(signals) != len(set(signals)) or set(signals) != others:
-        raise ValueError(
-            f"{name}: a raw encoder takes each of {', '.join(sorted(others))} once, got {', '.join(signals)}"
-        )
     args = [f"r{k}" for k in range(len(signals))]
     src = [f"def encode(counter, {', '.join(args)}):"]
     parts = [f"(counter % {ctr_mod}) << {ctr_row.start}"]

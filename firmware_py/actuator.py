@@ -46,7 +46,7 @@ from can_dbc import e2e
 from can_dbc.codec import CORNERS, DriverFaults, DriverStatus, Matrix
 
 from .states import EcuState
-from .trigger import us
+from .trigger import time_us, us
 
 #: Largest alive-counter step accepted on DRV frames: up to two lost frames in a row cost no
 #: further frame (their loss is judged by the staleness bound, not by the counter).
@@ -131,12 +131,6 @@ class ActuatorCounters:
     command_timeouts: int = 0  # DRV frames saying the driver timed out on DMP_Command
 
 
-def _time_us(now_s: float) -> int | None:
-    """A time in seconds as whole microseconds; None when it is not a usable time (NaN, inf)."""
-    t = us(now_s)
-    return t if isinstance(t, int) else None
-
-
 class _Channel:
     __slots__ = ("latched", "over_temp", "over_temp_clear_since", "mismatch_since", "flags_now")
 
@@ -203,7 +197,7 @@ class ActuatorMonitor:
         self, frame_id: int, value: DriverStatus | DriverFaults, counter: int, now_s: float
     ) -> str | None:
         """One DRV frame that the codec found valid; returns the reason when it is dropped."""
-        return self.on_frame_us(frame_id, value, counter, _time_us(now_s))
+        return self.on_frame_us(frame_id, value, counter, time_us(now_s))
 
     def on_frame_us(
         self, frame_id: int, value: DriverStatus | DriverFaults, counter: int, t: int | None
@@ -351,7 +345,7 @@ class ActuatorMonitor:
 
     def note_command(self, currents_a: Sequence[float], now_s: float) -> None:
         """The currents the ECU commanded at ``now_s`` (the DMP_Command just built)."""
-        self.note_command_us(currents_a, _time_us(now_s))
+        self.note_command_us(currents_a, time_us(now_s))
 
     def note_command_us(self, currents_a: Sequence[float], t: int | None) -> None:
         """:meth:`note_command` at ``t`` in whole microseconds (None: no usable time, not kept)."""
@@ -366,7 +360,7 @@ class ActuatorMonitor:
     # --- per cycle ---------------------------------------------------------------------------
     def verdict(self, now_s: float) -> Verdict:
         """The reaction for this cycle; also updates the loss of DRV frames (time-based)."""
-        return self.verdict_us(_time_us(now_s))
+        return self.verdict_us(time_us(now_s))
 
     def verdict_us(self, t: int | None) -> Verdict:
         """:meth:`verdict` at ``t`` in whole microseconds (None: no usable time, the loss of
