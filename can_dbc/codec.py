@@ -770,10 +770,10 @@ class Matrix:
     @staticmethod
     def frame(frame_id: int, data: bytes, timestamp: float = 0.0) -> can.Message:
         """A ``can.Message`` (11-bit ID, classic CAN) of a payload this codec encoded."""
-        msg: can.Message = _can_message()(
-            arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp
-        )
-        return msg
+        cls: type[can.Message] = _MESSAGE if _MESSAGE is not None else _can_message()
+        if _POSITIONAL:  # keyword arguments cost a third of the message's construction
+            return cls(timestamp, frame_id, False, False, False, None, None, data)
+        return cls(arbitration_id=frame_id, data=data, is_extended_id=False, timestamp=timestamp)
 
     # -- decode ----------------------------------------------------------------------------
     def decode(
@@ -927,14 +927,34 @@ def _frame_crc(length: int) -> Callable[[Any, int], int]:
 
 
 _MESSAGE: Any = None
+#: ``can.Message``'s first parameters, in the order :meth:`Matrix.frame` passes them by position
+MESSAGE_PARAMETERS = (
+    "timestamp",
+    "arbitration_id",
+    "is_extended_id",
+    "is_remote_frame",
+    "is_error_frame",
+    "channel",
+    "dlc",
+    "data",
+)
+_POSITIONAL = False
 
 
 def _can_message() -> Any:
-    """``can.Message``, imported on first use (the codec itself needs no python-can)."""
-    global _MESSAGE
+    """``can.Message``, imported on first use (the codec itself needs no python-can); whether its
+    constructor takes :data:`MESSAGE_PARAMETERS` in that order (else :meth:`Matrix.frame` names them)."""
+    global _MESSAGE, _POSITIONAL
     if _MESSAGE is None:
+        import inspect
+
         from can import Message
 
+        try:
+            names = tuple(inspect.signature(Message.__init__).parameters)[1 : 1 + len(MESSAGE_PARAMETERS)]
+        except (TypeError, ValueError):
+            names = ()
+        _POSITIONAL = names == MESSAGE_PARAMETERS
         _MESSAGE = Message
     return _MESSAGE
 

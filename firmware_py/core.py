@@ -93,13 +93,14 @@ def _body_wheel(value: CornerVelocity | CornerAccel) -> tuple[float, float]:
     return value.body_accel_mps2, value.wheel_accel_mps2
 
 
-def _bind(raw_law: Law, gains: LawGains) -> Callable[[float, float], float]:
-    """The raw (unclamped) law with its gains: the output stage clamps, exactly, in LSBs."""
+def _gains_ignored(law: Callable[[float, float], float]) -> Law:
+    """A law given as ``f(v_body, v_wheel)`` in the form of the configured ones, which the core
+    calls with their gains: ``f(v_body, v_wheel, gains)``."""
 
-    def law(v_body_mps: float, v_wheel_mps: float) -> Value:
-        return raw_law(v_body_mps, v_wheel_mps, gains)
+    def raw_law(v_body_mps: float, v_wheel_mps: float, _gains: LawGains) -> Value:
+        return law(v_body_mps, v_wheel_mps)
 
-    return law
+    return raw_law
 
 
 class Ecu:
@@ -116,7 +117,9 @@ class Ecu:
         self.matrix = m = matrix if matrix is not None else default_matrix()
         #: warnings of allowed overrides (control.rate_override, safety.bench_timing)
         self.warnings: tuple[str, ...] = cfg.validate_for(m)  # ConfigError against this matrix
-        self._law = law if law is not None else _bind(law_function(cfg.law), cfg.gains)
+        # the raw (unclamped) law and its gains: the output stage clamps, exactly, in LSBs
+        self._law = law_function(cfg.law) if law is None else _gains_ignored(law)
+        self._gains = cfg.gains
         self.limits = OutputLimits.from_signal(
             m.signal("DMP_Command", "CurrentSetpointFL_A"), cfg.slew_rate_a_per_s, cfg.control_rate_hz
         )
@@ -236,80 +239,78 @@ class Ecu:
     # --- input --------------------------------------------------------------------------------
     def handle(self, msg: can.Message, now: float) -> None:
         """Check one received frame and take it in (or count why not). Never raises."""
-        try:
-            self._handle(msg, trigger.time_us(now))
+        try:  # the whole frame path in one frame of the interpreter: it runs for every frame
+            now_us = trigger.time_us(now)
+            dec = self.matrix.decode_message(msg)
+            status = dec.status
+            if status is not FrameStatus.OK:
+                hit = (
+                    self._source_of_id.get(getattr(msg, "arbitration_id", -1))
+                    if status not in (FrameStatus.UNKNOWN_ID, FrameStatus.NOT_DATA)
+                    else None
+                )
+                if hit is None:
+                    self._reject(V.REASON_OF_STATUS[status], None)
+                else:
+                    self._reject(V.REASON_OF_STATUS[status], hit[0], hit[1])
+                return
+            value = dec.value
+            frame_id = msg.arbitration_id
+            hit = self._source_of_id.get(frame_id)
+            if hit is not None:
+                corner, src, sample_us = hit
+                if src is None:
+                    corner.ignored += 1
+                    self._ignore(V.IGNORED_OTHER_KIND)
+                    return
+                counter = dec.counter
+                st = self._tracker.update(frame_id, counter, now_us)
+                counter_ok = st is _COUNTER_OK or st is _COUNTER_INITIAL
+                if not self._backlog and self._senders.observe(frame_id, now_us, counter_ok):  # before use
+                    self._second_sender(corner, now_us)
+                    if counter_ok:  # else counted under its counter's reason just below
+                        self._reject(V.SECOND_SENDER, corner, src)
+                        return
+                if not counter_ok and not self._counter_ok(st, corner, src):  # OK, INITIAL: nothing to count
+                    return
+                sensor_status = value.sensor_status
+                if sensor_status not in self._status_usable:
+                    self._reject(V.SENSOR_NOT_OK, corner, src)
+                    return
+                sat = sensor_status == self._status_saturated
+                if sat:
+                    self._saturated += 1
+                if self._plaus is not None and not self._plaus.check_sample(
+                    corner.index, src.kind, *_body_wheel(value), now_us, sat
+                ):
+                    self._reject(IMPLAUSIBLE_VALUE, corner, src)
+                    return
+                if src.est_body is None:  # a velocity sensor: the value as it is
+                    src.body_mps = value.body_velocity_mps
+                    src.wheel_mps = value.wheel_velocity_mps
+                else:
+                    self._integrate(corner, src, value, now_us, counter, sample_us, sat)
+                src.fresh = True
+                src.good_run += 1
+                src.frames += 1
+                src.last_valid_us = now_us  # None (no time): the next cycle's time
+                self._input_counter = counter
+            elif frame_id in self._drv_ids:
+                reason = self._actuator.on_frame_us(frame_id, value, dec.counter, now_us)
+                if reason is not None:
+                    self._reject(reason, None)
+            elif frame_id == self._tst_id:
+                st = self._tracker.update(frame_id, dec.counter, now_us)
+                if self._counter_ok(st, None, None, allow_skip=True):
+                    self._tester(value)
+            elif frame_id in self._own_ids:
+                self._second_ecu_frame(now_us)
+            else:
+                self._ignore(V.IGNORED_NOT_INPUT)
         except Exception:  # a defect, not an input: count it and fall back to fail-safe
             self._handler_errors += 1
             self._fault_active = self._fault_latched = True
             self._fault_free_run = 0
-
-    def _handle(self, msg: can.Message, now_us: int | None) -> None:
-        dec = self.matrix.decode_message(msg)
-        status = dec.status
-        if status is not FrameStatus.OK:
-            hit = (
-                self._source_of_id.get(getattr(msg, "arbitration_id", -1))
-                if status not in (FrameStatus.UNKNOWN_ID, FrameStatus.NOT_DATA)
-                else None
-            )
-            if hit is None:
-                self._reject(V.REASON_OF_STATUS[status], None)
-            else:
-                self._reject(V.REASON_OF_STATUS[status], hit[0], hit[1])
-            return
-        value = dec.value
-        frame_id = msg.arbitration_id
-        hit = self._source_of_id.get(frame_id)
-        if hit is not None:
-            corner, src, sample_us = hit
-            if src is None:
-                corner.ignored += 1
-                self._ignore(V.IGNORED_OTHER_KIND)
-                return
-            counter = dec.counter
-            st = self._tracker.update(frame_id, counter, now_us)
-            counter_ok = st is _COUNTER_OK or st is _COUNTER_INITIAL
-            if not self._backlog and self._senders.observe(frame_id, now_us, counter_ok):  # before use
-                self._second_sender(corner, now_us)
-                if counter_ok:  # else counted under its counter's reason just below
-                    self._reject(V.SECOND_SENDER, corner, src)
-                    return
-            if not counter_ok and not self._counter_ok(st, corner, src):  # OK, INITIAL: nothing to count
-                return
-            sensor_status = value.sensor_status
-            if sensor_status not in self._status_usable:
-                self._reject(V.SENSOR_NOT_OK, corner, src)
-                return
-            sat = sensor_status == self._status_saturated
-            if sat:
-                self._saturated += 1
-            if self._plaus is not None and not self._plaus.check_sample(
-                corner.index, src.kind, *_body_wheel(value), now_us, sat
-            ):
-                self._reject(IMPLAUSIBLE_VALUE, corner, src)
-                return
-            if src.est_body is None:  # a velocity sensor: the value as it is
-                src.body_mps = value.body_velocity_mps
-                src.wheel_mps = value.wheel_velocity_mps
-            else:
-                self._integrate(corner, src, value, now_us, counter, sample_us, sat)
-            src.fresh = True
-            src.good_run += 1
-            src.frames += 1
-            src.last_valid_us = now_us  # None (no time): the next cycle's time
-            self._input_counter = counter
-        elif frame_id in self._drv_ids:
-            reason = self._actuator.on_frame_us(frame_id, value, dec.counter, now_us)
-            if reason is not None:
-                self._reject(reason, None)
-        elif frame_id == self._tst_id:
-            st = self._tracker.update(frame_id, dec.counter, now_us)
-            if self._counter_ok(st, None, None, allow_skip=True):
-                self._tester(value)
-        elif frame_id in self._own_ids:
-            self._second_ecu_frame(now_us)
-        else:
-            self._ignore(V.IGNORED_NOT_INPUT)
 
     def _counter_ok(
         self, st: e2e.CounterStatus, corner: V.Corner | None, src: V.Source | None, allow_skip: bool = False
@@ -443,7 +444,7 @@ class Ecu:
         if cfg is None:
             return
         self.config = cfg
-        self._law = _bind(law_function(cfg.law), cfg.gains)
+        self._law, self._gains = law_function(cfg.law), cfg.gains
         self.limits = OutputLimits.from_signal(
             self.matrix.signal("DMP_Command", "CurrentSetpointFL_A"),
             cfg.slew_rate_a_per_s,
@@ -583,14 +584,14 @@ class Ecu:
         raw = [self._fs_raw] * 4
         if base is EcuState.RUNNING or base is EcuState.DEGRADED:
             fault = False
-            law, lim, prev = self._law, self.limits, self._raw
+            law, gains, lim, prev = self._law, self._gains, self.limits, self._raw
             for c in self._corners:
                 a = c.active
                 if a is None:
                     continue
                 i = c.index
                 try:
-                    r = setpoint_raw(law(a.body_mps, a.wheel_mps), prev[i], lim)
+                    r = setpoint_raw(law(a.body_mps, a.wheel_mps, gains), prev[i], lim)
                 except Exception:  # e.g. OverflowError from a power: an internal fault
                     r = None
                 if r is None:

@@ -49,7 +49,13 @@ def setpoint_raw(demand_a: float, previous_raw: int, lim: OutputLimits) -> int |
     """The raw setpoint for ``demand_a``, or None when the demand is not finite (a fault)."""
     if demand_a != demand_a or demand_a == _INF or demand_a == -_INF:
         return None
-    raw = lim.raw_of(demand_a)
+    # OutputLimits.raw_of, spelled out (it runs per corner and cycle; a test holds the two equal)
+    if not demand_a > 0.0:
+        raw = 0
+    elif demand_a >= lim.max_a:
+        raw = lim.raw_max
+    else:
+        raw = int(demand_a / lim.lsb_a + 0.5)
     step = lim.max_step_raw
     if step:
         if raw > previous_raw + step:

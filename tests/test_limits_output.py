@@ -106,32 +106,40 @@ def test_a_slew_step_just_under_a_whole_lsb_count_is_that_count():
 # --- raw_of: clamp and rounding, both sides of each comparison -----------------------------------
 
 
-@pytest.mark.parametrize(
-    "current_a,raw",
-    [
-        (-INF, 0),
-        (-LSB, 0),
-        (-1e-300, 0),
-        (0.0, 0),
-        (1e-300, 0),
-        (0.49 * LSB, 0),
-        (0.51 * LSB, 1),
-        (LSB, 1),
-        (1.49 * LSB, 1),
-        (1.51 * LSB, 2),
-        (0.5 * I_MAX_A, round(0.5 * I_MAX_A / LSB)),
-        ((RAW_MAX - 1) * LSB, RAW_MAX - 1),
-        ((RAW_MAX - 0.51) * LSB, RAW_MAX - 1),
-        ((RAW_MAX - 0.49) * LSB, RAW_MAX),
-        (RAW_MAX * LSB, RAW_MAX),
-        ((RAW_MAX + 0.49) * LSB, RAW_MAX),
-        ((RAW_MAX + 1) * LSB, RAW_MAX),
-        (1e300, RAW_MAX),
-        (INF, RAW_MAX),
-    ],
-)
+RAW_OF_BOUNDARIES = [
+    (-INF, 0),
+    (-LSB, 0),
+    (-1e-300, 0),
+    (0.0, 0),
+    (1e-300, 0),
+    (0.49 * LSB, 0),
+    (0.51 * LSB, 1),
+    (LSB, 1),
+    (1.49 * LSB, 1),
+    (1.51 * LSB, 2),
+    (0.5 * I_MAX_A, round(0.5 * I_MAX_A / LSB)),
+    ((RAW_MAX - 1) * LSB, RAW_MAX - 1),
+    ((RAW_MAX - 0.51) * LSB, RAW_MAX - 1),
+    ((RAW_MAX - 0.49) * LSB, RAW_MAX),
+    (RAW_MAX * LSB, RAW_MAX),
+    ((RAW_MAX + 0.49) * LSB, RAW_MAX),
+    ((RAW_MAX + 1) * LSB, RAW_MAX),
+    (1e300, RAW_MAX),
+    (INF, RAW_MAX),
+]
+
+
+@pytest.mark.parametrize("current_a,raw", RAW_OF_BOUNDARIES)
 def test_raw_of_clamps_and_rounds_to_the_nearest_lsb(current_a, raw):
     assert limits().raw_of(current_a) == raw
+
+
+@pytest.mark.parametrize("current_a,raw", [(c, r) for c, r in RAW_OF_BOUNDARIES if abs(c) != INF])
+def test_setpoint_raw_clamps_and_rounds_as_raw_of_at_every_boundary(current_a, raw):
+    # setpoint_raw spells raw_of out: both sides of each comparison, with and without a slew limit
+    # that does not bind
+    assert setpoint_raw(current_a, 0, limits()) == raw
+    assert setpoint_raw(current_a, raw, limits(1.0)) == raw
 
 
 def test_raw_of_nan_is_zero():
