@@ -294,6 +294,24 @@ def test_law_failure_is_an_internal_fault_with_recovery():
     assert status[-1].internal_fault  # latched until the tester resets the counters
 
 
+def test_a_law_of_body_and_wheel_velocity_gets_both_of_each_corner_in_order():
+    seen: list[tuple[float, float]] = []
+
+    def law(vb, vw):
+        seen.append((vb, vw))
+        return 0.1 + vb - 2 * vw
+
+    body, wheel = (0.01, 0.02, 0.03, 0.04), (-0.01, -0.02, -0.03, -0.04)
+    ecu = Ecu(EcuConfig(), law=law)
+    SensorFeed().drive(ecu, ecu.config.recovery_frames + 1, body_mps=body, wheel_mps=wheel)
+    assert ecu.state is EcuState.RUNNING
+    assert [v for pair in seen[-4:] for v in pair] == pytest.approx(
+        [v for pair in zip(body, wheel) for v in pair], abs=1e-4
+    )
+    expected = tuple(0.1 + b - 2 * w for b, w in zip(body, wheel, strict=True))
+    assert ecu.setpoints_a == pytest.approx(expected, abs=LSB)
+
+
 @pytest.mark.parametrize("bad", [float("inf"), -float("inf"), OverflowError])
 def test_other_law_failures(bad):
     def law(vb, vw):
