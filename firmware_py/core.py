@@ -202,6 +202,9 @@ class Ecu:
         self._bus_state = self._bus_code["Ok"]
         self._missed_cycles = 0
         self._backlog = False  # frames read after a stall, until the next cycle
+        # the time of the last frame handled, as given and in microseconds (time_us is pure)
+        self._now_key: object = None
+        self._now_us: int | None = None
         stale_s = cfg.sensor_timeout_us / 1e6  # the corners' staleness bound
         self._actuator = ActuatorMonitor(m, grace_s=cfg.startup_timeout_s, min_lost_s=stale_s)
         self._drv_ids = self._actuator.frame_ids
@@ -240,7 +243,11 @@ class Ecu:
     def handle(self, msg: can.Message, now: float) -> None:
         """Check one received frame and take it in (or count why not). Never raises."""
         try:  # the whole frame path in one frame of the interpreter: it runs for every frame
-            now_us = trigger.time_us(now)
+            if now is self._now_key:  # a batch of frames read at one time: converted once
+                now_us = self._now_us
+            else:
+                now_us = self._now_us = trigger.time_us(now)
+                self._now_key = now
             dec = self.matrix.decode_message(msg)
             status = dec.status
             if status is not FrameStatus.OK:
