@@ -52,3 +52,13 @@ def test_a_frame_without_a_usable_time_between_two_timed_ones_takes_none_of_thei
     assert second is None and fourth is None
     ecu.tick(0.7)
     assert last_valid_s(ecu)[1] == pytest.approx(0.7, abs=1e-9)
+
+
+@pytest.mark.parametrize("not_a_time", [None, float("nan")])
+def test_a_first_frame_without_a_usable_time_is_taken_like_any_other(not_a_time):
+    ecu, feed = Ecu(EcuConfig()), SensorFeed()
+    ecu.handle(feed.velocity(0, 0.1, 0.0, 0.0), not_a_time)
+    assert ecu.counters.handler_errors == 0 and not ecu.internal_fault
+    assert last_valid_s(ecu)[0] is None
+    ecu.tick(0.002)  # the next cycle's time
+    assert last_valid_s(ecu)[0] == pytest.approx(0.002, abs=1e-9)
