@@ -56,6 +56,8 @@ def figures(run: dict) -> dict[str, float]:
     if "codec" in run:
         out["sensor frame decode, decodes"] = run["codec"]["sensor_decode_us"] / unit
         out["command message_for, decodes"] = run["codec"]["command_encode_us"] / unit
+        if "command_raw_frame_us" in run["codec"]:
+            out["command raw encode + Message, decodes"] = run["codec"]["command_raw_frame_us"] / unit
     for kind, r in run["ecu"].items():
         u = r.get("unit_us", unit)  # the decode timed during the cycles, where the probe times it
         for q in ("p50", "p99", "p999"):

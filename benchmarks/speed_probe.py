@@ -7,7 +7,8 @@ Measures, in this order and in the same process:
 - the unit: one cantools ``decode_message`` of an 8-byte frame (DMP_Command), p50, at the start;
   the ECU cycles' figures are in units of the same decode timed during their run (a short tight
   loop every 50 cycles), so that a slow or fast minute of a shared machine weighs on both alike;
-- the codec's own steps: a sensor frame's decode and the command's encode into a ``can.Message``;
+- the codec's own steps: a sensor frame's decode, the command's encode into a ``can.Message``,
+  and the ECU's own path for it (``Matrix.raw_encoder`` of the raw setpoints, ``Matrix.frame``);
 - the ECU cycle (``Ecu.handle`` of the cycle's four sensor frames, and of a healthy damper
   driver's DRV_Status / DRV_Faults when due, + ``Ecu.tick``: law, output stage, DMP_Command
   encoded, ECU_Status and ECU_Faults when due) with velocity and with accelerometer corners, twice:
@@ -92,7 +93,22 @@ def codec_us(n: int = 20_000) -> dict:
         dec.append(t1 - t0)
     dec.sort()
     enc.sort()
-    return {"sensor_decode_us": _pct(dec, 0.5), "command_encode_us": _pct(enc, 0.5)}
+    out = {"sensor_decode_us": _pct(dec, 0.5), "command_encode_us": _pct(enc, 0.5)}
+    try:  # the ECU's own path: DMP_Command from raw values, then the can.Message
+        from firmware_py.config import RAW_SIGNALS
+
+        raw_encode = m.raw_encoder("DMP_Command", RAW_SIGNALS["DMP_Command"])
+    except (ImportError, AttributeError, KeyError):  # a tree before the raw encoder
+        return out
+    frame, cmd_id = m.frame, m.frame_id("DMP_Command")
+    raw = []
+    for k in range(n):
+        t0 = perf()
+        frame(cmd_id, raw_encode(k % 15, 400, 800, 1200, 1600, 1, 3), 0.5)
+        raw.append(perf() - t0)
+    raw.sort()
+    out["command_raw_frame_us"] = _pct(raw, 0.5)
+    return out
 
 
 def _rows(cycles: int, kind: str) -> list[list]:
@@ -455,6 +471,12 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"codec: a sensor frame's decode {cod['sensor_decode_us'] / unit:.2f} decodes, "
         f"the command's message_for {cod['command_encode_us'] / unit:.2f} decodes"
+        + (
+            f", the ECU's command from raw values and its can.Message {cod['command_raw_frame_us'] / unit:.2f}"
+            " decodes"
+            if "command_raw_frame_us" in cod
+            else ""
+        )
     )
     ecu_runs = [("", r) for r in out["ecu"].items()]
     ecu_runs += [(" (driver at offsets)", r) for r in out.get("ecu_driver_offset", {}).items()]
