@@ -28,6 +28,16 @@ driver_lost         no valid DRV_Status (DRV_Faults) frame for more than   a val
                     before the first one)
 ==================  ====================================================  =========================
 
+**Durations on two clocks.** Every time judged above (a mismatch or a supply out of range
+lasting, a bit clear or a supply in range for the recovery time) is measured twice: on the ECU's
+time (the frames' arrival) and on the driver's own (its alive-counter steps x the frame's DBC
+cycle time; a frame dropped on its counter adds none), and it has lasted when both say so. A
+stalled ECU reads the frames of before and after its stall as if they were the stall's length
+apart; a driver's counter says how many of its cycles they really span, so a 30 ms mismatch
+across a 300 ms stall is not taken for a 330 ms one. A driver slower than its DBC cycle is
+judged on its frames: a mismatch needs six DRV_Status frames in a row (five of its 10 ms cycles),
+whatever their spacing.
+
 A latched fault stays until :meth:`reset` (the core's ``reset_counters``, i.e. the fault memory
 cleared by the tester) finds its cause gone, or the ECU restarts. Reaction (applied by the core):
 a channel with open load, short, over-temperature or a current mismatch is commanded 0 A, the
@@ -88,6 +98,14 @@ _EPS_A = 1e-9
 Band = tuple[tuple[float, ...], tuple[float, ...]]
 #: every channel follows (no command to judge against, or the driver not regulating)
 _ALL_FOLLOW = (True, True, True, True)
+#: the start of a duration: (ECU time, driver time), whole microseconds
+_Since = tuple[float, float]
+
+
+def _lasted(since: _Since, t: float, d: float, limit_us: float) -> bool:
+    """A duration begun at ``since`` has lasted ``limit_us`` at ECU time ``t`` and driver time
+    ``d``: on both clocks."""
+    return t - since[0] >= limit_us and d - since[1] >= limit_us
 
 
 @dataclass(frozen=True)
@@ -137,8 +155,9 @@ class _Channel:
     def __init__(self) -> None:
         self.latched: set[str] = set()  # open_load, short, current_mismatch
         self.over_temp = False
-        self.over_temp_clear_since: int | None = None
-        self.mismatch_since: int | None = None
+        # when a duration began, as (ECU time, driver time) in microseconds (see _Since)
+        self.over_temp_clear_since: _Since | None = None
+        self.mismatch_since: _Since | None = None
         self.flags_now: set[str] = set()  # bits of the last DRV_Faults frame
 
     def keys(self) -> set[str]:
@@ -178,13 +197,21 @@ class ActuatorMonitor:
         self._lag_us = us(lim.current_lag_s)
         self._mismatch_us = us(lim.current_mismatch_time_s)
         self._tracker = e2e.CounterTracker(lim.max_counter_jump)
+        # the driver's own time per DRV frame: its counter steps x the DBC cycle time (a frame
+        # without a cycle time in the DBC has none: the ECU's time stands for it)
+        self._cycle_us = {
+            fid: us(matrix.cycle_time_s(name) or 0.0)
+            for fid, name in ((self._status_id, "DRV_Status"), (self._faults_id, "DRV_Faults"))
+        }
+        self._drv_us: dict[int, float] = dict.fromkeys(self.frame_ids, 0)
+        self._last_counter: dict[int, int] = {}
         self._start_us: int | None = None
         self._last_valid_us: dict[int, int] = {}
         self._channels = tuple(_Channel() for _ in CORNERS)
         self._verdict: Verdict | None = None  # the last verdict given (immutable: given again while it holds)
         self._commands: deque[tuple[int, tuple[float, ...]]] = deque()
-        self._supply_out_since: int | None = None
-        self._supply_in_since: int | None = None
+        self._supply_out_since: _Since | None = None
+        self._supply_in_since: _Since | None = None
         self._supply_fault = False
         self._driver_fault = False
         self._lost = False
@@ -211,29 +238,38 @@ class ActuatorMonitor:
         if st is e2e.CounterStatus.REPEATED or st is e2e.CounterStatus.INVALID:
             self._counts["rejected_frames"] += 1
             return REPEATED_COUNTER
+        prev = self._last_counter.get(frame_id)
+        self._last_counter[frame_id] = counter  # the tracker's re-synchronisation, followed
         if st is e2e.CounterStatus.SKIPPED:
             self._counts["rejected_frames"] += 1
             return SKIPPED_COUNTER
+        # the driver's time: the counter's steps since the last frame taken (a first frame, or
+        # one after a loss: one step)
+        steps = 1 if prev is None or st is not e2e.CounterStatus.OK else (counter - prev) % e2e.COUNTER_MODULO
+        cycle_us = self._cycle_us[frame_id]
+        d = self._drv_us[frame_id] = self._drv_us[frame_id] + steps * cycle_us
         if t is not None:
             self._last_valid_us[frame_id] = t
+            if not cycle_us:
+                d = t
         if isinstance(value, DriverStatus):  # the codec gives DRV_Status frames this type
             self._counts["status_frames"] += 1
             self.last_status = value
             if t is not None:
-                self._on_status(value, t)
+                self._on_status(value, t, d)
         else:
             self._counts["faults_frames"] += 1
             self.last_faults = value
             if value.command_timeout:
                 self._counts["command_timeouts"] += 1
             if t is not None:
-                self._on_faults(value, t)
+                self._on_faults(value, t, d)
         return None
 
     def _onset(self, key: str) -> None:
         self._counts[key] += 1
 
-    def _on_faults(self, v: DriverFaults, t: int) -> None:
+    def _on_faults(self, v: DriverFaults, t: int, d: float) -> None:
         for k, ch in enumerate(self._channels):
             if not (v.open_load[k] or v.short[k] or v.over_temp[k] or ch.over_temp):
                 ch.flags_now = set()  # a healthy channel: no bit, nothing to latch or recover
@@ -250,12 +286,12 @@ class ActuatorMonitor:
                 ch.over_temp_clear_since = None
             elif ch.over_temp:
                 if ch.over_temp_clear_since is None:
-                    ch.over_temp_clear_since = t
-                if t - ch.over_temp_clear_since >= us(self.limits.over_temp_recovery_s):
+                    ch.over_temp_clear_since = (t, d)
+                if _lasted(ch.over_temp_clear_since, t, d, us(self.limits.over_temp_recovery_s)):
                     ch.over_temp = False
                     ch.over_temp_clear_since = None
 
-    def _on_status(self, v: DriverStatus, t: int) -> None:
+    def _on_status(self, v: DriverStatus, t: int, d: float) -> None:
         lim = self.limits
         if v.state == self._state_fault:
             if not self._driver_fault:
@@ -269,15 +305,15 @@ class ActuatorMonitor:
             self._supply_out_since = None
             if self._supply_fault:
                 if self._supply_in_since is None:
-                    self._supply_in_since = t
-                if t - self._supply_in_since >= us(lim.supply_recovery_s):
+                    self._supply_in_since = (t, d)
+                if _lasted(self._supply_in_since, t, d, us(lim.supply_recovery_s)):
                     self._supply_fault = False
                     self._supply_in_since = None
         else:
             self._supply_in_since = None
             if self._supply_out_since is None:
-                self._supply_out_since = t
-            if not self._supply_fault and t - self._supply_out_since >= us(lim.supply_debounce_s):
+                self._supply_out_since = (t, d)
+            if not self._supply_fault and _lasted(self._supply_out_since, t, d, us(lim.supply_debounce_s)):
                 self._supply_fault = True
                 self._onset("supply_voltage")
         # coil current against the commands (only while the driver regulates: Active)
@@ -306,8 +342,8 @@ class ActuatorMonitor:
                 ch.mismatch_since = None
                 continue
             if ch.mismatch_since is None:
-                ch.mismatch_since = t
-            if t - ch.mismatch_since >= self._mismatch_us and "current_mismatch" not in ch.latched:
+                ch.mismatch_since = (t, d)
+            if _lasted(ch.mismatch_since, t, d, self._mismatch_us) and "current_mismatch" not in ch.latched:
                 ch.latched.add("current_mismatch")
                 self._onset("current_mismatch")
 

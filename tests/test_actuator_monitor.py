@@ -43,6 +43,23 @@ class Driver:
     def faults(self, t, open_load=NO, short=NO, over_temp=NO, timeout=False):
         return self.send(FAULTS_ID, DriverFaults(open_load, short, over_temp, timeout), t)
 
+    def status_during(self, t0, t1, **kw):
+        """DRV_Status frames at its DBC cycle from t0, the last one at t1."""
+        for t in _cycle_times(t0, t1, STATUS_S):
+            self.status(t, **kw)
+
+    def faults_during(self, t0, t1, **kw):
+        """DRV_Faults frames at its DBC cycle from t0, the last one at t1."""
+        for t in _cycle_times(t0, t1, FAULTS_S):
+            self.faults(t, **kw)
+
+
+def _cycle_times(t0, t1, cycle_s):
+    """t0, t0 + cycle_s, ... below t1, then t1 (a duration of t1 - t0 on both the ECU's and the
+    driver's clock)."""
+    out = [round(t0 + k * cycle_s, 6) for k in range(int((t1 - t0) / cycle_s + 1e-9) + 1)]
+    return out if out[-1] >= t1 - 1e-9 else out + [t1]
+
 
 def healthy(t_end: float = 0.1, currents=(0.25,) * 4):
     """A monitor that has seen commands of ``currents`` and a healthy driver from 0 to t_end."""
@@ -98,8 +115,7 @@ def test_over_temperature_clears_after_the_bit_has_been_clear_for_its_recovery_t
     d.faults(t + 0.1, over_temp=only(3))
     assert d.mon.fault_keys() == {"over_temp:RR"} and d.mon.corner_fault(3) == "OverTemp"
     t0 = t + 0.2
-    d.faults(t0)  # first frame with the bit clear
-    d.faults(t0 + clear_for_s)
+    d.faults_during(t0, t0 + clear_for_s)  # from the first frame with the bit clear
     assert ("over_temp:RR" in d.mon.fault_keys()) is still
     assert d.mon.verdict(t0 + clear_for_s).channel_off == (only(3) if still else NO)
     assert d.mon.counters.over_temp == 1
@@ -110,10 +126,9 @@ def test_over_temperature_coming_back_restarts_its_recovery_time():
     d.faults(t + 0.1, over_temp=only(0))
     d.faults(t + 0.2)
     d.faults(t + 0.3, over_temp=only(0))
-    d.faults(t + 0.4)
-    d.faults(t + 1.2 + US)  # 1 s after the first clear frame, but not after the last one
+    d.faults_during(t + 0.4, t + 1.2 + US)  # 1 s after the first clear frame, but not after the last one
     assert "over_temp:FL" in d.mon.fault_keys()
-    d.faults(t + 1.4)
+    d.faults_during(t + 1.3, t + 1.4)
     assert "over_temp:FL" not in d.mon.fault_keys()
     assert d.mon.counters.over_temp == 1  # one onset: it never cleared in between
 
@@ -240,8 +255,7 @@ def test_supply_voltage_outside_the_12_v_range_for_the_debounce_time_is_a_fault(
 def test_supply_dip_shorter_than_the_debounce_time_is_not_a_fault(lasting_s, fault):
     d, t = healthy()
     t0 = t + 0.01
-    d.status(t0, volts=8.0)
-    d.status(t0 + lasting_s, volts=8.0)
+    d.status_during(t0, t0 + lasting_s, volts=8.0)
     assert ("supply_voltage" in d.mon.fault_keys()) is fault
     d.status(t0 + lasting_s + 0.01, volts=12.0)
     d.status(t0 + lasting_s + 0.02, volts=8.0)  # a good frame restarted the debounce
@@ -254,13 +268,104 @@ def test_supply_dip_shorter_than_the_debounce_time_is_not_a_fault(lasting_s, fau
 def test_supply_fault_clears_after_its_recovery_time_in_range(in_range_s, cleared):
     d, t = healthy()
     t0 = t + 0.01
-    d.status(t0, volts=17.0)
-    d.status(t0 + 0.1, volts=17.0)
+    d.status_during(t0, t0 + 0.1, volts=17.0)
     assert "supply_voltage" in d.mon.fault_keys()
-    d.status(t0 + 0.11, volts=12.0)
-    d.status(t0 + 0.11 + in_range_s, volts=12.0)
+    d.status_during(t0 + 0.11, t0 + 0.11 + in_range_s, volts=12.0)
     assert ("supply_voltage" not in d.mon.fault_keys()) is cleared
     assert d.mon.counters.supply_voltage == 1
+
+
+# --- durations on two clocks: the ECU's and the driver's (its alive counter) ----------------------
+
+
+def _mismatching(d, times):
+    """DRV_Status frames at ``times`` with FL 0.2 A above the 0.25 A commands."""
+    for tt in times:
+        d.mon.note_command((0.25,) * 4, tt)
+        d.status(tt, (0.45, 0.25, 0.25, 0.25))
+
+
+@pytest.mark.parametrize("frames,fault", [(5, False), (6, True)])
+def test_a_mismatch_across_a_stall_of_the_ecu_lasts_what_the_drivers_frames_span(frames, fault):
+    """Three mismatching frames 10 ms apart, then the ECU stalled for 300 ms: the next frames
+    it reads (consecutive counters) are the rest of the run, not 300 ms more of it. Six frames
+    are 50 ms of the driver's time: a fault; five are 40 ms: none, whatever the ECU's clock says."""
+    d, t = healthy()
+    t0 = t + 0.01
+    _mismatching(d, [round(t0 + k * STATUS_S, 6) for k in range(3)])
+    t_back = round(t0 + 0.32, 6)
+    _mismatching(d, [t_back] * (frames - 3))  # the backlog, read at one time
+    assert ("current_mismatch:FL" in d.mon.fault_keys()) is fault
+
+
+@pytest.mark.parametrize("frames,fault", [(10, False), (11, True)])
+def test_a_supply_out_of_range_across_a_stall_lasts_what_the_drivers_frames_span(frames, fault):
+    d, t = healthy()
+    t0 = t + 0.01
+    for k in range(3):
+        d.status(round(t0 + k * STATUS_S, 6), volts=8.0)
+    for _ in range(frames - 3):
+        d.status(round(t0 + 0.5, 6), volts=8.0)
+    assert ("supply_voltage" in d.mon.fault_keys()) is fault
+
+
+@pytest.mark.parametrize("frames,cleared", [(10, False), (11, True)])
+def test_recovery_across_a_stall_waits_for_the_drivers_frames_too(frames, cleared):
+    """Over-temperature clear in a frame, a stall of 2 s, the next clear frames: healed only once
+    they span the recovery time of the driver's own (ten DRV_Faults cycles)."""
+    d, t = healthy()
+    d.faults(t + 0.1, over_temp=only(2))
+    d.faults(t + 0.2)
+    for _ in range(frames - 1):
+        d.faults(t + 2.2)
+    assert ("over_temp:RL" not in d.mon.fault_keys()) is cleared
+
+
+@pytest.mark.parametrize("spacing_s,frames,fault", [(0.02, 5, False), (0.02, 6, True), (0.05, 6, True)])
+def test_a_driver_slower_than_its_cycle_is_judged_on_its_frames(spacing_s, frames, fault):
+    """DRV_Status every 20 ms (or 50 ms) with consecutive counters: the mismatch needs 50 ms of
+    the driver's time, six frames, though the ECU's clock passed 50 ms at the fourth (or second)."""
+    d, t = healthy()
+    _mismatching(d, [round(t + 0.01 + k * spacing_s, 6) for k in range(frames)])
+    assert ("current_mismatch:FL" in d.mon.fault_keys()) is fault
+
+
+def test_lost_driver_frames_count_in_the_drivers_time():
+    """Two frames lost (a counter step of 3, accepted): their 20 ms count, so the mismatch is found
+    at 50 ms as with every frame there."""
+    d, t = healthy()
+    t0 = t + 0.01
+    _mismatching(d, [t0])
+    d.ctr[STATUS_ID] = e2e.next_counter(e2e.next_counter(d.ctr[STATUS_ID]))  # two frames lost
+    _mismatching(d, [round(t0 + 0.03, 6)])
+    assert "current_mismatch:FL" not in d.mon.fault_keys()
+    _mismatching(d, [round(t0 + 0.04, 6), round(t0 + 0.05, 6)])
+    assert "current_mismatch:FL" in d.mon.fault_keys()
+
+
+def test_a_frame_dropped_on_its_counter_adds_nothing_to_the_drivers_time():
+    """A jump beyond the accepted step: the frame is dropped and its jump counts for nothing;
+    the next consecutive frame adds one cycle."""
+    d, t = healthy()
+    t0 = t + 0.01
+    _mismatching(d, [round(t0 + k * STATUS_S, 6) for k in range(4)])  # 30 ms
+    d.ctr[STATUS_ID] = (d.ctr[STATUS_ID] + A.DRV_MAX_COUNTER_JUMP) % e2e.COUNTER_MODULO
+    assert d.status(round(t0 + 0.04, 6), (0.45, 0.25, 0.25, 0.25)) == A.SKIPPED_COUNTER
+    _mismatching(d, [round(t0 + 0.05, 6)])  # 40 ms of the driver's time, 50 of the ECU's
+    assert "current_mismatch:FL" not in d.mon.fault_keys()
+    _mismatching(d, [round(t0 + 0.06, 6)])
+    assert "current_mismatch:FL" in d.mon.fault_keys()
+
+
+def test_without_a_cycle_time_in_the_matrix_the_ecus_time_alone_counts():
+    mon = A.ActuatorMonitor(M)
+    mon._cycle_us = dict.fromkeys(mon._cycle_us, 0)  # as for a matrix without GenMsgCycleTime
+    d = Driver(mon)
+    d.mon.note_command((0.25,) * 4, 0.0)
+    _mismatching(d, [0.0, 0.05 - US])
+    assert d.mon.fault_keys() == set()
+    _mismatching(d, [0.05])
+    assert d.mon.fault_keys() == {"current_mismatch:FL"}
 
 
 # --- driver state, lost frames, counters ------------------------------------------------------------
@@ -396,8 +501,7 @@ def test_reset_keeps_a_latched_fault_whose_bit_is_still_set_and_not_a_self_heali
     assert d.mon.fault_keys() == {"open_load:FL", "over_temp:FL"}
     # the over-temperature bit clears: it heals after its recovery time, open load stays latched
     t1 = t + 0.01
-    d.faults(t1, open_load=only(0))
-    d.faults(t1 + A.OVER_TEMP_RECOVERY_S, open_load=only(0))
+    d.faults_during(t1, t1 + A.OVER_TEMP_RECOVERY_S, open_load=only(0))
     assert d.mon.fault_keys() == {"open_load:FL"}
 
 

@@ -204,3 +204,47 @@ def test_the_measured_coil_currents_are_those_of_the_last_valid_drv_status():
     ecu.handle(feed.message(DriverStatus((0.1, 0.2, 0.3, 0.4), 12.0, 1), t), t)
     assert ecu.coil_currents_a == pytest.approx((0.1, 0.2, 0.3, 0.4), abs=0.0005)
     assert Ecu(EcuConfig()).coil_currents_a is None
+
+
+@pytest.mark.parametrize("backlog_mismatching,fault", [(2, False), (3, True)])
+def test_a_stall_of_the_ecu_does_not_stretch_a_short_current_mismatch_into_a_fault(
+    backlog_mismatching, fault
+):
+    """FL measured 0.2 A off its command in three DRV_Status frames (20 ms), then the ECU stopped
+    for 300 ms while the bus went on; after the stall it reads the queued frames at one time: a
+    mismatch in two more of them is a run of five frames (40 ms of the driver's), no fault, and
+    the ECU is Running; in three more, six frames (50 ms): the fault, as without a stall."""
+    ecu, feed, t = running()  # a healthy driver's frames from 0 s
+    period = ecu.config.period_s
+    status_s = M.cycle_time_s("DRV_Status")
+
+    def drv_status(fl_a, at):
+        a, b, c, d = ecu.setpoints_a
+        return feed.message(DriverStatus((fl_a + 0.2 if fl_a is not None else a, b, c, d), 12.0, 1), at)
+
+    for k in range(11):  # 20 ms: DRV_Status at 0, 10 and 20 ms with FL off
+        for m in feed.velocity_frames(BODY, (0.0,) * 4, t):
+            ecu.handle(m, t)
+        if k % 5 == 0:
+            ecu.handle(drv_status(ecu.setpoints_a[0], t), t)
+        ecu.tick(t)
+        t = round(t + period, 6)
+    assert "current_mismatch:FL" not in ecu.active_faults
+    stall_s = 0.3
+    t_back = round(t + stall_s, 6)
+    backlog = []
+    for k in range(round(stall_s / period)):
+        backlog += feed.velocity_frames(BODY, (0.0,) * 4)
+        if k % round(status_s / period) == 0:
+            n = len([m for m in backlog if m.arbitration_id == M.frame_id("DRV_Status")])
+            backlog.append(drv_status(ecu.setpoints_a[0] if n < backlog_mismatching else None, 0.0))
+        if k % round(M.cycle_time_s("DRV_Faults") / period) == 0:
+            backlog.append(feed.message(DriverFaults(NO, NO, NO, False)))
+    ecu.note_missed_cycles(round(stall_s / period))
+    for m in backlog:
+        ecu.handle(m, t_back)
+    out = ecu.tick(t_back)
+    assert ("current_mismatch:FL" in ecu.active_faults) is fault
+    cmd = commands(M, out)[-1]
+    assert cmd.mode == (EcuState.DEGRADED if fault else EcuState.RUNNING)
+    assert (cmd.currents_a[0] == 0.0) is fault

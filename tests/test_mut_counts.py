@@ -3,7 +3,7 @@ cycle overruns; the fault memory marked for saving by every new operation cycle.
 
 from __future__ import annotations
 
-from test_actuator_monitor import FAULT, NO, STATUS_ID, TIMEOUT, Driver, healthy, only
+from test_actuator_monitor import FAULT, STATUS_ID, TIMEOUT, Driver, healthy, only
 
 from firmware_py import Ecu
 from firmware_py import actuator as A
@@ -15,8 +15,7 @@ def test_each_onset_of_a_driver_fault_is_counted():
     d.faults(t + 0.1, open_load=only(0))
     d.faults(t + 0.2, open_load=(True, True, False, False))  # a second channel: a second onset
     d.faults(t + 0.3, over_temp=only(3))
-    d.faults(t + 0.4, over_temp=NO)
-    d.faults(t + 0.4 + A.OVER_TEMP_RECOVERY_S, over_temp=NO)  # healed
+    d.faults_during(t + 0.4, t + 0.4 + A.OVER_TEMP_RECOVERY_S)  # healed
     d.faults(t + 1.5, over_temp=only(3))  # and back: another onset
     c = d.mon.counters
     assert (c.open_load, c.over_temp) == (2, 2)

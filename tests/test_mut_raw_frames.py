@@ -132,13 +132,13 @@ def test_a_channel_at_the_edge_of_the_newest_commands_tolerance_follows_without_
     coil = list(newest)
     edge = _edges(newest[k], mon._tol_a)[side]
     coil[k] = edge
-    mon._on_status(DriverStatus(tuple(coil), 12.0, 1), t)  # type: ignore[arg-type]
+    mon._on_status(DriverStatus(tuple(coil), 12.0, 1), t, t)  # type: ignore[arg-type]
     assert windows == []  # the usual case: no look at the window
     # one double beyond the edge: the window judges it, and the channel does not follow
     coil[k] = math.nextafter(edge, -math.inf if side == 0 else math.inf)
-    mon._on_status(DriverStatus(tuple(coil), 12.0, 1), t)  # type: ignore[arg-type]
+    mon._on_status(DriverStatus(tuple(coil), 12.0, 1), t, t)  # type: ignore[arg-type]
     assert windows == [t]
-    assert [ch.mismatch_since for ch in mon._channels] == [t if j == k else None for j in range(4)]
+    assert [ch.mismatch_since for ch in mon._channels] == [(t, t) if j == k else None for j in range(4)]
 
 
 # --- the switch without a band, and with one too small to register ---------------------------------

@@ -9,6 +9,7 @@ import select
 import shutil
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import tempfile
@@ -31,6 +32,8 @@ PERIOD_S = M.cycle_time_s("DMP_Command")
 READY_ID, END_ID = 0x7FF, 0x7FE
 TIMEOUT_S = 30.0
 CAN_FRAME_BYTES = 16  # a classic frame on a raw SocketCAN socket (struct can_frame)
+#: a CAN_RAW filter mask matching one standard data frame ID (not extended, not remote)
+CMD_FILTER_MASK = socket.CAN_SFF_MASK | socket.CAN_EFF_FLAG | socket.CAN_RTR_FLAG
 
 
 def need(tool: str) -> str:
@@ -176,12 +179,31 @@ class Ecu:
         return self.proc.returncode
 
 
+def _newest_command(sock: socket.socket, currents: tuple) -> tuple:
+    """The currents of the newest DMP_Command queued on ``sock`` (every queued frame read),
+    ``currents`` if none is."""
+    while True:
+        try:
+            can_id, _, _, data = dissect_can_frame(sock.recv(CAN_FRAME_BYTES, socket.MSG_DONTWAIT))
+        except OSError:  # nothing queued (EAGAIN), or the link went down
+            return currents
+        if can_id == CMD_ID:  # (an extended, remote or error frame has flag bits set)
+            d = M.decode(CMD_ID, data)
+            if d.value is not None:
+                currents = d.value.currents_a
+
+
 def send_bursts(channel: str, duration_s: float, on_burst=None, body_mps: float = 0.2) -> dict:
     """Velocity frames of the four corners every period for ``duration_s`` of wall time, paced
     by receive timeouts on the bus; a burst that is late is skipped, not sent twice. With them, a
     healthy damper driver: DRV_Status every 10 ms measuring the last DMP_Command it received,
     DRV_Faults every 100 ms without a fault bit (the DBC's cycle times). Send errors (a link that
     is down) are counted. ``on_burst(k, t)`` is called before burst k.
+
+    The driver's socket takes DMP_Command only (a CAN filter), and every command queued is read
+    before a DRV_Status is built: a test process starved in the guest would otherwise measure a
+    command long superseded (read one per wait, none while late), a current mismatch the ECU
+    rightly finds.
 
     A raw CAN socket, one system call per frame sent or read: in the User-Mode Linux guest each
     system call is caught by ptrace (tens of microseconds), and python-can's send and receive
@@ -192,6 +214,9 @@ def send_bursts(channel: str, duration_s: float, on_burst=None, body_mps: float 
     currents = (0.25,) * 4  # the fail-safe current of a starting ECU
     due = {"DRV_Status": 0.0, "DRV_Faults": 0.0}  # next send time of each driver frame
     with socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW) as sock:
+        sock.setsockopt(
+            socket.SOL_CAN_RAW, socket.CAN_RAW_FILTER, struct.pack("=II", CMD_ID, CMD_FILTER_MASK)
+        )
         sock.bind((channel,))
         t0 = time.monotonic()
         k = 0
@@ -213,6 +238,7 @@ def send_bursts(channel: str, duration_s: float, on_burst=None, body_mps: float 
             frames = feed.velocity_frames((body_mps,) * 4, (0.0,) * 4, now)
             # at their cycle times on the clock (a late burst skips grid steps, never a driver frame)
             if now >= due["DRV_Status"]:
+                currents = _newest_command(sock, currents)
                 frames.append(feed.message(DriverStatus(currents, 12.0, DRIVER_ACTIVE), now))
                 due["DRV_Status"] = now + M.cycle_time_s("DRV_Status")
             if now >= due["DRV_Faults"]:
