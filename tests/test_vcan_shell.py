@@ -37,17 +37,29 @@ pytestmark = pytest.mark.vcan
 
 MIN_GAP_S = PERIOD_S / 2
 RUNNING = M.value_of("DMP_Command", "EcuMode", "Running")
+DEGRADED = M.value_of("DMP_Command", "EcuMode", "Degraded")
+#: CornerFault values of the actuator monitor's channel faults (a channel at 0 A, the ECU Degraded)
+CHANNEL_FAULTS = {
+    M.value_of("ECU_Faults", "CornerFaultFL", n)
+    for n in ("OpenLoad", "ShortCircuit", "OverTemp", "CurrentMismatch")
+}
+NO_FAULT = M.value_of("ECU_Faults", "CornerFaultFL", "None")
 SENSOR_TIMEOUT_S = EcuConfig().sensor_timeout_ms / 1e3
 SENSOR_IDS = [M.frame_id(f"SNS_{c}_Velocity") for c in ("FL", "FR", "RL", "RR")]
 
 
-def _stall_gap(commands: list) -> int:
-    """Index of the stall's gap in (time, DMP_Command) pairs: the longest gap once the ECU ran
-    (mode Running). The stall comes 0.8 s into the bursts; in the User-Mode Linux guest, a start
-    that took longer than the stall would otherwise be taken for it."""
+def _stall_gap(commands: list, min_s: float) -> int:
+    """Index of the stall's gap in (time, DMP_Command) pairs: the first gap of at least ``min_s``
+    once the ECU ran (mode Running). The stall comes 0.8 s into the bursts; in the User-Mode
+    Linux guest, a start that took longer than the stall would otherwise be taken for it, and so
+    would the whole guest held up later (the longest gap was once the last, just before SIGTERM)."""
     start = next(k for k, (_, c) in enumerate(commands) if c.mode == RUNNING)
-    gaps = [commands[k + 1][0] - commands[k][0] for k in range(start, len(commands) - 1)]
-    return start + max(range(len(gaps)), key=gaps.__getitem__)
+    gaps = [(k, commands[k + 1][0] - commands[k][0]) for k in range(start, len(commands) - 1)]
+    found = next((k for k, g in gaps if g >= min_s), None)
+    assert found is not None, (
+        f"no gap of {min_s * 1e3:.1f} ms once Running; longest {max(g for _, g in gaps) * 1e3:.1f} ms"
+    )
+    return found
 
 
 def _first_late_sensor_gap(frames: list, after: float, late_s: float) -> float:
@@ -93,7 +105,7 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
     wire = [t for t, _ in commands]
     wire_gaps = [b - a for a, b in zip(wire, wire[1:])]
     assert min(wire_gaps) >= MIN_GAP_S - 20e-6, min(wire_gaps)
-    w = _stall_gap(commands)
+    w = _stall_gap(commands, stalled_s / 2)  # candump's stamps: the kernel's wall clock, drifting
     burst = [t for t in wire if wire[w + 1] <= t < wire[w + 1] + 0.020]
     assert len(burst) <= 0.020 / MIN_GAP_S + 1, len(burst)
     # the ECU's own log: its cycle times and its ECU_Faults
@@ -102,27 +114,39 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
     own_commands = decode(own, CMD_ID)[:-1]
     stamps = [t for t, _ in own_commands]
     spacing = [b - a for a, b in zip(stamps, stamps[1:])]
-    i = _stall_gap(own_commands)
+    i = _stall_gap(own_commands, stalled_s - 0.002)  # the ECU's clock and the test's: the same
     gap_s, t_resume = spacing[i], stamps[i + 1]
-    assert gap_s >= stalled_s - 0.002, (gap_s, stalled_s)
+    faults = decode(own, FAULTS_ID)
     # the fresh frames were used: Running right after the stall, no fail-safe episode, for as
     # long as no corner went stale in the ECU's own view (the times it read the frames, on its
     # clock, as logged: a corner is stale at a cycle a sensor timeout after its last frame). In
     # the guest the sender and the ECU's own reads can be starved that long, and then Degraded
-    # or FailSafe is the right answer
-    # The claim is the stall's: it holds for an ECU that was Running before it (in a guest too
-    # slow for the ECU at 500 Hz the actuator monitor can have latched a current mismatch before
-    # the stall, judging driver frames it read long after they were sent)
+    # or FailSafe is the right answer.
+    # The claim is the stall's, on the sensor side: it holds for an ECU that was Running before
+    # it. Degraded by a channel fault of the actuator monitor alone (ECU_Faults names no other)
+    # is outside it: in a guest too slow for the ECU at 500 Hz its reads lag the bus by up to a
+    # socket buffer (the kernel drops the rest), and it judges DRV_Status frames against
+    # commands newer than those they measured (a current mismatch, before or after the stall)
     late = _first_late_sensor_gap([m for m in logged if m.is_rx], t_resume, SENSOR_TIMEOUT_S)
     mode_before = own_commands[i][1].mode
-    modes_after = [c.mode for t, c in own_commands if t_resume <= t < min(t_resume + 0.050, late)]
-    assert (
-        late <= t_resume or mode_before != RUNNING or modes_after and all(m == RUNNING for m in modes_after)
-    ), (mode_before, modes_after)
+
+    def shown_at(t):  # CornerFault of the ECU_Faults in force at t (the cycle's own, if it sent one)
+        return max(((tf, f.corner_fault) for tf, f in faults if tf <= t + 1e-6), default=(None, None))[1]
+
+    end = min(t_resume + 0.050, late)
+    after_stall = [(c.mode, shown_at(t)) for t, c in own_commands if t_resume <= t < end]
+    sensors_ok = [
+        m == RUNNING
+        or (m == DEGRADED and cf is not None and all(f in CHANNEL_FAULTS or f == NO_FAULT for f in cf))
+        for m, cf in after_stall
+    ]
+    assert late <= t_resume or mode_before != RUNNING or (sensors_ok and all(sensors_ok)), (
+        mode_before,
+        after_stall,
+    )
     # ECU_Faults counts what was missed: at least the 2 ms steps of the gap less the one it ran,
     # at most those of every gap of the commands between the two ECU_Faults frames (after a
     # stall the ECU first handles the frames queued meanwhile, which takes time of its own)
-    faults = decode(own, FAULTS_ID)
     t_before, before = max((t, f.missed_cycles) for t, f in faults if t < stamps[i] + 1e-6)
     # (the first cycle after the stall sends ECU_Faults at once: more than its period has passed)
     t_after, after = min((t, f.missed_cycles) for t, f in faults if t >= t_resume)
@@ -130,17 +154,20 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
     window = [g for g, t in zip(spacing, stamps) if t_before <= t < t_after]
     upper = sum(math.ceil(g / PERIOD_S - 1e-6) - 1 for g in window if g > 1.5 * PERIOD_S)
     assert lower <= after - before <= upper, (after - before, lower, upper)
-    drain_s = max(g for g, t in zip(spacing, stamps) if t_resume <= t < t_resume + 0.5)
+    # (a figure only: in the guest the ECU can still be reading the backlog when SIGTERM comes,
+    # its command after the stall the last before the goodbye)
+    drain = [g for g, t in zip(spacing, stamps) if t_resume <= t < t_resume + 0.5]
+    drain_text = f"{max(drain) * 1e3:.1f} ms" if drain else "none (no command after it within 0.5 s)"
     # the ECU's line for the stall (the first one, or the biggest): frames queued, time to handle them
     stall_lines = [ln for _, ln in ecu.lines if "queued frame(s) received in" in ln]
     worst = max(stall_lines, key=lambda ln: int(ln.split(" queued frame(s)")[0].rsplit(" ", 1)[1]))
     print(
         f"\nstall {stalled_s * 1e3:.0f} ms (SIGSTOP..SIGCONT): command gap {gap_s * 1e3:.1f} ms, "
         f"{after - before} cycles counted missed ({lower} in the gap, {upper} in all gaps), longest "
-        f"gap in the 0.5 s after {drain_s * 1e3:.1f} ms (the queued frames), {len(burst)} commands in "
+        f"gap in the 0.5 s after {drain_text} (the queued frames), {len(burst)} commands in "
         f"the 20 ms after on the wire, closest two commands {min(wire_gaps) * 1e3:.3f} ms apart, "
-        f"mode {mode_before} before it, {len(modes_after)} command(s) {modes_after} after it before a corner "
-        f"could be stale in the ECU's own view; "
+        f"mode {mode_before} before it, {len(after_stall)} command(s) (mode, CornerFault) {after_stall} after it before "
+        f"a corner could be stale in the ECU's own view; "
         f"ECU: {worst.split('not replayed; ')[1]}"
     )
 
