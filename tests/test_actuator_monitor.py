@@ -357,15 +357,39 @@ def test_a_frame_dropped_on_its_counter_adds_nothing_to_the_drivers_time():
     assert "current_mismatch:FL" in d.mon.fault_keys()
 
 
-def test_without_a_cycle_time_in_the_matrix_the_ecus_time_alone_counts():
-    mon = A.ActuatorMonitor(M)
-    mon._cycle_us = dict.fromkeys(mon._cycle_us, 0)  # as for a matrix without GenMsgCycleTime
-    d = Driver(mon)
-    d.mon.note_command((0.25,) * 4, 0.0)
-    _mismatching(d, [0.0, 0.05 - US])
-    assert d.mon.fault_keys() == set()
-    _mismatching(d, [0.05])
-    assert d.mon.fault_keys() == {"current_mismatch:FL"}
+class _NoCycleTimes:
+    """The matrix as the monitor sees it, without cycle times for the DRV frames (a DBC without
+    GenMsgCycleTime on them)."""
+
+    def __getattr__(self, name):
+        return getattr(M, name)
+
+    def cycle_time_s(self, name):
+        return None if name.startswith("DRV_") else M.cycle_time_s(name)
+
+
+@pytest.mark.parametrize("apart_s,fault", [(3.0 - US, False), (3.0, True)])
+def test_without_a_cycle_time_in_the_matrix_the_ecus_time_alone_counts(apart_s, fault):
+    """No driver time to measure by: two frames a debounce apart are enough (with a 3 s debounce,
+    longer than one step of any made-up cycle time)."""
+    d = Driver(A.ActuatorMonitor(_NoCycleTimes(), A.ActuatorLimits(supply_debounce_s=3.0)))  # type: ignore[arg-type]
+    d.status(1.0, volts=8.0)
+    d.status(1.0 + apart_s, volts=8.0)
+    assert ("supply_voltage" in d.mon.fault_keys()) is fault
+
+
+def test_after_a_loss_the_first_frame_counts_one_cycle_whatever_its_counter():
+    """Frames lost for longer than their bound: the counter may have wrapped any number of times,
+    so its step says nothing of the time; the frame counts one cycle of the driver's."""
+    d, t = healthy()
+    t0 = t + 0.01
+    _mismatching(d, [round(t0 + k * STATUS_S, 6) for k in range(3)])  # 20 ms
+    t1 = round(t0 + 0.07, 6)  # 50 ms silent: more than 3 cycles
+    d.ctr[STATUS_ID] = (d.ctr[STATUS_ID] + 12) % e2e.COUNTER_MODULO  # 12 frames not sent, a 13-step jump
+    _mismatching(d, [t1])  # 30 ms of the driver's time, 70 of the ECU's
+    assert "current_mismatch:FL" not in d.mon.fault_keys()
+    _mismatching(d, [round(t1 + STATUS_S, 6), round(t1 + 2 * STATUS_S, 6)])
+    assert "current_mismatch:FL" in d.mon.fault_keys()
 
 
 # --- driver state, lost frames, counters ------------------------------------------------------------
