@@ -330,6 +330,18 @@ def test_a_driver_slower_than_its_cycle_is_judged_on_its_frames(spacing_s, frame
     assert ("current_mismatch:FL" in d.mon.fault_keys()) is fault
 
 
+@pytest.mark.parametrize(
+    "lasting_s,fault", [(A.CURRENT_MISMATCH_TIME_S - 0.001, False), (A.CURRENT_MISMATCH_TIME_S, True)]
+)
+def test_a_driver_faster_than_its_cycle_does_not_shorten_the_time(lasting_s, fault):
+    """DRV_Status every 1 ms with consecutive counters: ten times the driver's own time; the
+    ECU's 50 ms still hold."""
+    d, t = healthy()
+    t0 = t + 0.01
+    _mismatching(d, [round(t0 + k * 0.001, 6) for k in range(round(lasting_s / 0.001) + 1)])
+    assert ("current_mismatch:FL" in d.mon.fault_keys()) is fault
+
+
 def test_lost_driver_frames_count_in_the_drivers_time():
     """Two frames lost (a counter step of 3, accepted): their 20 ms count, so the mismatch is found
     at 50 ms as with every frame there."""
