@@ -31,6 +31,7 @@ from vcan_support import (
 )
 
 from firmware_py import EcuConfig
+from firmware_py.actuator import LOST_CYCLES
 from firmware_py.config import BusConfig
 
 pytestmark = pytest.mark.vcan
@@ -44,7 +45,15 @@ CHANNEL_FAULTS = {
     for n in ("OpenLoad", "ShortCircuit", "OverTemp", "CurrentMismatch")
 }
 NO_FAULT = M.value_of("ECU_Faults", "CornerFaultFL", "None")
+DRIVER_LOST = M.value_of("ECU_Faults", "CornerFaultFL", "DriverLost")
+FAILSAFE = M.value_of("DMP_Command", "EcuMode", "FailSafe")
 SENSOR_TIMEOUT_S = EcuConfig().sensor_timeout_ms / 1e3
+#: the actuator monitor's bound for each DRV frame: lost after LOST_CYCLES of its cycle time (never
+#: sooner than the corners' staleness bound)
+DRV_LOST_S = {
+    M.frame_id(n): max(LOST_CYCLES * M.cycle_time_s(n), SENSOR_TIMEOUT_S)
+    for n in ("DRV_Status", "DRV_Faults")
+}
 SENSOR_IDS = [M.frame_id(f"SNS_{c}_Velocity") for c in ("FL", "FR", "RL", "RR")]
 
 
@@ -60,6 +69,16 @@ def _stall_gap(commands: list, min_s: float) -> int:
         f"no gap of {min_s * 1e3:.1f} ms once Running; longest {max(g for _, g in gaps) * 1e3:.1f} ms"
     )
     return found
+
+
+def _driver_lost_at(frames: list, t: float) -> bool:
+    """In the ECU's own view at ``t`` (the times it read ``frames``): a DRV frame's newest one read
+    by then is older than its bound, or there is none: the driver is lost, FailSafe is right."""
+    for fid, bound_s in DRV_LOST_S.items():
+        read = [m.timestamp for m in frames if m.arbitration_id == fid and m.timestamp <= t + 1e-6]
+        if not read or t - max(read) > bound_s + 1e-6:
+            return True
+    return False
 
 
 def _first_late_sensor_gap(frames: list, after: float, late_s: float) -> float:
@@ -127,7 +146,11 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
     # is outside it: in a guest too slow for the ECU at 500 Hz its reads lag the bus by up to a
     # socket buffer (the kernel drops the rest), and it judges DRV_Status frames against
     # commands newer than those they measured (a current mismatch, before or after the stall)
-    late = _first_late_sensor_gap([m for m in logged if m.is_rx], t_resume, SENSOR_TIMEOUT_S)
+    # Likewise FailSafe, the driver lost, when its frames were not there at the resume (the
+    # sender, starved in the guest, skipped the DRV_Faults of the stall)
+    rx = [m for m in logged if m.is_rx]
+    late = _first_late_sensor_gap(rx, t_resume, SENSOR_TIMEOUT_S)
+    drv_lost = _driver_lost_at(rx, t_resume)
     mode_before = own_commands[i][1].mode
 
     def shown_at(t):  # CornerFault of the ECU_Faults in force at t (the cycle's own, if it sent one)
@@ -138,6 +161,7 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
     sensors_ok = [
         m == RUNNING
         or (m == DEGRADED and cf is not None and all(f in CHANNEL_FAULTS or f == NO_FAULT for f in cf))
+        or (drv_lost and m == FAILSAFE and cf is not None and all(f == DRIVER_LOST for f in cf))
         for m, cf in after_stall
     ]
     assert late <= t_resume or mode_before != RUNNING or (sensors_ok and all(sensors_ok)), (
@@ -167,7 +191,7 @@ def test_shell_a_stopped_ecu_resumes_at_its_cycle_time_and_counts_the_cycles_it_
         f"gap in the 0.5 s after {drain_text} (the queued frames), {len(burst)} commands in "
         f"the 20 ms after on the wire, closest two commands {min(wire_gaps) * 1e3:.3f} ms apart, "
         f"mode {mode_before} before it, {len(after_stall)} command(s) (mode, CornerFault) {after_stall} after it before "
-        f"a corner could be stale in the ECU's own view; "
+        f"a corner could be stale in the ECU's own view (driver lost at the resume: {drv_lost}); "
         f"ECU: {worst.split('not replayed; ')[1]}"
     )
 
