@@ -203,6 +203,10 @@ class CounterTracker:
         self._last[frame_id] = counter
         return status
 
+    def last(self, frame_id: int) -> int | None:
+        """The last accepted counter of ``frame_id`` (None: none yet, or forgotten)."""
+        return self._last.get(frame_id)
+
     def forget(self, frame_id: int | None = None) -> None:
         """Drop the history (of one frame ID, or all): the next frame counts as INITIAL."""
         if frame_id is None:

@@ -204,7 +204,6 @@ class ActuatorMonitor:
             for fid, name in ((self._status_id, "DRV_Status"), (self._faults_id, "DRV_Faults"))
         }
         self._drv_us: dict[int, float] = dict.fromkeys(self.frame_ids, 0)
-        self._last_counter: dict[int, int] = {}
         self._start_us: int | None = None
         self._last_valid_us: dict[int, int] = {}
         self._channels = tuple(_Channel() for _ in CORNERS)
@@ -234,18 +233,17 @@ class ActuatorMonitor:
         last = self._last_valid_us.get(frame_id)
         if t is not None and last is not None and t - last > self._timeout_us[frame_id]:
             self._tracker.forget(frame_id)  # after a loss the counter may have wrapped: re-synchronise
+        prev = self._tracker.last(frame_id)
         st = self._tracker.update(frame_id, counter)
         if st is e2e.CounterStatus.REPEATED or st is e2e.CounterStatus.INVALID:
             self._counts["rejected_frames"] += 1
             return REPEATED_COUNTER
-        prev = self._last_counter.get(frame_id)
-        self._last_counter[frame_id] = counter  # the tracker's re-synchronisation, followed
         if st is e2e.CounterStatus.SKIPPED:
             self._counts["rejected_frames"] += 1
             return SKIPPED_COUNTER
         # the driver's time: the counter's steps since the last frame taken (a first frame, or
-        # one after a loss: one step)
-        steps = 1 if prev is None or st is not e2e.CounterStatus.OK else (counter - prev) % e2e.COUNTER_MODULO
+        # one after a loss, which the tracker forgot: one step)
+        steps = 1 if prev is None else (counter - prev) % e2e.COUNTER_MODULO
         cycle_us = self._cycle_us[frame_id]
         d = self._drv_us[frame_id] = self._drv_us[frame_id] + steps * cycle_us
         if t is not None:

@@ -160,6 +160,22 @@ def test_counter_continuity_repeated_and_skipped():
     assert check_counter(4, 15) is CounterStatus.INVALID
 
 
+def test_counter_tracker_tells_the_last_accepted_counter():
+    t = CounterTracker()
+    assert t.last(0x110) is None
+    for counter, last in [
+        (3, 3),
+        (3, 3),
+        (4, 4),
+        (9, 9),
+        (16, 9),
+    ]:  # a repeat keeps it, a skip resyncs, 16 is invalid
+        t.update(0x110, counter)
+        assert t.last(0x110) == last
+    t.forget(0x110)
+    assert t.last(0x110) is None
+
+
 def test_counter_tracker_resynchronises_after_a_skip_not_after_a_repeat():
     t = CounterTracker()
     seq = [

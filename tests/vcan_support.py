@@ -179,18 +179,25 @@ class Ecu:
         return self.proc.returncode
 
 
+def _command_currents(frame: bytes, currents: tuple) -> tuple:
+    """The currents of a raw frame that is a valid DMP_Command, else ``currents``."""
+    can_id, _, _, data = dissect_can_frame(frame)
+    if can_id == CMD_ID:  # (an extended, remote or error frame has flag bits set)
+        d = M.decode(CMD_ID, data)
+        if d.value is not None:
+            return d.value.currents_a
+    return currents
+
+
 def _newest_command(sock: socket.socket, currents: tuple) -> tuple:
     """The currents of the newest DMP_Command queued on ``sock`` (every queued frame read),
     ``currents`` if none is."""
     while True:
         try:
-            can_id, _, _, data = dissect_can_frame(sock.recv(CAN_FRAME_BYTES, socket.MSG_DONTWAIT))
+            frame = sock.recv(CAN_FRAME_BYTES, socket.MSG_DONTWAIT)
         except OSError:  # nothing queued (EAGAIN), or the link went down
             return currents
-        if can_id == CMD_ID:  # (an extended, remote or error frame has flag bits set)
-            d = M.decode(CMD_ID, data)
-            if d.value is not None:
-                currents = d.value.currents_a
+        currents = _command_currents(frame, currents)
 
 
 def send_bursts(channel: str, duration_s: float, on_burst=None, body_mps: float = 0.2) -> dict:
@@ -225,11 +232,7 @@ def send_bursts(channel: str, duration_s: float, on_burst=None, body_mps: float 
             if now < t_next:
                 try:
                     if select.select([sock], [], [], t_next - now)[0]:
-                        can_id, _, _, data = dissect_can_frame(sock.recv(CAN_FRAME_BYTES))
-                        if can_id == CMD_ID:  # (an extended, remote or error frame has flag bits set)
-                            d = M.decode(CMD_ID, data)
-                            if d.value is not None:
-                                currents = d.value.currents_a
+                        currents = _command_currents(sock.recv(CAN_FRAME_BYTES), currents)
                 except OSError:  # the link went down: reported once on the socket
                     pass
                 continue
